@@ -1,0 +1,104 @@
+"""What every stage shares: error handling, params loading, progress bars."""
+
+from __future__ import annotations
+
+import contextlib
+import functools
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import typer
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+ParamsOption = Annotated[
+    Path, typer.Option("--params", help="params file (YAML 1.2, as DVC reads it)", show_default=True)
+]
+
+
+def fail(message: str, code: int = 2) -> typer.Exit:
+    """Print one line to stderr and return the Exit to raise."""
+    print(f"error: {message}", file=sys.stderr)
+    return typer.Exit(code)
+
+
+def stage(fn: F) -> F:
+    """Run a command body; the project's own errors become one line on stderr and a non-zero exit.
+
+    Bad input and bad config exit with 2; other project errors (a NaN loss, say) with 1. Anything
+    else keeps its traceback: that is a bug, and the traceback is what a bug report needs.
+    """
+
+    @functools.wraps(fn)
+    def wrapper(*args: Any, **kwargs: Any) -> Any:
+        from wganvo.errors import ConfigError, DataError, WganvoError
+
+        try:
+            return fn(*args, **kwargs)
+        except (ConfigError, DataError) as e:
+            raise fail(str(e), 2) from None
+        except WganvoError as e:
+            raise fail(str(e), 1) from None
+        except KeyboardInterrupt:
+            raise fail("interrupted", 130) from None
+
+    return wrapper  # type: ignore[return-value]
+
+
+def _rate_column_class():
+    from rich.progress import ProgressColumn
+    from rich.text import Text
+
+    class RateColumn(ProgressColumn):
+        def __init__(self, unit: str):
+            super().__init__()
+            self.unit = unit
+
+        def render(self, task) -> Text:  # noqa: ANN001 (rich's Task)
+            speed = task.finished_speed or task.speed
+            return Text("" if speed is None else f"{speed:.1f} {self.unit}/s")
+
+    return RateColumn
+
+
+@contextlib.contextmanager
+def progress_bar(description: str, total: int | None, unit: str = "it") -> Iterator[Callable[[int], None]]:
+    """A rich progress bar (count, rate, ETA) on stderr; yields the callback the library calls."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        MofNCompleteColumn,
+        Progress,
+        TaskProgressColumn,
+        TextColumn,
+        TimeElapsedColumn,
+        TimeRemainingColumn,
+    )
+
+    _RateColumn = _rate_column_class()
+    columns = [
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TaskProgressColumn(),
+        _RateColumn(unit),
+        TimeElapsedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+    ]
+    with Progress(*columns, console=Console(stderr=True), transient=False) as bar:
+        task = bar.add_task(description, total=total)
+
+        def advance(n: int = 1) -> None:
+            bar.advance(task, n)
+
+        yield advance
+
+
+def echo(message: str) -> None:
+    """A line of stage output on stderr (stdout stays free for data)."""
+    from rich.console import Console
+
+    Console(stderr=True).print(message, highlight=False)

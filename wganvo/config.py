@@ -1,0 +1,384 @@
+"""`params.yaml` as frozen dataclasses, strictly validated.
+
+One section per concern (`data`, `preprocess`, `mirror`, `triangulate`, `pairs`, `model`, `train`,
+`pretrain`, `finetune`, `evaluate`, `baselines`, `report`, `tracking`). Every section has typed
+defaults; the loader rejects unknown keys and wrong types with the key's path in the message
+(`finetune.lr: expected float, got 'abc'`). No raw dicts travel past a stage boundary.
+
+The file is read as YAML 1.2 (as DVC reads it), where an unquoted `08` is the number 8: sequence
+ids must be quoted strings, and the loader says so when they are not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import re
+import types
+import typing
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from wganvo.errors import ConfigError
+
+# Marks a string field as a KITTI-style sequence id ('00', '08', '21').
+SEQUENCE_ID = "sequence_id"
+SequenceId = Annotated[str, SEQUENCE_ID]
+_SEQUENCE_ID_RE = re.compile(r"^\d{2}$")
+
+KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # sequences with ground truth
+
+
+# --------------------------------------------------------------------------------------------
+# Sections. Paper defaults carry a one-line source comment; CPU-profile values say so.
+
+
+@dataclass(frozen=True)
+class SyntheticConfig:
+    frames: int = 200  # frames per sequence (CPU profile: sized for the 20-minute budget)
+    seed: int = 0
+    exposure: bool = False  # random global exposure changes between frames
+    noise: float = 0.0  # std of additive sensor noise, grey levels
+    workers: int = 0  # processes; 0 = one per core
+
+
+@dataclass(frozen=True)
+class KittiDownloadConfig:
+    base_url: str = "https://s3.eu-central-1.amazonaws.com/avg-kitti/"
+    color: bool = False  # also fetch data_odometry_color.zip (image_2, image_3)
+    retries: int = 5
+    timeout: float = 60.0
+
+
+@dataclass(frozen=True)
+class LocalConfig:
+    root: str = ""  # an existing KITTI odometry folder (holds sequences/ and poses/)
+
+
+@dataclass(frozen=True)
+class DataConfig:
+    source: Literal["synthetic", "kitti", "local"] = "synthetic"
+    sequences: tuple[SequenceId, ...] = KITTI_SEQUENCES
+    cameras: tuple[str, ...] = ("image_0", "image_1")  # left and right grey cameras
+    synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
+    kitti: KittiDownloadConfig = field(default_factory=KittiDownloadConfig)
+    local: LocalConfig = field(default_factory=LocalConfig)
+
+
+@dataclass(frozen=True)
+class PreprocessConfig:
+    crop: tuple[int, int] = (500, 375)  # width, height of the central crop (paper, Sec. 4.1)
+    size: tuple[int, int] = (128, 96)  # width, height after resizing (paper, Sec. 4.1)
+    workers: int = 0  # decoding processes; 0 = one per core
+
+
+@dataclass(frozen=True)
+class MirrorConfig:
+    # The paper mirrors R but keeps t (eq. 5); that contradicts the flipped images. Off by default.
+    paper_translation: bool = False
+
+
+@dataclass(frozen=True)
+class TriangulateConfig:
+    features: int = 2000  # SIFT features per image
+    ratio: float = 0.8  # Lowe's ratio test
+    max_dy: float = 1.0  # rectified rows: |y_left - y_right| <= max_dy px
+    min_depth: float = 1.0  # metres
+    max_depth: float = 80.0  # metres
+    max_points: int = 256  # per frame, chosen deterministically
+    seed: int = 0
+    workers: int = 0  # processes; 0 = one per core
+
+
+@dataclass(frozen=True)
+class PairsConfig:
+    strides: tuple[int, ...] = (1,)  # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
+
+
+@dataclass(frozen=True)
+class ModelConfig:
+    width: float = 0.25  # channel multiplier; 1.0 = the paper's network (CPU profile: 0.25)
+    z_dim: int = 128  # generator input (paper, Sec. 3.1)
+    dropout: float = 0.5  # pose head dropout
+    init_std: float = 0.02  # weight initialisation std
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each
+    seed: int = 0
+    device: Literal["auto", "cpu", "cuda"] = "auto"
+    batch: int = 32  # paper: 100
+    channels_last: bool = False
+    bf16: bool = False  # bf16 autocast
+    compile: bool = False  # torch.compile
+    loader_workers: int = 0
+
+
+@dataclass(frozen=True)
+class PretrainConfig:
+    iterations: int = 300  # generator steps; paper: 10k (WGANVO) before finetuning
+    n_critic: int = 5  # critic steps per generator step (WGAN-GP)
+    gp_lambda: float = 10.0  # gradient penalty weight (WGAN-GP)
+    lr: float = 1e-4  # Adam (paper, Sec. 4.3)
+    betas: tuple[float, float] = (0.0, 0.9)  # Adam betas (WGAN-GP)
+    shared: bool = False  # one pretrain on every sequence for all folds (transductive; off by default)
+    checkpoint_every: int = 100
+    log_every: int = 10
+    sample_every: int = 100
+
+
+@dataclass(frozen=True)
+class FinetuneConfig:
+    runs: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
+    iterations: int = 1000  # pose steps after pretraining; paper: 40k
+    iterations_single: int = 1000  # only_vo and simultaneous; paper: 50k
+    lr: float = 1e-4  # Adam (paper, Sec. 4.3)
+    beta: float = 100.0  # L_beta weight of the rotation term (paper, eq. 3)
+    checkpoint_every: int = 250
+    log_every: int = 10
+    validation_fraction: float = 0.0  # > 0: select the checkpoint on a split of the training sequences
+
+
+@dataclass(frozen=True)
+class EvaluateConfig:
+    batch: int = 64
+    timing_frames: int = 100  # per-frame timings at batch 1, after warm-up
+    warmup: int = 10
+    throughput_batch: int = 256
+
+
+@dataclass(frozen=True)
+class BaselinesConfig:
+    features: int = 2000
+    ratio: float = 0.8
+    ransac_threshold: float = 1.0  # px
+
+
+@dataclass(frozen=True)
+class ReportConfig:
+    title: str = "WGANVO reproduction"
+
+
+@dataclass(frozen=True)
+class TrackingConfig:
+    experiment: str = "wganvo"
+    uri: str = ""  # empty: sqlite:///<project root>/mlflow.db; MLFLOW_TRACKING_URI overrides
+
+
+@dataclass(frozen=True)
+class Params:
+    data: DataConfig = field(default_factory=DataConfig)
+    preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
+    mirror: MirrorConfig = field(default_factory=MirrorConfig)
+    triangulate: TriangulateConfig = field(default_factory=TriangulateConfig)
+    pairs: PairsConfig = field(default_factory=PairsConfig)
+    model: ModelConfig = field(default_factory=ModelConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+    pretrain: PretrainConfig = field(default_factory=PretrainConfig)
+    finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
+    evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
+    baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
+    report: ReportConfig = field(default_factory=ReportConfig)
+    tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+
+# --------------------------------------------------------------------------------------------
+# Loading
+
+
+def _describe(value: Any) -> str:
+    return repr(value) if isinstance(value, str) else f"{value!r}"
+
+
+def _convert(value: Any, tp: Any, path: str) -> Any:
+    """Check `value` against the annotation `tp`; return it in the dataclass's own form."""
+    origin = typing.get_origin(tp)
+    if origin is Annotated:
+        base, *marks = typing.get_args(tp)
+        out = _convert_sequence_id(value, path) if SEQUENCE_ID in marks else None
+        return out if out is not None else _convert(value, base, path)
+    if dataclasses.is_dataclass(tp):
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping of {tp.__name__} keys, got {_describe(value)}")
+        return _build(tp, value, path)
+    if origin is Literal:
+        choices = typing.get_args(tp)
+        if value not in choices:
+            listed = ", ".join(repr(c) for c in choices)
+            raise ConfigError(f"{path}: expected one of {listed}, got {_describe(value)}")
+        return value
+    if origin in (types.UnionType, typing.Union):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for arg in args:
+            if arg is type(None):
+                continue
+            try:
+                return _convert(value, arg, path)
+            except ConfigError as e:
+                errors.append(str(e))
+        raise ConfigError(errors[0] if errors else f"{path}: unexpected {_describe(value)}")
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{path}: expected a list, got {_describe(value)}")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{path}: expected a list of {len(args)} values, got {len(value)}")
+        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{path}: expected bool (true/false), got {_describe(value)}")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{path}: expected int, got {_describe(value)}")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{path}: expected float, got {_describe(value)}")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{path}: expected str, got {_describe(value)}")
+        return value
+    raise TypeError(f"config.py: unsupported annotation {tp!r} at {path}")  # a bug in this module
+
+
+def _convert_sequence_id(value: Any, path: str) -> str:
+    if isinstance(value, int) and not isinstance(value, bool):
+        raise ConfigError(
+            f"{path}: expected a quoted sequence id such as '{value:02d}', got the number {value} "
+            f"(YAML reads unquoted {value:02d} as a number; write '{value:02d}')"
+        )
+    if not isinstance(value, str) or not _SEQUENCE_ID_RE.match(value):
+        raise ConfigError(f"{path}: expected a two-digit sequence id such as '08', got {_describe(value)}")
+    return value
+
+
+def _build(cls: type, data: Mapping[str, Any], path: str) -> Any:
+    hints = typing.get_type_hints(cls, include_extras=True)
+    names = {f.name for f in dataclasses.fields(cls)}
+    for key in data:
+        if key not in names:
+            where = f"{path}.{key}" if path else str(key)
+            known = ", ".join(sorted(names))
+            raise ConfigError(f"{where}: unknown key (known keys here: {known})")
+    kwargs = {
+        key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()
+    }
+    return cls(**kwargs)
+
+
+def from_dict(cls: type, data: Mapping[str, Any], path: str = "") -> Any:
+    """Build the dataclass `cls` from a plain mapping, validating every key (see module docstring)."""
+    return _build(cls, data, path)
+
+
+def read_yaml(path: str | Path) -> Any:
+    """Read YAML 1.2 as DVC does (ruamel.yaml, safe loader)."""
+    from ruamel.yaml import YAML, YAMLError
+
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: no such file") from None
+    try:
+        return YAML(typ="safe", pure=True).load(text)
+    except YAMLError as e:
+        mark = getattr(e, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
+        raise ConfigError(f"{path}{line}: not valid YAML ({problem})") from None
+
+
+def load_params(path: str | Path = "params.yaml") -> Params:
+    """Load and validate the whole params file; missing keys take their defaults."""
+    data = read_yaml(path)
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: expected a mapping of sections, got {_describe(data)}")
+    try:
+        return _build(Params, data, "")
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def load_section(name: str, path: str | Path = "params.yaml") -> Any:
+    """One section of the params file, e.g. `load_section('finetune')`.
+
+    Only that section is validated, so a stage reads exactly the keys it declares in dvc.yaml.
+    """
+    fields = {f.name: f for f in dataclasses.fields(Params)}
+    if name not in fields:
+        raise ConfigError(f"{path}: no section {name!r} in the schema")
+    data = read_yaml(path) or {}
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: expected a mapping of sections, got {_describe(data)}")
+    hints = typing.get_type_hints(Params, include_extras=True)
+    section = data.get(name, {})
+    if section is None:
+        section = {}
+    try:
+        return _convert(section, hints[name], name)
+    except ConfigError as e:
+        raise ConfigError(f"{path}: {e}") from None
+
+
+def to_dict(cfg: Any) -> Any:
+    """A dataclass as plain JSON-able data (tuples as lists)."""
+    if dataclasses.is_dataclass(cfg):
+        return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
+    if isinstance(cfg, list | tuple):
+        return [to_dict(v) for v in cfg]
+    return cfg
+
+
+def flatten(cfg: Any, prefix: str = "") -> dict[str, Any]:
+    """`{'finetune.lr': 1e-4, ...}`: a config as dotted keys, as MLflow params are logged."""
+    out: dict[str, Any] = {}
+    data = to_dict(cfg)
+    if not isinstance(data, dict):
+        return {prefix: data}
+    for key, value in data.items():
+        name = f"{prefix}.{key}" if prefix else key
+        if isinstance(value, dict):
+            out.update(flatten(value, name))
+        else:
+            out[name] = value
+    return out
+
+
+def config_hash(cfg: Any) -> str:
+    """A short, stable hash of a config (its canonical JSON)."""
+    blob = json.dumps(to_dict(cfg), sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(blob.encode()).hexdigest()[:12]
+
+
+def replace(cfg: Any, **changes: Any) -> Any:
+    """`dataclasses.replace` that validates the new values like the loader does.
+
+    `None` values are ignored, so optional command-line overrides can be passed straight through.
+    """
+    changes = {k: v for k, v in changes.items() if v is not None}
+    if not changes:
+        return cfg
+    hints = typing.get_type_hints(type(cfg), include_extras=True)
+    names = {f.name for f in dataclasses.fields(cfg)}
+    checked = {}
+    for key, value in changes.items():
+        if key not in names:
+            raise ConfigError(f"{key}: unknown key")
+        if isinstance(value, tuple):
+            value = list(value)
+        checked[key] = _convert(value, hints[key], key)
+    return dataclasses.replace(cfg, **checked)

@@ -1,0 +1,354 @@
+"""KITTI odometry files: poses, calib.txt, times.txt, and sequence folders.
+
+Layout (the official `data_odometry_*` archives):
+
+    <root>/sequences/XX/image_0/NNNNNN.png   left grey camera (image_1 right; image_2, image_3 colour)
+    <root>/sequences/XX/calib.txt            'P0: ...' 12 numbers a key (P0..P3, Tr)
+    <root>/sequences/XX/times.txt            one timestamp (s) a line
+    <root>/poses/XX.txt                      T_w_c0 a line, 12 numbers row-major (sequences 00-10)
+
+Pose files are also read in the 13-number form whose first number is the frame index (several
+public tools write it, and it may skip frames). Every malformed input raises `DataError` with one
+line naming the file and line.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from collections.abc import Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wganvo.errors import DataError, where
+from wganvo.fsutil import atomic_open
+from wganvo.geometry.se3 import from_kitti_rows, orthonormality_error, to_kitti_rows
+
+ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted in a pose file
+CALIB_KEYS = ("P0", "P1", "P2", "P3", "Tr")
+CAMERAS = ("image_0", "image_1", "image_2", "image_3")
+_FRAME_NAME = re.compile(r"^(\d{6})\.png$")
+
+
+# --------------------------------------------------------------------------------------------
+# Poses
+
+
+@dataclass(frozen=True)
+class PoseFile:
+    """Poses read from a KITTI pose file: `frames[k]` is the frame index of `poses[k]` (T_w_c0)."""
+
+    path: Path
+    frames: np.ndarray  # (N,) int64, strictly increasing
+    poses: np.ndarray  # (N, 4, 4) float64
+    indexed: bool  # True when the file used the 13-number form
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+def _parse_number(token: str, path: Path, line: int, column: int) -> float:
+    try:
+        value = float(token)
+    except ValueError:
+        raise DataError(f"{where(path, line)}: number {column} is not a number: {token!r}") from None
+    if not math.isfinite(value):
+        raise DataError(f"{where(path, line)}: number {column} is {token} (expected a finite number)")
+    return value
+
+
+def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True) -> PoseFile:
+    """Read a KITTI pose file (12 numbers a line, or 13 with a leading frame index)."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such pose file") from None
+    except UnicodeDecodeError:
+        raise DataError(f"{path}: not a text file") from None
+    rows: list[list[float]] = []
+    frames: list[int] = []
+    lines: list[int] = []
+    width = None
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        tokens = raw.split()
+        if not tokens:
+            continue
+        n = len(tokens)
+        if n not in (12, 13):
+            raise DataError(
+                f"{where(path, lineno)}: expected 12 numbers (or 13 with a leading frame index), got {n}"
+            )
+        if width is None:
+            width = n
+        elif n != width:
+            raise DataError(f"{where(path, lineno)}: expected {width} numbers like the lines above, got {n}")
+        values = [_parse_number(tok, path, lineno, col) for col, tok in enumerate(tokens, start=1)]
+        if n == 13:
+            index = values[0]
+            if index != int(index) or index < 0:
+                raise DataError(f"{where(path, lineno)}: frame index {tokens[0]!r} is not a whole number >= 0")
+            if frames and int(index) <= frames[-1]:
+                raise DataError(
+                    f"{where(path, lineno)}: frame index {int(index)} does not follow {frames[-1]} (must increase)"
+                )
+            frames.append(int(index))
+            values = values[1:]
+        else:
+            frames.append(len(rows))
+        rows.append(values)
+        lines.append(lineno)
+    if not rows:
+        raise DataError(f"{path}: empty pose file (expected one pose a line)")
+    poses = from_kitti_rows(np.asarray(rows, dtype=np.float64))
+    if check_rotation:
+        err = orthonormality_error(poses[:, :3, :3])
+        det = np.linalg.det(poses[:, :3, :3])
+        bad = np.flatnonzero((err > ROTATION_TOLERANCE) | (det < 0))
+        if bad.size:
+            k = int(bad[0])
+            raise DataError(
+                f"{where(path, lines[k])}: rotation is not orthonormal "
+                f"(max |R^T R - I| = {err[k]:.3g}, det = {det[k]:.4f}; tolerance {ROTATION_TOLERANCE:g})"
+            )
+    return PoseFile(path=path, frames=np.asarray(frames, dtype=np.int64), poses=poses, indexed=width == 13)
+
+
+def read_poses(path: str | os.PathLike[str]) -> np.ndarray:
+    """(N, 4, 4) float64 poses T_w_c0 of a complete pose file (frame k on line k)."""
+    pf = read_pose_file(path)
+    if pf.indexed and not np.array_equal(pf.frames, np.arange(len(pf))):
+        raise DataError(f"{path}: frames are not 0..{len(pf) - 1} in order; read it with read_pose_file")
+    return pf.poses
+
+
+def format_pose_rows(poses: np.ndarray, frames: Sequence[int] | None = None) -> str:
+    """KITTI text of (N, 4, 4) poses; with `frames`, the 13-number form."""
+    rows = to_kitti_rows(np.asarray(poses, dtype=np.float64))
+    out = []
+    for k, row in enumerate(rows):
+        numbers = " ".join(f"{v:.9e}" for v in row)
+        out.append(f"{int(frames[k])} {numbers}" if frames is not None else numbers)
+    return "\n".join(out) + "\n"
+
+
+def write_poses(path: str | os.PathLike[str], poses: np.ndarray, frames: Sequence[int] | None = None) -> None:
+    """Write (N, 4, 4) poses atomically in KITTI format."""
+    poses = np.asarray(poses)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise ValueError(f"write_poses expects (N, 4, 4) poses, got {poses.shape}")
+    with atomic_open(path, "w") as f:
+        f.write(format_pose_rows(poses, frames))
+
+
+# --------------------------------------------------------------------------------------------
+# calib.txt and times.txt
+
+
+class Calibration(Mapping[str, np.ndarray]):
+    """calib.txt by key: 3x4 float64 matrices. An absent key is absent (a clear error), never zero."""
+
+    def __init__(self, matrices: Mapping[str, np.ndarray], path: Path | None = None):
+        self._m = dict(matrices)
+        self.path = path
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        try:
+            return self._m[key]
+        except KeyError:
+            have = ", ".join(self._m) or "no keys"
+            raise DataError(f"{self.path or 'calib.txt'}: no {key} (it has {have})") from None
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._m)
+
+    def __len__(self) -> int:
+        return len(self._m)
+
+    def __repr__(self) -> str:
+        return f"Calibration({list(self._m)}, path={self.path})"
+
+    def intrinsics(self, key: str = "P0") -> np.ndarray:
+        """The 3x3 K of a rectified projection matrix P = K [I | t]."""
+        return self[key][:, :3].copy()
+
+    def baseline(self, left: str = "P0", right: str = "P1") -> float:
+        """Stereo baseline in metres: P1[0, 3] = -fx * b relative to P0."""
+        P0, P1 = self[left], self[right]
+        return float((P0[0, 3] - P1[0, 3]) / P1[0, 0])
+
+
+def read_calib(path: str | os.PathLike[str]) -> Calibration:
+    """Parse calib.txt: lines 'KEY: 12 numbers'. Keys other than P0..P3 and Tr are kept too."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such calibration file") from None
+    matrices: dict[str, np.ndarray] = {}
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        if not raw.strip():
+            continue
+        key, sep, rest = raw.partition(":")
+        key = key.strip()
+        if not sep or not key:
+            raise DataError(f"{where(path, lineno)}: expected 'KEY: 12 numbers', got {raw.strip()[:40]!r}")
+        tokens = rest.split()
+        if len(tokens) != 12:
+            raise DataError(f"{where(path, lineno)}: {key} has {len(tokens)} numbers, expected 12")
+        if key in matrices:
+            raise DataError(f"{where(path, lineno)}: {key} appears twice")
+        values = [_parse_number(tok, path, lineno, col) for col, tok in enumerate(tokens, start=1)]
+        matrices[key] = np.asarray(values, dtype=np.float64).reshape(3, 4)
+    if not matrices:
+        raise DataError(f"{path}: empty calibration file")
+    return Calibration(matrices, path)
+
+
+def write_calib(path: str | os.PathLike[str], calib: Mapping[str, np.ndarray]) -> None:
+    """Write calib.txt atomically, keys in the order given (KITTI writes P0, P1, P2, P3, Tr)."""
+    lines = []
+    for key, m in calib.items():
+        m = np.asarray(m, dtype=np.float64).reshape(-1)
+        if m.size != 12:
+            raise ValueError(f"calib {key} must have 12 numbers, got {m.size}")
+        lines.append(f"{key}: " + " ".join(f"{v:.12e}" for v in m))
+    with atomic_open(path, "w") as f:
+        f.write("\n".join(lines) + "\n")
+
+
+def read_times(path: str | os.PathLike[str]) -> np.ndarray:
+    """times.txt: (N,) float64 seconds, non-decreasing."""
+    path = Path(path)
+    try:
+        text = path.read_text()
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such times file") from None
+    values = []
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        tokens = raw.split()
+        if not tokens:
+            continue
+        if len(tokens) != 1:
+            raise DataError(f"{where(path, lineno)}: expected one timestamp, got {len(tokens)} numbers")
+        t = _parse_number(tokens[0], path, lineno, 1)
+        if values and t < values[-1]:
+            raise DataError(f"{where(path, lineno)}: timestamp {tokens[0]} is earlier than the line above")
+        values.append(t)
+    if not values:
+        raise DataError(f"{path}: empty times file")
+    return np.asarray(values, dtype=np.float64)
+
+
+def write_times(path: str | os.PathLike[str], times: Sequence[float]) -> None:
+    with atomic_open(path, "w") as f:
+        f.write("".join(f"{t:.6e}\n" for t in times))
+
+
+# --------------------------------------------------------------------------------------------
+# Sequence folders
+
+
+def sequence_dir(root: str | os.PathLike[str], sequence: str) -> Path:
+    return Path(root) / "sequences" / sequence
+
+
+def poses_path(root: str | os.PathLike[str], sequence: str) -> Path:
+    return Path(root) / "poses" / f"{sequence}.txt"
+
+
+def list_frames(folder: str | os.PathLike[str]) -> list[Path]:
+    """The NNNNNN.png files of a camera folder, in frame order."""
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such camera folder")
+    frames = sorted(p for p in folder.iterdir() if _FRAME_NAME.match(p.name))
+    return frames
+
+
+@dataclass(frozen=True)
+class KittiSequence:
+    """One sequence folder: frames per camera, calibration, times and (optionally) poses."""
+
+    id: str
+    root: Path
+    images: Mapping[str, list[Path]]  # camera name -> frame files in order
+    calib_path: Path
+    times_path: Path | None
+    poses_path: Path | None  # None where the sequence has no ground truth
+
+    @property
+    def path(self) -> Path:
+        return sequence_dir(self.root, self.id)
+
+    def __len__(self) -> int:
+        return len(next(iter(self.images.values())))
+
+    def calib(self) -> Calibration:
+        return read_calib(self.calib_path)
+
+    def poses(self) -> np.ndarray | None:
+        """(N, 4, 4) ground-truth T_w_c0, or None for sequences without ground truth."""
+        return None if self.poses_path is None else read_poses(self.poses_path)
+
+
+def read_sequence(
+    root: str | os.PathLike[str],
+    sequence: str,
+    cameras: Sequence[str] = ("image_0",),
+    require_poses: bool = False,
+) -> KittiSequence:
+    """List and check one sequence: every camera present with the same frame count, calib.txt
+    present, and as many poses as frames where a pose file exists."""
+    root = Path(root)
+    folder = sequence_dir(root, sequence)
+    if not folder.is_dir():
+        raise DataError(f"{folder}: no such sequence folder")
+    images: dict[str, list[Path]] = {}
+    for cam in cameras:
+        cam_dir = folder / cam
+        if not cam_dir.is_dir():
+            raise DataError(f"{cam_dir}: camera folder missing (sequence {sequence} needs {', '.join(cameras)})")
+        files = list_frames(cam_dir)
+        if not files:
+            raise DataError(f"{cam_dir}: no NNNNNN.png frames")
+        expected = [f"{i:06d}.png" for i in range(len(files))]
+        for f, name in zip(files, expected, strict=True):
+            if f.name != name:
+                raise DataError(f"{cam_dir}: frames are not numbered 000000.png on without gaps ({name} missing)")
+        images[cam] = files
+    counts = {cam: len(files) for cam, files in images.items()}
+    if len(set(counts.values())) > 1:
+        listed = ", ".join(f"{cam}: {n}" for cam, n in counts.items())
+        raise DataError(f"{folder}: cameras have different frame counts ({listed})")
+    calib = folder / "calib.txt"
+    if not calib.is_file():
+        raise DataError(f"{calib}: no such calibration file")
+    times = folder / "times.txt"
+    pose_file = poses_path(root, sequence)
+    if not pose_file.is_file():
+        if require_poses:
+            raise DataError(f"{pose_file}: no such pose file (sequence {sequence} needs ground truth)")
+        pose_file = None
+    n_images = next(iter(counts.values()))
+    if pose_file is not None:
+        n_poses = sum(1 for line in pose_file.read_text().splitlines() if line.strip())
+        if n_poses != n_images:
+            raise DataError(
+                f"{pose_file}: {n_poses} poses but {n_images} frames in {folder / cameras[0]} (expected equal)"
+            )
+    if times.is_file():
+        n_times = sum(1 for line in times.read_text().splitlines() if line.strip())
+        if n_times != n_images:
+            raise DataError(f"{times}: {n_times} timestamps but {n_images} frames (expected equal)")
+    return KittiSequence(
+        id=sequence,
+        root=root,
+        images=images,
+        calib_path=calib,
+        times_path=times if times.is_file() else None,
+        poses_path=pose_file,
+    )

@@ -1,0 +1,1 @@
+"""Trajectories, the KITTI odometry metric, alignment, baselines, plots and the report."""
