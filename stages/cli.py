@@ -14,6 +14,13 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+
+
+@app.callback()
+def _root() -> None:
+    """WGANVO: monocular visual odometry with a WGAN-GP critic, as a DVC + MLflow pipeline."""
+
+
 # command name -> module in stages/ defining `main`; in pipeline order, then user tools.
 COMMANDS = {
     "kitti-eval": "stages.kitti_eval",

@@ -162,6 +162,12 @@ class Calibration(Mapping[str, np.ndarray]):
             have = ", ".join(self._m) or "no keys"
             raise DataError(f"{self.path or 'calib.txt'}: no {key} (it has {have})") from None
 
+    def __contains__(self, key: object) -> bool:
+        return key in self._m
+
+    def get(self, key: str, default: np.ndarray | None = None) -> np.ndarray | None:
+        return self._m.get(key, default)
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._m)
 

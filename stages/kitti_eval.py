@@ -1,0 +1,67 @@
+"""Score KITTI-format trajectories with the KITTI odometry metric (t_rel, r_rel, ATE, RPE)."""
+
+from __future__ import annotations
+
+from enum import StrEnum
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import stage
+
+
+class Align(StrEnum):
+    none = "none"
+    se3 = "se3"
+    sim3 = "sim3"
+    scale = "scale"
+
+
+@stage
+def main(
+    gt: Annotated[Path, typer.Option("--gt", help="folder of ground-truth XX.txt pose files")],
+    est: Annotated[Path, typer.Option("--est", help="folder of estimated XX.txt pose files")],
+    seq: Annotated[
+        list[str] | None, typer.Option("--seq", help="sequence id to score (repeatable); default: all in --est")
+    ] = None,
+    align: Annotated[Align, typer.Option("--align", help="alignment before scoring")] = Align.none,
+    json_out: Annotated[Path | None, typer.Option("--json", help="write the scores as JSON here")] = None,
+    plots: Annotated[Path | None, typer.Option("--plots", help="write per-sequence PNG plots here")] = None,
+) -> None:
+    import json
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from wganvo.evaluation.kitti_eval import evaluate_directories
+    from wganvo.fsutil import atomic_open
+
+    result = evaluate_directories(gt, est, seq, align.value)
+
+    table = Table(title=f"KITTI odometry metric (align: {result.align})")
+    for col in ("sequence", "t_rel [%]", "r_rel [deg/100m]", "ATE [m]", "RPE t [m]", "RPE r [deg]", "segments"):
+        table.add_column(col, justify="right")
+    for sid, s in result.scores.items():
+        table.add_row(sid, f"{s.t_rel:.4f}", f"{s.r_rel:.4f}", f"{s.ate:.4f}", f"{s.rpe_t:.4f}",
+                      f"{s.rpe_r:.4f}", str(s.segments))
+    if len(result.scores) > 1:
+        p = result.pooled
+        table.add_row("pooled", f"{p['t_rel']:.4f}", f"{p['r_rel']:.4f}", "", "", "", str(p["segments"]),
+                      style="bold")
+    Console().print(table)
+
+    if json_out is not None:
+        with atomic_open(json_out, "w") as f:
+            json.dump(result.to_json(), f, indent=2)
+            f.write("\n")
+    if plots is not None:
+        from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
+
+        plots.mkdir(parents=True, exist_ok=True)
+        for sid, s in result.scores.items():
+            plot_trajectories_topdown(
+                plots / f"{sid}_trajectory.png", s.gt_anchored, {"estimate": s.est_aligned},
+                title=f"sequence {sid} (align: {result.align})",
+            )
+            plot_errors_by_length(plots / f"{sid}_errors.png", s.errors, title=f"sequence {sid}")

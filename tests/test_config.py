@@ -1,0 +1,112 @@
+"""params.yaml loading: unknown keys and wrong types are errors naming the key's path."""
+
+import dataclasses
+from pathlib import Path
+
+import pytest
+
+from wganvo.config import (
+    FinetuneConfig,
+    Params,
+    config_hash,
+    flatten,
+    load_params,
+    load_section,
+    replace,
+    to_dict,
+)
+from wganvo.errors import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def write(tmp_path, text):
+    p = tmp_path / "params.yaml"
+    p.write_text(text)
+    return p
+
+
+def test_repository_params_load_and_sequence_ids_are_strings():
+    params = load_params(ROOT / "params.yaml")
+    assert isinstance(params, Params)
+    assert all(isinstance(s, str) and len(s) == 2 for s in params.data.sequences)
+    assert all(isinstance(s, str) for s in params.train.folds)
+
+
+def test_defaults_fill_missing_keys(tmp_path):
+    params = load_params(write(tmp_path, "finetune:\n  lr: 0.001\n"))
+    assert params.finetune.lr == 0.001
+    assert params.finetune.beta == FinetuneConfig().beta
+
+
+def test_wrong_type_names_the_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"finetune\.lr: expected float, got 'abc'"):
+        load_params(write(tmp_path, "finetune:\n  lr: abc\n"))
+
+
+def test_unknown_key_names_the_key(tmp_path):
+    with pytest.raises(ConfigError, match=r"finetune\.lrr: unknown key"):
+        load_params(write(tmp_path, "finetune:\n  lrr: 0.1\n"))
+    with pytest.raises(ConfigError, match=r"fintune: unknown key"):
+        load_params(write(tmp_path, "fintune:\n  lr: 0.1\n"))
+
+
+def test_unquoted_sequence_id_is_rejected_with_advice(tmp_path):
+    with pytest.raises(ConfigError, match=r"data\.sequences\[1\]: .*'08'.*number 8"):
+        load_params(write(tmp_path, "data:\n  sequences: ['07', 08]\n"))
+    with pytest.raises(ConfigError, match=r"train\.folds\[0\]: expected a two-digit sequence id"):
+        load_params(write(tmp_path, "train:\n  folds: ['3']\n"))
+
+
+def test_yaml_1_2_reads_exponents_as_floats(tmp_path):
+    # DVC reads YAML 1.2, where 1e-4 is a float (PyYAML would read a string).
+    assert load_params(write(tmp_path, "finetune:\n  lr: 1e-4\n")).finetune.lr == 1e-4
+
+
+@pytest.mark.parametrize(
+    "text, match",
+    [
+        ("finetune:\n  iterations: 1.5\n", r"finetune\.iterations: expected int, got 1\.5"),
+        ("finetune:\n  iterations: true\n", r"finetune\.iterations: expected int, got True"),
+        ("mirror:\n  paper_translation: 1\n", r"mirror\.paper_translation: expected bool"),
+        ("data:\n  source: kitty\n", r"data\.source: expected one of 'synthetic', 'kitti', 'local'"),
+        ("preprocess:\n  crop: [500]\n", r"preprocess\.crop: expected a list of 2 values, got 1"),
+        ("data:\n  synthetic: 3\n", r"data\.synthetic: expected a mapping"),
+        ("- a\n- b\n", r"expected a mapping of sections"),
+        ("a: [\n", r"params\.yaml:\d+: not valid YAML"),
+    ],
+)
+def test_bad_values(tmp_path, text, match):
+    with pytest.raises(ConfigError, match=match):
+        load_params(write(tmp_path, text))
+
+
+def test_error_message_names_the_file(tmp_path):
+    p = write(tmp_path, "finetune:\n  lr: abc\n")
+    with pytest.raises(ConfigError, match=rf"^{p}: finetune\.lr"):
+        load_params(p)
+
+
+def test_load_section_validates_only_that_section(tmp_path):
+    p = write(tmp_path, "finetune:\n  lr: 0.5\npretrain:\n  lr: abc\n")
+    assert load_section("finetune", p).lr == 0.5
+    with pytest.raises(ConfigError, match=r"pretrain\.lr"):
+        load_section("pretrain", p)
+
+
+def test_frozen_and_replace_validates():
+    cfg = FinetuneConfig()
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        cfg.lr = 1.0  # type: ignore[misc]
+    assert replace(cfg, lr=0.5, beta=None).lr == 0.5
+    with pytest.raises(ConfigError, match="lr: expected float"):
+        replace(cfg, lr="fast")
+
+
+def test_dict_flatten_and_hash():
+    p = Params()
+    d = to_dict(p)
+    assert d["data"]["sequences"][0] == "00"
+    assert flatten(p)["finetune.lr"] == p.finetune.lr
+    assert config_hash(p) == config_hash(Params())
+    assert config_hash(p) != config_hash(dataclasses.replace(p, finetune=replace(p.finetune, lr=0.5)))

@@ -1,0 +1,66 @@
+"""Aligning an estimated trajectory to ground truth before scoring.
+
+- `none`:  as estimated.
+- `se3`:   rigid Umeyama alignment of positions (rotation + translation).
+- `sim3`:  Umeyama with scale (7 DoF), as the paper aligns monocular ORB-SLAM2.
+- `scale`: scale only, the least-squares factor s = <p_gt, p_est> / <p_est, p_est>.
+
+The transform found on positions is applied to whole poses: p -> s R p + t for positions, and
+R_est -> R R_est for orientations (for `scale`, positions only). This is what the common Python
+port of the KITTI devkit (kitti-odom-eval) does, and what published numbers assume.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+Alignment = Literal["none", "se3", "sim3", "scale"]
+ALIGNMENTS: tuple[str, ...] = ("none", "se3", "sim3", "scale")
+
+
+def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool) -> tuple[np.ndarray, np.ndarray, float]:
+    """Least-squares (R, t, s) with y ~ s R x + t (Umeyama 1991): (N, 3), (N, 3) -> (3, 3), (3,), float."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    n = x.shape[0]
+    if n < 3 and with_scale:
+        raise ValueError(f"Sim(3) alignment needs at least 3 positions, got {n}")
+    mean_x, mean_y = x.mean(0), y.mean(0)
+    xc, yc = x - mean_x, y - mean_y
+    sigma_x = (xc**2).sum() / n
+    cov = yc.T @ xc / n
+    u, d, vt = np.linalg.svd(cov)
+    s = np.eye(3)
+    if np.linalg.det(u) * np.linalg.det(vt) < 0:
+        s[2, 2] = -1
+    R = u @ s @ vt
+    c = float(np.trace(np.diag(d) @ s) / sigma_x) if with_scale else 1.0
+    t = mean_y - c * R @ mean_x
+    return R, t, c
+
+
+def scale_factor(p_est: np.ndarray, p_gt: np.ndarray) -> float:
+    """s minimising sum |p_gt - s p_est|^2: (N, 3), (N, 3) -> float."""
+    p_est = np.asarray(p_est, dtype=np.float64)
+    p_gt = np.asarray(p_gt, dtype=np.float64)
+    denom = float((p_est**2).sum())
+    return float((p_gt * p_est).sum() / denom) if denom > 0 else 1.0
+
+
+def align_trajectory(est: np.ndarray, gt: np.ndarray, method: str) -> np.ndarray:
+    """Align (M, 4, 4) estimated poses to (M, 4, 4) ground truth of the same frames; returns a copy."""
+    if method not in ALIGNMENTS:
+        raise ValueError(f"alignment must be one of {', '.join(ALIGNMENTS)}, got {method!r}")
+    est = np.array(est, dtype=np.float64, copy=True)
+    if method == "none":
+        return est
+    p_est, p_gt = est[:, :3, 3], np.asarray(gt)[:, :3, 3]
+    if method == "scale":
+        est[:, :3, 3] *= scale_factor(p_est, p_gt)
+        return est
+    R, t, s = umeyama(p_est, p_gt, with_scale=method == "sim3")
+    est[:, :3, 3] = p_est @ (s * R).T + t
+    est[:, :3, :3] = R @ est[:, :3, :3]
+    return est
