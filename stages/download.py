@@ -1,0 +1,120 @@
+"""Build the raw dataset in KITTI layout from data.source: synthetic, kitti (range-request download) or local.
+
+Without options everything comes from the params file's `data` section; options override it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import echo, progress_bar, stage
+
+
+@contextlib.contextmanager
+def _bytes_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
+    """A rich bar in bytes: size done/total, transfer rate, ETA."""
+    from rich.console import Console
+    from rich.progress import (
+        BarColumn,
+        DownloadColumn,
+        Progress,
+        TextColumn,
+        TimeRemainingColumn,
+        TransferSpeedColumn,
+    )
+
+    columns = [TextColumn("[bold]{task.description}"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
+               TextColumn("eta"), TimeRemainingColumn()]
+    with Progress(*columns, console=Console(stderr=True)) as bar:
+        task = bar.add_task(description, total=total)
+        yield lambda n: bar.advance(task, n)
+
+
+def _override(cfg, option: str, **change):  # noqa: ANN001, ANN202 (a config dataclass)
+    """`config.replace`, with a bad value blamed on the command-line option."""
+    from wganvo.config import replace
+    from wganvo.errors import ConfigError
+
+    try:
+        return replace(cfg, **change)
+    except ConfigError as e:
+        raise ConfigError(f"{option}: {str(e).split(': ', 1)[-1]}") from None
+
+
+@stage
+def main(
+    out: Annotated[Path, typer.Option("--out", help="output folder (KITTI layout), replaced atomically")],
+    source: Annotated[str | None, typer.Option("--source", help="synthetic | kitti | local")] = None,
+    sequence: Annotated[
+        list[str] | None, typer.Option("--sequence", help="sequence id, e.g. 08 (repeatable)")
+    ] = None,
+    camera: Annotated[list[str] | None, typer.Option("--camera", help="image_0..image_3 (repeatable)")] = None,
+    frames: Annotated[int | None, typer.Option("--frames", help="synthetic: frames per sequence")] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="synthetic: random seed")] = None,
+    root: Annotated[str | None, typer.Option("--root", help="local: the KITTI odometry folder")] = None,
+    base_url: Annotated[str | None, typer.Option("--base-url", help="kitti: archive host or mirror")] = None,
+    cache: Annotated[
+        Path, typer.Option("--cache", help="kitti: download cache (partial and verified members), kept for resume")
+    ] = Path("data/.download-cache"),
+    params: Annotated[
+        Path | None, typer.Option("--params", help="params file (default: params.yaml if present, else defaults)")
+    ] = None,
+) -> None:
+    import dataclasses
+
+    from wganvo.config import DataConfig, load_section
+    from wganvo.data.sources import check_data, output_cameras, with_ground_truth
+    from wganvo.errors import ConfigError
+
+    if params is not None or Path("params.yaml").is_file():
+        cfg = load_section("data", params or Path("params.yaml"))
+    else:
+        cfg = DataConfig()
+    cfg = _override(cfg, "--source", source=source)
+    cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
+    cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
+    cfg = dataclasses.replace(
+        cfg,
+        synthetic=_override(_override(cfg.synthetic, "--frames", frames=frames), "--seed", seed=seed),
+        local=_override(cfg.local, "--root", root=root),
+        kitti=_override(cfg.kitti, "--base-url", base_url=base_url),
+    )
+    for option, value, wanted in (("--frames", frames, "synthetic"), ("--seed", seed, "synthetic"),
+                                  ("--root", root, "local"), ("--base-url", base_url, "kitti")):
+        if value is not None and cfg.source != wanted:
+            raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
+    check_data(cfg)
+    seqs = ", ".join(cfg.sequences)
+
+    if cfg.source == "synthetic":
+        from wganvo.data.sources import build_synthetic
+
+        total = len(cfg.sequences) * cfg.synthetic.frames
+        with progress_bar("render", total=total, unit="frame") as advance:
+            build_synthetic(cfg, out, advance)
+        echo(f"synthetic sequences {seqs} ({cfg.synthetic.frames} frames each, seed {cfg.synthetic.seed}) -> {out}")
+    elif cfg.source == "kitti":
+        from wganvo.data.download import fetch_kitti, plan_kitti
+
+        cams = output_cameras(cfg)
+        echo(f"reading the archive indexes at {cfg.kitti.base_url}")
+        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout)
+        with _bytes_bar("download", total=plan.fetch_bytes) as advance:
+            fetch_kitti(plan, out, advance)
+        echo(f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})")
+    else:
+        from wganvo.data.local import count_files, link_local
+
+        total = count_files(cfg.local.root, cfg.sequences, cfg.cameras)
+        with progress_bar("check", total=total, unit="frame") as advance:
+            link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), advance)
+        echo(f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)")
+
+
+if __name__ == "__main__":
+    typer.run(main)

@@ -1,0 +1,229 @@
+"""`wganvo download`: the three sources through the CLI, every kind of bad input as one line and a
+non-zero exit with nothing written, and the local source under real DVC (repro twice, then a
+changed user image shows up in `dvc status`)."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from ruamel.yaml import YAML
+from typer.testing import CliRunner
+
+from stages.cli import app
+from tests.data._kitti_archives import ServerConfig, build_archives, make_kitti_tree, serve, tiny_png
+
+ROOT = Path(__file__).resolve().parents[2]
+DVC = Path(sys.executable).parent / "dvc"
+
+
+@pytest.fixture(autouse=True)
+def _no_proxy(monkeypatch):
+    monkeypatch.setenv("no_proxy", "127.0.0.1,localhost")
+    monkeypatch.setenv("NO_PROXY", "127.0.0.1,localhost")
+
+
+@pytest.fixture
+def kitti(tmp_path) -> Path:
+    return make_kitti_tree(tmp_path / "kitti", {"00": 3, "12": 2}, cameras=("image_0", "image_1"))
+
+
+def _params(path: Path, data: str) -> Path:
+    path.write_text("data:\n" + "".join(f"  {line}\n" for line in data.strip().splitlines()))
+    return path
+
+
+def _run(*args: str):
+    return CliRunner().invoke(app, ["download", *args])
+
+
+def _one_error_line(stderr: str, message: str) -> None:
+    """The error is one line, the last, and says `message` (a progress bar may precede it)."""
+    lines = stderr.strip().splitlines()
+    errors = [line for line in lines if line.startswith("error: ")]
+    assert len(errors) == 1 and lines[-1] == errors[0] and message in errors[0], stderr
+
+
+def _local_params(tmp_path: Path, kitti: Path, extra: str = "") -> Path:
+    data = f"source: local\nsequences: ['00', '12']\nlocal:\n  root: {kitti}\n{extra}"
+    return _params(tmp_path / "params.yaml", data)
+
+
+def test_local_source(tmp_path, kitti):
+    out = tmp_path / "raw"
+    result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out))
+    assert result.exit_code == 0, result.output
+    assert (out / "sequences/12/image_1/000001.png").is_symlink()
+    assert (out / "poses/00.txt").is_symlink() and not (out / "poses/12.txt").exists()
+
+
+def test_synthetic_source_is_validated_and_repeatable(tmp_path):
+    params = _params(tmp_path / "params.yaml", "source: local\nsynthetic: {workers: 1, frames: 9}")
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        result = _run("--params", str(params), "--out", str(out), "--source", "synthetic",
+                      "--sequence", "05", "--frames", "2", "--seed", "7")
+        assert result.exit_code == 0, result.output
+    files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
+    assert [str(p) for p in files] == [
+        "poses/05.txt", "sequences/05/calib.txt", "sequences/05/image_0/000000.png", "sequences/05/image_0/000001.png",
+        "sequences/05/image_1/000000.png", "sequences/05/image_1/000001.png", "sequences/05/times.txt",
+    ]
+    for rel in files:  # same seed, same bytes
+        assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel
+
+
+def test_kitti_source_over_http(tmp_path):
+    tree = make_kitti_tree(tmp_path / "tree", {"03": 2, "04": 3})
+    cfg = ServerConfig(files=build_archives(tree))
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsequences: ['04']\ncameras: [image_0]")
+    out = tmp_path / "raw"
+    with serve(cfg) as url:
+        result = _run("--params", str(params), "--out", str(out), "--base-url", url, "--cache", str(tmp_path / "c"))
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (out / "sequences/04/image_0").iterdir()) == [f"{i:06d}.png" for i in range(3)]
+    rel = "sequences/04/image_0/000002.png"
+    assert (out / rel).read_bytes() == (tree / rel).read_bytes()
+    assert not (out / "sequences/03").exists() and (out / "poses/04.txt").is_file()
+
+
+def test_kitti_archive_with_a_truncated_png_is_refused(tmp_path):
+    tree = make_kitti_tree(tmp_path / "tree", {"04": 3}, cameras=("image_0", "image_1"))
+    png = tree / "sequences/04/image_1/000002.png"
+    png.write_bytes(png.read_bytes()[:-12])  # archived as it is, so its CRC-32 is right
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsequences: ['04']")
+    out = tmp_path / "raw"
+    with serve(ServerConfig(files=build_archives(tree))) as url:
+        result = _run("--params", str(params), "--out", str(out), "--base-url", url, "--cache", str(tmp_path / "c"))
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, f"{out}/sequences/04/image_1/000002.png: truncated PNG")
+    assert not out.exists()
+
+
+def _truncate_png(kitti: Path) -> str:
+    png = kitti / "sequences/00/image_1/000001.png"
+    png.write_bytes(png.read_bytes()[:-20])
+    return f"{png}: truncated PNG"
+
+
+def _drop_p1(kitti: Path) -> str:
+    calib = kitti / "sequences/12/calib.txt"
+    calib.write_text("".join(line + "\n" for line in calib.read_text().splitlines() if not line.startswith("P1:")))
+    return f"{calib}: no P1"
+
+
+def _extra_pose(kitti: Path) -> str:
+    poses = kitti / "poses/00.txt"
+    poses.write_text(poses.read_text() + poses.read_text().splitlines()[0] + "\n")
+    return f"{poses}: 4 poses but 3 frames"
+
+
+def _remove_camera(kitti: Path) -> str:
+    import shutil
+
+    shutil.rmtree(kitti / "sequences/12/image_1")
+    return "sequences/12/image_1: camera folder missing"
+
+
+BAD_PARAMS = {
+    "unknown source": ("source: foo", [], "data.source: expected one of 'synthetic', 'kitti', 'local', got 'foo'"),
+    "unquoted id": ("source: local\nsequences: [08]", [],
+                    "data.sequences[0]: expected a quoted sequence id such as '08'"),
+    "unknown kitti id": ("source: kitti\nsequences: ['22']", [],
+                         "data.sequences: '22' is not a KITTI odometry sequence"),
+    "unknown local id": ("source: local\nsequences: ['00', '30']\nlocal: {root: /x}", [],
+                         "'30' is not a KITTI odometry"),
+    "not http": ("source: kitti\nsequences: ['00']\nkitti: {base_url: 'file:///srv/kitti'}", [],
+                 "data.kitti.base_url: expected an http:// or https:// URL, got 'file:///srv/kitti'"),
+    "empty root": ("source: local\nsequences: ['00']", [], "data.local.root: empty"),
+    "unknown camera": ("cameras: [image_9]", [], "data.cameras: unknown camera 'image_9'"),
+    "synthetic colour": ("cameras: [image_0, image_2]", [], "the synthetic source renders image_0 and image_1 only"),
+    "bad --source": ("", ["--source", "kity"], "--source: expected one of 'synthetic', 'kitti', 'local', got 'kity'"),
+    "bad --sequence": ("", ["--sequence", "8"], "--sequence: expected a two-digit sequence id such as '08', got '8'"),
+    "option of another source": ("source: synthetic", ["--root", "/x"], "--root: applies to the local source"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_PARAMS))
+def test_bad_params_are_one_line_and_nothing_written(tmp_path, case):
+    data, args, message = BAD_PARAMS[case]
+    params = _params(tmp_path / "params.yaml", data or "source: synthetic")
+    out = tmp_path / "raw"
+    result = _run("--params", str(params), "--out", str(out), *args)
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, message)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("breaker", [_truncate_png, _drop_p1, _extra_pose, _remove_camera])
+def test_bad_local_folder_is_one_line_and_nothing_written(tmp_path, kitti, breaker):
+    message = breaker(kitti)
+    out = tmp_path / "raw"
+    result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out))
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, message)
+    assert not out.exists()
+
+
+def test_kitti_http_errors_are_one_line(tmp_path):
+    cfg = ServerConfig(files={}, status={"data_odometry_calib.zip": 403})
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsequences: ['00']\nkitti: {retries: 0}")
+    with serve(cfg) as url:
+        result = _run("--params", str(params), "--out", str(tmp_path / "raw"), "--base-url", url)
+    assert result.exit_code == 1
+    _one_error_line(result.stderr, "data_odometry_calib.zip: HTTP 403 Forbidden")
+
+
+# --------------------------------------------------------------------------------------------
+# Real DVC
+
+
+def _dvc(repo: Path, *args: str) -> str:
+    env = {**os.environ, "DVC_NO_ANALYTICS": "1", "PATH": f"{DVC.parent}{os.pathsep}{os.environ['PATH']}"}
+    proc = subprocess.run([str(DVC), *args], cwd=repo, capture_output=True, text=True, env=env, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    return proc.stdout + proc.stderr
+
+
+def test_dvc_notices_changes_in_a_linked_local_folder(tmp_path, kitti):
+    yaml = YAML()
+    stage = yaml.load((ROOT / "dvc.yaml").read_text())["stages"]["download"]
+    assert stage["outs"] == [{"data/raw": {"cache": False}}]
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    subprocess.run(["git", "init", "-q"], cwd=repo, check=True)
+    _dvc(repo, "init", "-q")
+    params = yaml.load((ROOT / "params.yaml").read_text())  # every key the stage declares must be there
+    data = params["data"]
+    data["source"], data["sequences"], data["local"]["root"] = "local", ["00", "12"], str(kitti)
+    with open(repo / "params.yaml", "w") as f:
+        yaml.dump({"data": data}, f)
+    # The project's download stage, run from this interpreter (the repo holds no copy of the code).
+    stage = dict(stage)
+    stage["cmd"] = f"{sys.executable} -m stages.download --params params.yaml --out data/raw"
+    stage.pop("deps")
+    with open(repo / "dvc.yaml", "w") as f:
+        yaml.dump({"stages": {"download": stage}}, f)
+
+    _dvc(repo, "repro")
+    assert (repo / "data/raw/sequences/00/image_0/000000.png").is_symlink()
+    assert "didn't change" in _dvc(repo, "repro")
+    assert "up to date" in _dvc(repo, "status")
+    assert not (repo / ".dvc/cache").exists() or not any((repo / ".dvc/cache").rglob("*"))  # nothing copied
+
+    png = kitti / "sequences/00/image_0/000001.png"
+    os.utime(png, (1e9, 1e9))  # a new mtime alone: DVC re-hashes the linked file, finds the same content
+    assert "up to date" in _dvc(repo, "status")
+    png.write_bytes(tiny_png(np.random.default_rng(99)))
+    status = _dvc(repo, "status")
+    assert "download" in status and "modified" in status and "data/raw" in status
+
+    _dvc(repo, "repro")
+    assert "up to date" in _dvc(repo, "status")
+    times = kitti / "sequences/12/times.txt"
+    times.write_text(times.read_text().replace("1.000000e-01", "1.100000e-01"))
+    assert "modified" in _dvc(repo, "status")
