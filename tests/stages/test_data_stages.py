@@ -1,0 +1,162 @@
+"""`wganvo preprocess`, `mirror`, `triangulate`: a smoke run, and one-line errors for bad input."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from stages.cli import app
+from tests.data.kitti_fixture import calib, write_sequence
+from wganvo.data.frames import open_frames
+from wganvo.data.kitti import poses_path, write_calib
+from wganvo.data.points import open_points
+
+PARAMS = """\
+preprocess:
+  crop: [500, 375]
+  size: [128, 96]
+  workers: 2
+triangulate:
+  features: 1000
+  max_points: 64
+  workers: 2
+mirror:
+  paper_translation: false
+"""
+
+
+@pytest.fixture
+def project(tmp_path):
+    write_sequence(tmp_path / "raw", "00", n=3)
+    (tmp_path / "params.yaml").write_text(PARAMS)
+    return tmp_path
+
+
+def run(root, *args):
+    result = CliRunner().invoke(app, [*args, "--params", str(root / "params.yaml")])
+    return result
+
+
+def preprocess(root, seq="00"):
+    return run(root, "preprocess", "--raw", str(root / "raw"), "--sequence", seq,
+               "--out", str(root / f"frames/{seq}.arrow"))  # fmt: skip
+
+
+def triangulate(root, seq="00"):
+    return run(root, "triangulate", "--raw", str(root / "raw"), "--sequence", seq,
+               "--frames", str(root / f"frames/{seq}.arrow"), "--out", str(root / f"points/{seq}.arrow"),
+               "--out-mirrored", str(root / f"points/{seq}m.arrow"))  # fmt: skip
+
+
+def assert_one_line_error(result, *fragments):
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, result.stderr
+    assert "Traceback" not in result.stderr
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def assert_nothing_written(folder):
+    assert not folder.exists() or list(folder.iterdir()) == []
+
+
+def test_the_three_stages_write_their_tables(project):
+    assert preprocess(project).exit_code == 0
+    result = run(project, "mirror", "--frames", str(project / "frames/00.arrow"),
+                 "--out", str(project / "frames/00m.arrow"))  # fmt: skip
+    assert result.exit_code == 0, result.output
+    result = triangulate(project)
+    assert result.exit_code == 0, result.output
+    frames, mirrored = open_frames(project / "frames/00.arrow"), open_frames(project / "frames/00m.arrow")
+    assert len(frames) == len(mirrored) == 3 and mirrored.mirrored
+    points, points_m = open_points(project / "points/00.arrow"), open_points(project / "points/00m.arrow")
+    counts = points.counts
+    assert (counts > 20).all() and (counts <= 64).all()
+    np.testing.assert_array_equal(points_m.values, points.values * np.float32([-1, 1, 1]))
+    # The fixture's stereo pairs are a plane at 10 m.
+    assert np.abs(np.median(points.values[:, 2]) - 10.0) < 0.05
+
+
+def test_bad_png_through_the_real_command_line(project):
+    """The real command line: exit status and stderr as a user sees them."""
+    (project / "raw/sequences/00/image_0/000001.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    out = subprocess.run(
+        [sys.executable, "-m", "stages.cli", "preprocess", "--raw", str(project / "raw"), "--sequence", "00",
+         "--out", str(project / "frames/00.arrow"), "--params", str(project / "params.yaml")],
+        capture_output=True, text=True,
+    )  # fmt: skip
+    assert out.returncode == 2
+    assert out.stderr.strip().splitlines()[-1].startswith("error: ")
+    assert "000001.png: truncated PNG" in out.stderr
+    assert_nothing_written(project / "frames")
+
+
+def test_corrupt_png_is_named(project):
+    png = project / "raw/sequences/00/image_0/000002.png"
+    png.write_bytes(png.read_bytes()[:5000])
+    assert_one_line_error(preprocess(project), "000002.png", "truncated PNG")
+    assert_nothing_written(project / "frames")
+
+
+def test_missing_png_is_named(project):
+    (project / "raw/sequences/00/image_0/000001.png").unlink()
+    assert_one_line_error(preprocess(project), "000001.png missing")
+    assert_nothing_written(project / "frames")
+
+
+def test_frames_of_different_sizes(project):
+    import cv2
+
+    cv2.imwrite(str(project / "raw/sequences/00/image_0/000001.png"), np.zeros((375, 1242), np.uint8))
+    assert_one_line_error(preprocess(project), "000001.png", "1242x375", "1241x376")
+    assert_nothing_written(project / "frames")
+
+
+def test_crop_larger_than_the_image(project):
+    (project / "params.yaml").write_text(PARAMS.replace("crop: [500, 375]", "crop: [500, 400]"))
+    assert_one_line_error(preprocess(project), "000000.png", "crop 500x400", "larger than the 1241x376 image")
+    assert_nothing_written(project / "frames")
+
+
+def test_fewer_poses_than_frames(project):
+    pose_file = poses_path(project / "raw", "00")
+    pose_file.write_text("".join(pose_file.read_text().splitlines(keepends=True)[:2]))
+    assert_one_line_error(preprocess(project), "00.txt", "2 poses but 3 frames")
+    assert_nothing_written(project / "frames")
+
+
+def test_calib_without_p1_when_triangulating(project):
+    assert preprocess(project).exit_code == 0
+    write_calib(project / "raw/sequences/00/calib.txt", calib((1241, 376), with_p1=False))
+    assert_one_line_error(triangulate(project), "calib.txt", "no P1")
+    assert_nothing_written(project / "points")
+
+
+def test_a_failed_run_keeps_the_previous_table(project):
+    assert preprocess(project).exit_code == 0
+    before = (project / "frames/00.arrow").read_bytes()
+    png = project / "raw/sequences/00/image_0/000002.png"
+    png.write_bytes(png.read_bytes()[:-30])
+    assert_one_line_error(preprocess(project), "000002.png")
+    assert (project / "frames/00.arrow").read_bytes() == before
+    assert [p.name for p in (project / "frames").iterdir()] == ["00.arrow"]
+
+
+def test_a_sequence_without_ground_truth(project):
+    write_sequence(project / "raw", "11", n=2, poses=False)
+    assert preprocess(project, "11").exit_code == 0
+    result = run(project, "mirror", "--frames", str(project / "frames/11.arrow"),
+                 "--out", str(project / "frames/11m.arrow"))  # fmt: skip
+    assert result.exit_code == 0 and "no poses" in result.stderr
+    assert open_frames(project / "frames/11m.arrow").poses is None
+
+
+def test_out_of_range_params_name_their_key(project):
+    (project / "params.yaml").write_text(PARAMS.replace("max_points: 64", "max_points: 64\n  min_depth: 0.0"))
+    assert preprocess(project).exit_code == 0
+    assert_one_line_error(triangulate(project), "triangulate.min_depth", "expected > 0")
+    (project / "params.yaml").write_text(PARAMS.replace("size: [128, 96]", "size: [0, 96]"))
+    assert_one_line_error(preprocess(project), "preprocess.size")

@@ -1,0 +1,118 @@
+"""The points table: stereo-triangulated 3-D points per frame, for the reprojection loss (paper, eq. 7-9).
+
+`data/points/XX.arrow` (and the mirrored `XXm.arrow`, x -> -x) hold one row per frame:
+
+    frame    int32                                   frame index, as in the frames table
+    points   list<fixed_size_list<float32>[3]>       the frame's points in its camera-0 coordinates, metres
+
+and schema metadata (UTF-8 JSON values): `sequence`, `mirrored`, `format`, and the triangulation
+settings that made it. Written as one uncompressed record batch; `open_points` maps it and hands out
+zero-copy views: `offsets` (N + 1,) and `values` (T, 3), frame k's points being
+`values[offsets[k]:offsets[k + 1]]`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+
+from wganvo.data.frames import open_ipc
+from wganvo.errors import DataError
+from wganvo.fsutil import atomic_path
+
+FORMAT = "wganvo.points/1"
+POINTS_TYPE = pa.list_(pa.list_(pa.float32(), 3))
+
+
+@dataclass(frozen=True)
+class PointTable:
+    """One opened points table; `offsets` and `values` are read-only views of the memory map."""
+
+    path: Path
+    sequence: str
+    mirrored: bool
+    frames: np.ndarray  # (N,) int32
+    offsets: np.ndarray  # (N + 1,) int32
+    values: np.ndarray  # (T, 3) float32
+    metadata: Mapping[str, Any]
+
+    @property
+    def name(self) -> str:
+        return self.sequence + ("m" if self.mirrored else "")
+
+    @property
+    def counts(self) -> np.ndarray:
+        """(N,) number of points of each frame."""
+        return np.diff(self.offsets)
+
+    def points(self, k: int) -> np.ndarray:
+        """(n_k, 3) float32 points of row k (a view)."""
+        return self.values[self.offsets[k] : self.offsets[k + 1]]
+
+    def __len__(self) -> int:
+        return int(self.frames.shape[0])
+
+
+def write_points(
+    path: str | os.PathLike[str],
+    *,
+    sequence: str,
+    points: Sequence[np.ndarray],
+    frames: np.ndarray | None = None,
+    mirrored: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> None:
+    """Write a points table atomically: `points[k]` (n_k, 3) are the points of frame `frames[k]`."""
+    n = len(points)
+    frames = np.arange(n, dtype=np.int32) if frames is None else np.asarray(frames, dtype=np.int32)
+    if frames.shape != (n,):
+        raise ValueError(f"write_points: {frames.shape[0]} frame ids for {n} rows")
+    arrays = [np.asarray(p, dtype=np.float32).reshape(-1, 3) for p in points]
+    counts = np.array([len(a) for a in arrays], dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(counts, out=offsets[1:])
+    values = np.concatenate(arrays, axis=0) if n else np.zeros((0, 3), np.float32)
+    flat = pa.array(np.ascontiguousarray(values).reshape(-1), type=pa.float32())
+    column = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
+    meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {}))}
+    batch = pa.record_batch([pa.array(frames, type=pa.int32()), column], names=["frame", "points"])
+    batch = batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
+    with atomic_path(path) as tmp:
+        with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as writer:
+            writer.write_batch(batch)
+
+
+def open_points(path: str | os.PathLike[str]) -> PointTable:
+    """Open a points table through a memory map (zero-copy offsets and values)."""
+    path = Path(path)
+    batch, meta = open_ipc(path, "points")
+    for key in ("sequence", "mirrored"):
+        if key not in meta:
+            raise DataError(f"{path}: metadata lacks {key!r} (not a wganvo points table?)")
+    names = batch.schema.names
+    if names[:2] != ["frame", "points"] or batch.schema.field("points").type != POINTS_TYPE:
+        raise DataError(f"{path}: expected columns frame (int32), points ({POINTS_TYPE}); got {batch.schema}")
+    frame, col = batch.column(0), batch.column(1)
+    if frame.type != pa.int32() or frame.null_count or col.null_count:
+        raise DataError(f"{path}: column 'frame' must be int32 and no column may hold nulls")
+    offsets = col.offsets.to_numpy(zero_copy_only=True)
+    # `values` of a ListArray ignores a slice offset; a freshly read file has none (offsets[0] == 0).
+    values = col.values.values.to_numpy(zero_copy_only=True).reshape(-1, 3)
+    if len(offsets) != len(col) + 1 or (len(offsets) and offsets[0] != 0):
+        raise DataError(f"{path}: points column is sliced (offset {offsets[0]}); not written by wganvo")
+    return PointTable(
+        path=path,
+        sequence=str(meta["sequence"]),
+        mirrored=bool(meta["mirrored"]),
+        frames=frame.to_numpy(zero_copy_only=True),
+        offsets=offsets,
+        values=values,
+        metadata=meta,
+    )
