@@ -1,0 +1,124 @@
+"""Textures of the synthetic world: mip-mapped images and the procedural noise they are made of.
+
+Every texture is a uint8 image (grey; or grey and alpha as (h, w, 2) where a surface has holes or
+soft outlines), drawn from an explicit numpy Generator so that one seed gives one world
+(materials.py draws the surfaces). `Texture` keeps a mip pyramid (cv2.pyrDown: texel i of level l
+sits at texel 2^l i of level 0) so that the renderer can sample each surface at about one texel
+per pixel and not alias.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+MIP_LEVELS = 5
+
+
+@dataclass(frozen=True)
+class Texture:
+    """A texture and its mip pyramid; `texel` is the size of a level-0 texel in metres (or units)."""
+
+    levels: tuple[np.ndarray, ...]  # level l: (h / 2^l, w / 2^l) or (..., 2) uint8
+    texel: float
+
+    @property
+    def alpha(self) -> bool:
+        return self.levels[0].ndim == 3
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.levels[0].shape[:2]
+
+
+def make_texture(image: np.ndarray, texel: float, levels: int = MIP_LEVELS, wrap: str = "") -> Texture:
+    """Build the pyramid of a uint8 grey (h, w) or grey+alpha (h, w, 2) image.
+
+    wrap: 'x' or 'xy' for a texture that tiles along those axes, so its levels tile too.
+    """
+    image = np.ascontiguousarray(image, dtype=np.uint8)
+    out = [image]
+    while len(out) < levels and min(out[-1].shape[:2]) >= 16 and not any(n % 2 for n in out[-1].shape[:2]):
+        prev = out[-1]
+        if "x" in wrap:  # blur across the seam as if the neighbouring tile were there
+            prev = np.concatenate([prev[:, -4:], prev, prev[:, :4]], axis=1)
+        if "y" in wrap:
+            prev = np.concatenate([prev[-4:], prev, prev[:4]], axis=0)
+        down = cv2.pyrDown(prev)
+        if "x" in wrap:
+            down = down[:, 2:-2]
+        if "y" in wrap:
+            down = down[2:-2]
+        out.append(np.ascontiguousarray(down))
+    return Texture(tuple(out), texel)
+
+
+def to_u8(x: np.ndarray) -> np.ndarray:
+    return np.clip(np.rint(x), 0, 255).astype(np.uint8)
+
+
+# --------------------------------------------------------------------------------------------
+# Noise
+
+
+def _upsample(grid: np.ndarray, shape: tuple[int, int], scale: float, offset: tuple[float, float], wrap: bool):
+    """Bicubic upsampling of `grid` by `scale` into exactly `shape`, starting `offset` (x, y) grid
+    cells in; cv2.resize's pixel-centre mapping, x -> (x + 0.5) / scale - 0.5."""
+    t = 0.5 / scale - 0.5
+    M = np.array([[1 / scale, 0, t + offset[0]], [0, 1 / scale, t + offset[1]]])
+    border = cv2.BORDER_WRAP if wrap else cv2.BORDER_REFLECT_101
+    flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
+    return cv2.warpAffine(grid, M, (shape[1], shape[0]), flags=flags, borderMode=border)
+
+
+def _grid(rng, shape: tuple[int, int], scale: float, periodic: bool):
+    """A random grid to upsample by `scale` into `shape`, and the offset to start at.
+
+    periodic: it tiles along x, and along y too when the height divides; otherwise margins of grid
+    cells keep the output clear of the grid's edges (and of the wrap seam along y)."""
+    h, w = shape
+    if periodic and h % scale == 0:
+        return rng.uniform(-1, 1, (int(h / scale), int(w / scale))).astype(np.float32), (0.0, 0.0)
+    if periodic:
+        rows = int(np.ceil(h / scale)) + 6
+        return rng.uniform(-1, 1, (rows, int(w / scale))).astype(np.float32), (0.0, 2.0)
+    size = (int(np.ceil(h / scale)) + 3, int(np.ceil(w / scale)) + 3)
+    return rng.uniform(-1, 1, size).astype(np.float32), (1.0, 1.0)
+
+
+def value_noise(rng: np.random.Generator, shape: tuple[int, int], cell: float, periodic: bool = False):
+    """Smooth random field in about [-1, 1] with features `cell` texels across: (h, w) float32.
+
+    periodic: the field tiles along x (w a multiple of the cell), and along y too when h is.
+    """
+    h, w = shape
+    if cell <= 1:
+        return rng.uniform(-1, 1, (h, w)).astype(np.float32)
+    if periodic and w % cell:
+        raise ValueError(f"periodic noise needs a width ({w}) divisible by the cell ({cell})")
+    grid, offset = _grid(rng, shape, cell, periodic)
+    return _upsample(grid, shape, cell, offset, periodic)
+
+
+def fractal(rng, shape, octaves: dict[float, float], periodic: bool = False) -> np.ndarray:
+    """Sum of value noise: {cell texels: amplitude}. (h, w) float32.
+
+    Octaves of 16 texels and more are smooth, so they are summed at a quarter of the resolution
+    and upsampled once.
+    """
+    h, w = shape
+    out = np.zeros(shape, np.float32)
+    coarse = {c: a for c, a in octaves.items() if c >= 16}
+    if coarse and w % 4 == 0:
+        tiles_y = periodic and h % 4 == 0
+        small = (h // 4 if tiles_y else int(np.ceil(h / 4)) + 6, w // 4)
+        acc = np.zeros(small, np.float32)
+        for cell, amp in coarse.items():
+            acc += amp * value_noise(rng, small, cell / 4, periodic)
+        out += _upsample(acc, shape, 4.0, (0.0, 0.0 if tiles_y else 2.0), periodic)
+        octaves = {c: a for c, a in octaves.items() if c < 16}
+    for cell, amp in octaves.items():
+        out += amp * value_noise(rng, shape, cell, periodic)
+    return out
