@@ -42,3 +42,13 @@ def test_align_rotates_orientations_too(rng):
     out = align_trajectory(est, gt, "se3")
     np.testing.assert_allclose(out, gt, atol=1e-10)
     assert (est[:, :3, :3] == np.eye(3)).all()  # input untouched
+
+
+def test_stationary_estimate_aligns_without_nan(rng):
+    x = np.ones((20, 3))
+    y = rng.normal(size=(20, 3))
+    with np.errstate(all="raise"):
+        R, t, s = umeyama(x, y, with_scale=True)
+    np.testing.assert_array_equal(R, np.eye(3))
+    assert s == 1.0
+    np.testing.assert_allclose(t, y.mean(0) - 1.0)

@@ -30,6 +30,9 @@ def umeyama(x: np.ndarray, y: np.ndarray, with_scale: bool) -> tuple[np.ndarray,
     mean_x, mean_y = x.mean(0), y.mean(0)
     xc, yc = x - mean_x, y - mean_y
     sigma_x = (xc**2).sum() / n
+    if sigma_x <= 1e-24:
+        # An estimate that never moves has no shape to align: translate it onto the mean only.
+        return np.eye(3), mean_y - mean_x, 1.0
     cov = yc.T @ xc / n
     u, d, vt = np.linalg.svd(cov)
     s = np.eye(3)
