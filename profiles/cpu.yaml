@@ -1,0 +1,35 @@
+# The default CPU profile (the values params.yaml ships with): a narrow copy of the paper's
+# network and a short schedule, sized so that the whole default pipeline (2 folds, every
+# variant, the synthetic world) runs in about 20 minutes on 2 cores. Apply with
+#   wganvo profile cpu          (after `wganvo profile paper`, to switch back)
+model:
+  width: 0.125
+  dropout: 0.0
+train:
+  folds: ['03', '07']
+  batch: 32
+  channels_last: false
+  prefetch: 0
+  keep_checkpoints: 2
+pretrain:
+  iterations: 40
+  lr: 1.0e-4
+  checkpoint_every: 20
+  log_every: 5
+  sample_every: 10
+  samples: 16
+finetune:
+  iterations: 2000
+  iterations_only_vo: 2000
+  iterations_simultaneous: 300
+  lr: 1.0e-3
+  betas: [0.9, 0.999]
+  init_bias: true
+  warmup: 300
+  lr_decay: true
+  reverse_pairs: 0.2
+  checkpoint_every: 500
+  log_every: 20
+  sample_every: 100
+pairs:
+  strides: [1, 2]

@@ -1,0 +1,86 @@
+"""Train one <variant>_<loss> pose run of a held-out fold: the pose model and its MLflow run record.
+
+Runs: wganvo_L_beta / wganvo_L_p (from the pretrained critic), only_vo_L_beta (from scratch, no
+adversarial training), simultaneous_L_beta (adversarial and pose losses in the same step).
+Resumes from the newest checkpoint in --checkpoints written with the same config. Runs unchanged
+under `torchrun --nproc-per-node N -m stages.cli finetune ...` (DDP; rank 0 logs and writes).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import ParamsOption, echo, stage
+from stages._training import is_main_rank, lazy_progress
+
+
+@stage
+def main(
+    fold: Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")],
+    run: Annotated[str, typer.Option("--run", help="<variant>_<loss>, e.g. wganvo_L_beta")],
+    frames: Annotated[Path, typer.Option("--frames", help="folder of frames tables (XX.arrow, XXm.arrow)")],
+    model: Annotated[Path, typer.Option("--model", help="output: the exported pose model, e.g. model.pt")],
+    run_info: Annotated[Path, typer.Option("--run-info", help="output: mlflow_run.json (the MLflow run)")],
+    checkpoints: Annotated[Path, typer.Option("--checkpoints", help="folder of this run's checkpoints")],
+    points: Annotated[
+        Path | None, typer.Option("--points", help="folder of points tables (needed by L_p runs)")
+    ] = None,
+    pretrained: Annotated[
+        Path | None, typer.Option("--pretrained", help="the pretrain stage's gan.pt (needed by wganvo runs)")
+    ] = None,
+    params: ParamsOption = Path("params.yaml"),
+    iterations: Annotated[
+        int | None, typer.Option("--iterations", help="steps of this run (overrides the finetune.iterations* key)")
+    ] = None,
+    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
+    ] = None,
+    fresh: Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")] = False,
+) -> None:
+    from wganvo.config import load_section, replace
+    from wganvo.training.runner import TrainingData, iterations_of, run_finetune
+    from wganvo.training.runs import parse_run
+
+    spec = parse_run(run, "--run")
+    finetune_cfg = load_section("finetune", params)
+    if iterations is not None:
+        key = {"wganvo": "iterations", "only_vo": "iterations_only_vo", "simultaneous": "iterations_simultaneous"}
+        finetune_cfg = replace(finetune_cfg, **{key[spec.variant]: iterations})
+    train_cfg = replace(load_section("train", params), device=device)
+    data_cfg = load_section("data", params)
+    main_rank = is_main_rank()
+    data = TrainingData(frames, points, data_cfg.sequences, load_section("pairs", params).strides)
+    total = iterations_of(spec, finetune_cfg)
+    with lazy_progress(f"finetune {fold} {run}", total) as advance:
+        result = run_finetune(
+            data=data,
+            fold=fold,
+            run_name=run,
+            pretrained=pretrained,
+            model_path=model,
+            run_info_path=run_info,
+            checkpoint_dir=checkpoints,
+            model=load_section("model", params),
+            train=train_cfg,
+            pretrain=load_section("pretrain", params),
+            finetune=finetune_cfg,
+            tracking=load_section("tracking", params),
+            progress=advance,
+            notice=echo if main_rank else None,
+            resume=resume,
+            fresh=fresh,
+        )
+    if main_rank:
+        m = result.metrics
+        trained = result.step - result.resumed_from
+        rate = trained / result.seconds if result.seconds > 0 else float("nan")
+        nan = float("nan")
+        echo(
+            f"finetune {fold} {run}: {result.step} iterations ({trained} now, {rate:.1f} it/s); "
+            f"pose loss {m.get('pose_loss', nan):.3f} (|t - t_hat| {m.get('translation_error', nan):.3f} m, "
+            f"|q - q_hat| {m.get('rotation_error', nan):.4f}); {model} (MLflow run {result.run_id})"
+        )

@@ -1,0 +1,48 @@
+"""Fixtures of the training tests: a tiny world on disk and a private MLflow store."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from tests.training.tiny_world import make_world
+from wganvo.config import FinetuneConfig, ModelConfig, PretrainConfig, TrackingConfig, TrainConfig
+
+
+@pytest.fixture(scope="session")
+def world(tmp_path_factory) -> tuple[Path, Path]:
+    """(frames dir, points dir) of sequences 00..03 and their mirrors, 40 frames each."""
+    return make_world(tmp_path_factory.mktemp("world"))
+
+
+@pytest.fixture(scope="session")
+def _session_store(tmp_path_factory) -> str:
+    from wganvo.tracking import init_store
+
+    uri = f"sqlite:///{tmp_path_factory.mktemp('mlflow') / 'mlflow.db'}"
+    init_store(uri, "wganvo")  # MLflow's schema migrations once per session, not per test
+    return uri
+
+
+@pytest.fixture
+def store(_session_store, monkeypatch) -> str:
+    """The session's SQLite MLflow store, selected through MLFLOW_TRACKING_URI for this test."""
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", _session_store)
+    monkeypatch.delenv("DVC_ROOT", raising=False)
+    return _session_store
+
+
+def tiny_configs(**overrides):
+    """Small, fast model/train/pretrain/finetune/tracking configs for the tiny world."""
+    model = ModelConfig(width=0.125, dropout=0.0)
+    train = TrainConfig(folds=("03",), batch=8, device="cpu", seed=0)
+    pretrain = PretrainConfig(iterations=4, checkpoint_every=2, log_every=1, sample_every=2, samples=4)
+    finetune = FinetuneConfig(
+        iterations=12, iterations_only_vo=12, iterations_simultaneous=6, checkpoint_every=4, log_every=2,
+        sample_every=3, lr=3e-4, reverse_pairs=0.0, lr_decay=False,
+    )  # fmt: skip
+    tracking = TrackingConfig()
+    out = {"model": model, "train": train, "pretrain": pretrain, "finetune": finetune, "tracking": tracking}
+    out.update(overrides)
+    return out

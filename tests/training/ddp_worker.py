@@ -1,0 +1,74 @@
+"""Run by tests/training/test_ddp.py under `torchrun --nproc-per-node 2` (gloo on the CPU).
+
+    ddp_worker.py FRAMES POINTS OUT
+
+Each rank trains the tiny world's fold 03 with the real runner (a WGAN-GP pretrain, then an
+only_vo and a simultaneous finetune) and writes the weights it ends with to OUT/<run>/rank<r>.pt,
+so the test can compare the ranks (parameters); rank 0 also writes the usual outputs and MLflow runs.
+Last, an only_vo run of 40 steps in OUT/interrupted is stopped after its step-20 checkpoint, for
+the test to resume in a single process.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import sys
+from pathlib import Path
+
+import torch
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
+
+from tests.training.conftest import tiny_configs  # noqa: E402
+from wganvo.training.runner import TrainingData, run_finetune, run_pretrain  # noqa: E402
+
+
+def main() -> None:
+    frames, points, out = (Path(a) for a in sys.argv[1:4])
+    rank = int(os.environ["RANK"])
+    cfg = tiny_configs()
+    data = TrainingData(frames, points, ("00", "01", "02", "03"))
+    results = {}
+    pre = run_pretrain(
+        data=data, fold="03", model_path=out / "pretrain" / "gan.pt", checkpoint_dir=out / "pretrain" / "checkpoints",
+        samples_path=None, model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], tracking=cfg["tracking"],
+    )  # fmt: skip
+    results["pretrain"] = pre
+    ft = dataclasses.replace(cfg["finetune"], iterations_only_vo=60, log_every=10, checkpoint_every=20, lr=1e-3)
+    for run in ("only_vo_L_beta", "simultaneous_L_beta"):
+        results[run] = run_finetune(
+            data=data, fold="03", run_name=run, pretrained=None, model_path=out / run / "model.pt",
+            run_info_path=out / run / "mlflow_run.json", checkpoint_dir=out / run / "checkpoints",
+            model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], finetune=ft, tracking=cfg["tracking"],
+        )  # fmt: skip
+    stopped = [0]
+
+    def stop_at_20(k: int) -> None:
+        stopped[0] += k
+        if stopped[0] >= 20:
+            raise KeyboardInterrupt  # both ranks stop after the same step
+
+    try:
+        run_finetune(
+            data=data, fold="03", run_name="only_vo_L_beta", pretrained=None,
+            model_path=out / "interrupted" / "model.pt", run_info_path=out / "interrupted" / "mlflow_run.json",
+            checkpoint_dir=out / "interrupted" / "checkpoints", model=cfg["model"], train=cfg["train"],
+            pretrain=cfg["pretrain"], finetune=dataclasses.replace(ft, iterations_only_vo=40),
+            tracking=cfg["tracking"], progress=stop_at_20,
+        )  # fmt: skip
+    except KeyboardInterrupt:
+        pass
+    for name, result in results.items():
+        (out / name).mkdir(parents=True, exist_ok=True)
+        # Parameters only: BatchNorm's running statistics are per rank by design (DDP broadcasts
+        # rank 0's at every forward; they only matter for rank 0's samples and export).
+        params = {k: {n: p.detach() for n, p in m.named_parameters()} for k, m in result.modules.items()}
+        torch.save(params, out / name / f"rank{rank}.pt")
+        if rank == 0:
+            (out / name / "run_id.json").write_text(json.dumps({"run_id": result.run_id}))
+
+
+if __name__ == "__main__":
+    main()

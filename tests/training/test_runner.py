@@ -1,0 +1,251 @@
+"""Pretrain and finetune runs on the tiny world: outputs, tracking, resume, folds, bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+import torch
+from mlflow.tracking import MlflowClient
+
+from tests.training.conftest import tiny_configs
+from wganvo.config import replace
+from wganvo.errors import ConfigError, TrainingError
+from wganvo.models import load_gan, load_pose_model
+from wganvo.training.runner import TrainingData, run_finetune, run_pretrain
+
+SEQUENCES = ("00", "01", "02", "03")
+
+
+def _data(world, points=True):
+    frames, pts = world
+    return TrainingData(frames, pts if points else None, SEQUENCES)
+
+
+def _pretrain(world, tmp_path, name="pre", **over):
+    cfg = tiny_configs(**over)
+    out = tmp_path / name
+    result = run_pretrain(
+        data=_data(world, points=False), fold="03", model_path=out / "gan.pt", checkpoint_dir=out / "checkpoints",
+        samples_path=out / "samples.png", model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"],
+        tracking=cfg["tracking"],
+    )  # fmt: skip
+    return out, result
+
+
+def _finetune(world, tmp_path, run, name, pretrained=None, notices=None, **over):
+    cfg = tiny_configs(**over)
+    out = tmp_path / name
+    result = run_finetune(
+        data=_data(world), fold="03", run_name=run, pretrained=pretrained, model_path=out / "model.pt",
+        run_info_path=out / "mlflow_run.json", checkpoint_dir=out / "checkpoints", model=cfg["model"],
+        train=cfg["train"], pretrain=cfg["pretrain"], finetune=cfg["finetune"], tracking=cfg["tracking"],
+        notice=None if notices is None else notices.append,
+    )  # fmt: skip
+    return out, result
+
+
+def test_pretrain_writes_the_gan_samples_and_a_tracked_run(world, tmp_path, store):
+    out, result = _pretrain(world, tmp_path)
+    critic, gen, cfg, meta = load_gan(out / "gan.pt")
+    assert meta["fold"] == "03" and meta["step"] == 4
+    # The fold leaves out the held-out sequence and its mirror.
+    assert meta["train_tables"] == ["00", "00m", "01", "01m", "02", "02m"]
+    import cv2
+
+    grid = cv2.imread(str(out / "samples.png"), cv2.IMREAD_GRAYSCALE)
+    assert grid is not None and grid.shape[1] > 4 * 2 * 128
+    client = MlflowClient(store)
+    run = client.get_run(result.run_id)
+    assert run.info.status == "FINISHED"
+    for tag, value in {"stage": "pretrain", "fold": "03", "variant": "wganvo", "run": "pretrain"}.items():
+        assert run.data.tags[tag] == value
+    assert {"git_commit", "params_hash", "loss", "dvc_stage"} <= set(run.data.tags)
+    assert run.data.params["model.width"] == "0.125" and run.data.params["pretrain.n_critic"] == "5"
+    for key in ("critic_loss", "generator_loss", "gradient_penalty", "wasserstein_estimate"):
+        history = client.get_metric_history(result.run_id, key)
+        assert [m.step for m in history] == [1, 2, 3, 4]
+        assert all(np.isfinite(m.value) for m in history)
+    artifacts = {a.path for a in client.list_artifacts(result.run_id, "samples")}
+    assert {"samples/real.png", "samples/step_0000002.png", "samples/step_0000004.png"} <= artifacts
+    assert {a.path for a in client.list_artifacts(result.run_id, "model")} == {"model/gan.pt"}
+
+
+def test_only_vo_learns_the_pose(world, tmp_path, store):
+    # The translation bias starts at the mean motion, so the loss can only fall by reading the images.
+    ft = dataclasses.replace(tiny_configs()["finetune"], iterations_only_vo=150, log_every=15, lr=1e-3)
+    out, result = _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=ft)
+    history = MlflowClient(store).get_metric_history(result.run_id, "pose_loss")
+    losses = [m.value for m in sorted(history, key=lambda m: m.step)]
+    assert len(losses) == 10
+    assert losses[-1] < 0.8 * losses[0]
+    info = json.loads((out / "mlflow_run.json").read_text())
+    assert info == {"run_id": result.run_id, "experiment_id": info["experiment_id"], "tracking_uri": store}
+    critic, meta = load_pose_model(out / "model.pt")
+    assert meta["run"] == "only_vo_L_beta" and meta["variant"] == "only_vo" and meta["step"] == 150
+
+
+def test_every_variant_runs(world, tmp_path, store):
+    pre, _ = _pretrain(world, tmp_path)
+    for run in ("wganvo_L_beta", "wganvo_L_p", "simultaneous_L_beta"):
+        out, result = _finetune(world, tmp_path, run, run, pretrained=pre / "gan.pt")
+        _, meta = load_pose_model(out / "model.pt")
+        assert meta["run"] == run
+        tags = MlflowClient(store).get_run(result.run_id).data.tags
+        assert (tags["variant"], tags["loss"], tags["run"], tags["stage"]) == (*run.rsplit("_L_", 1)[:1],
+            "L_" + run.rsplit("_L_", 1)[1], run, "finetune")  # fmt: skip
+    client = MlflowClient(store)
+    assert client.get_metric_history(result.run_id, "generator_loss")  # adversarial in the same run
+    assert client.get_metric_history(result.run_id, "pose_loss")
+    assert {a.path for a in client.list_artifacts(result.run_id, "samples")}
+
+
+def test_wganvo_starts_from_the_pretrained_critic(world, tmp_path, store):
+    pre, _ = _pretrain(world, tmp_path)
+    ft = dataclasses.replace(tiny_configs()["finetune"], iterations=1, lr=1e-12)
+    out, _ = _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pre / "gan.pt", finetune=ft)
+    gan_critic = load_gan(pre / "gan.pt")[0]
+    tuned, _ = load_pose_model(out / "model.pt")
+    a, b = gan_critic.trunk[0].weight, tuned.trunk[0].weight
+    assert torch.allclose(a, b, atol=1e-6)
+
+
+class _Stop(Exception):
+    pass
+
+
+def _stop_after(n: int):
+    done = [0]
+
+    def progress(k: int) -> None:
+        done[0] += k
+        if done[0] >= n:
+            raise _Stop  # an interruption right after step n (and its checkpoint)
+
+    return progress
+
+
+def test_interrupted_finetune_resumes_to_the_same_weights(world, tmp_path, store):
+    cfg = tiny_configs()
+    full, _ = _finetune(world, tmp_path, "simultaneous_L_beta", "full")
+    args = dict(
+        data=_data(world), fold="03", run_name="simultaneous_L_beta", pretrained=None,
+        model_path=tmp_path / "split" / "model.pt", run_info_path=tmp_path / "split" / "mlflow_run.json",
+        checkpoint_dir=tmp_path / "split" / "checkpoints",
+        **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
+    )  # fmt: skip
+    with pytest.raises(_Stop):
+        run_finetune(**args, progress=_stop_after(4))  # checkpoint_every = 4
+    notices = []
+    second = run_finetune(**args, notice=notices.append)
+    assert second.resumed_from == 4 and any("resuming from" in n for n in notices)
+    a, _ = load_pose_model(full / "model.pt")
+    b, _ = load_pose_model(tmp_path / "split" / "model.pt")
+    for (name, x), y in zip(a.state_dict().items(), b.state_dict().values(), strict=True):
+        assert torch.equal(x, y), name
+
+
+def test_a_longer_pretrain_continues_a_shorter_one_exactly(world, tmp_path, store):
+    pre = tiny_configs()["pretrain"]
+    straight, _ = _pretrain(world, tmp_path, "straight")
+    _, short = _pretrain(world, tmp_path, "extended", pretrain=dataclasses.replace(pre, iterations=2))
+    _, longer = _pretrain(world, tmp_path, "extended")
+    assert longer.resumed_from == 2 and longer.step == 4
+    assert longer.run_id == short.run_id  # the same MLflow run continues
+    a, b = load_gan(straight / "gan.pt"), load_gan(tmp_path / "extended" / "gan.pt")
+    for module in (0, 1):
+        for (name, x), y in zip(a[module].state_dict().items(), b[module].state_dict().values(), strict=True):
+            assert torch.equal(x, y), name
+
+
+def test_a_finetune_of_another_length_starts_afresh(world, tmp_path, store):
+    ft = tiny_configs()["finetune"]
+    _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=dataclasses.replace(ft, iterations_only_vo=4))
+    notices = []
+    _, result = _finetune(world, tmp_path, "only_vo_L_beta", "vo", notices=notices)
+    assert result.resumed_from == 0  # its lr schedule depends on the length: no resuming
+    assert any("schedule.iterations (4 -> 12)" in n for n in notices)
+
+
+def test_checkpoints_of_another_config_are_replaced_or_refused(world, tmp_path, store):
+    out, _ = _finetune(world, tmp_path, "only_vo_L_beta", "vo")
+    notices = []
+    other = tiny_configs()["finetune"]
+    other = dataclasses.replace(other, beta=50.0)
+    _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=other, notices=notices)
+    assert any("of another config replaced (finetune.beta (100.0 -> 50.0))" in n for n in notices)
+    cfg = tiny_configs()
+    with pytest.raises(TrainingError, match=r"checkpoint from a different config: finetune.beta \(50.0 -> 100.0\)"):
+        run_finetune(
+            data=_data(world), fold="03", run_name="only_vo_L_beta", pretrained=None,
+            model_path=tmp_path / "x" / "model.pt", run_info_path=tmp_path / "x" / "mlflow_run.json",
+            checkpoint_dir=tmp_path / "x" / "checkpoints", resume=sorted((out / "checkpoints").iterdir())[-1],
+            **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
+        )  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    ("run", "over", "pretrained", "message"),
+    [
+        ("wganvo_L_huber", {}, None, "unknown loss in run 'wganvo_L_huber'"),
+        ("gan_L_beta", {}, None, "unknown variant 'gan' in run 'gan_L_beta'"),
+        ("wganvo_L_beta", {}, None, "starts from the pretrained GAN: pass --pretrained"),
+        ("only_vo_L_beta", {"batch": 1000}, None, r"train.batch = 1000 is larger than .* \(234 pairs\)"),
+    ],
+)
+def test_bad_runs_are_one_line_errors(world, tmp_path, store, run, over, pretrained, message):
+    cfg = tiny_configs()
+    cfg["train"] = replace(cfg["train"], **over)
+    with pytest.raises(ConfigError, match=message):
+        _finetune(world, tmp_path, run, "bad", train=cfg["train"])
+
+
+def test_l_p_without_points_is_refused(world, tmp_path, store):
+    cfg = tiny_configs()
+    with pytest.raises(ConfigError, match="uses L_p, which needs triangulated points"):
+        run_finetune(
+            data=_data(world, points=False), fold="03", run_name="wganvo_L_p", pretrained=tmp_path / "gan.pt",
+            model_path=tmp_path / "m.pt", run_info_path=tmp_path / "r.json", checkpoint_dir=tmp_path / "c",
+            **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
+        )  # fmt: skip
+
+
+def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store):
+    pre, _ = _pretrain(world, tmp_path)
+    cfg = tiny_configs()
+    with pytest.raises(ConfigError, match=r"pretrained with a different model config: model.width \(0.125 -> 0.25\)"):
+        _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pre / "gan.pt",
+                  model=replace(cfg["model"], width=0.25))  # fmt: skip
+
+
+def test_speed_switches_train_the_same_network(world, tmp_path, store):
+    """channels_last and a prefetching thread change nothing; bf16 autocast trains (torch.compile
+    works the same way but takes ~15 s to compile on the CPU, so it is not run here)."""
+    base = tiny_configs()["train"]
+    _, plain = _finetune(world, tmp_path, "simultaneous_L_beta", "plain")
+    _, fast = _finetune(world, tmp_path, "simultaneous_L_beta", "fast",
+                        train=replace(base, channels_last=True, prefetch=2))  # fmt: skip
+    assert fast.metrics["pose_loss"] == pytest.approx(plain.metrics["pose_loss"], rel=1e-4)
+    _, half = _finetune(world, tmp_path, "simultaneous_L_beta", "bf16", train=replace(base, bf16=True))
+    assert np.isfinite(half.metrics["pose_loss"])
+
+
+def test_checkpoints_of_other_data_are_not_resumed(world, tmp_path, store):
+    """Same config, re-rendered data (same names, same sizes): the run starts afresh."""
+    from tests.training.tiny_world import make_world
+
+    other = make_world(tmp_path / "other", seed=1)
+    ft = dataclasses.replace(tiny_configs()["finetune"], iterations_only_vo=4)
+    _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=ft)
+    notices = []
+    cfg = tiny_configs(finetune=ft)
+    result = run_finetune(
+        data=TrainingData(other[0], other[1], SEQUENCES), fold="03", run_name="only_vo_L_beta", pretrained=None,
+        model_path=tmp_path / "vo" / "model.pt", run_info_path=tmp_path / "vo" / "mlflow_run.json",
+        checkpoint_dir=tmp_path / "vo" / "checkpoints", notice=notices.append,
+        **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
+    )  # fmt: skip
+    assert result.resumed_from == 0
+    assert any("data.fingerprint" in n for n in notices)

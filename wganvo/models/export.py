@@ -1,0 +1,134 @@
+"""Exported models: weights plus the model config, loadable without params.yaml.
+
+- pose model (`models/finetune/XX/<run>/model.pt`): the critic (trunk, pose head, value head) of a
+  finished finetune run; `wganvo infer` and the evaluate stage load it with `load_pose_model`.
+- GAN (`models/pretrain/XX/gan.pt`): critic and generator of a finished pretrain run; the WGANVO
+  finetune starts from its critic.
+
+Files hold plain data only (state dicts, the config as a dict, a JSON-able `meta`), so they load
+with `torch.load(weights_only=True)`: no pickled code runs on load.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from wganvo.config import ModelConfig, from_dict, to_dict
+from wganvo.errors import ConfigError, DataError
+from wganvo.fsutil import atomic_path
+from wganvo.models.critic import Critic
+from wganvo.models.generator import Generator
+
+POSE_FORMAT = "wganvo-pose-model"
+GAN_FORMAT = "wganvo-gan"
+VERSION = 1
+
+
+def _plain_state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
+    module = getattr(module, "module", module)  # DistributedDataParallel -> the model
+    module = getattr(module, "_orig_mod", module)  # torch.compile -> the model
+    return {k: v.detach().cpu().clone() for k, v in module.state_dict().items()}
+
+
+def _check_meta(meta: dict[str, Any]) -> dict[str, Any]:
+    try:
+        return json.loads(json.dumps(meta))
+    except TypeError as e:
+        raise ValueError(f"model meta must be JSON-able: {e}") from None
+
+
+def save_pose_model(
+    path: str | os.PathLike[str], critic: torch.nn.Module, model_cfg: ModelConfig, meta: dict[str, Any]
+) -> None:
+    """Write the pose model: critic weights (on the CPU), its ModelConfig and `meta`, atomically."""
+    blob = {
+        "format": POSE_FORMAT,
+        "version": VERSION,
+        "model": to_dict(model_cfg),
+        "state_dict": _plain_state(critic),
+        "meta": _check_meta(meta),
+    }
+    with atomic_path(path) as tmp:
+        torch.save(blob, tmp)
+
+
+def _read(path: Path, fmt: str, map_location: str | torch.device) -> dict[str, Any]:
+    try:
+        blob = torch.load(path, map_location=map_location, weights_only=True)
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such model file") from None
+    except Exception as e:
+        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        raise DataError(f"{path}: not a readable model file ({first})") from None
+    if not isinstance(blob, dict) or blob.get("format") != fmt:
+        found = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
+        raise DataError(f"{path}: expected a {fmt} file, found {found!r}")
+    if blob.get("version") != VERSION:
+        raise DataError(f"{path}: {fmt} version {blob.get('version')}, this code reads {VERSION}")
+    return blob
+
+
+def _model_config(path: Path, data: Any) -> ModelConfig:
+    try:
+        return from_dict(ModelConfig, data, "model")
+    except ConfigError as e:
+        raise DataError(f"{path}: {e}") from None
+
+
+def _build(path: Path, cls: type, cfg: ModelConfig, state: dict[str, torch.Tensor]) -> torch.nn.Module:
+    from wganvo.errors import TrainingError
+    from wganvo.training.checkpoint import load_model_state
+
+    module = cls(cfg)
+    try:
+        load_model_state(path, cls.__name__.lower(), module, state)
+    except TrainingError as e:
+        raise DataError(str(e)) from None
+    return module
+
+
+def load_pose_model(
+    path: str | os.PathLike[str], map_location: str | torch.device = "cpu"
+) -> tuple[Critic, dict[str, Any]]:
+    """(critic in eval mode, meta) from a file written by `save_pose_model`."""
+    path = Path(path)
+    blob = _read(path, POSE_FORMAT, map_location)
+    critic = _build(path, Critic, _model_config(path, blob["model"]), blob["state_dict"])
+    return critic.to(map_location).eval(), blob["meta"]
+
+
+def save_gan(
+    path: str | os.PathLike[str],
+    critic: torch.nn.Module,
+    generator: torch.nn.Module,
+    model_cfg: ModelConfig,
+    meta: dict[str, Any],
+) -> None:
+    """Write a pretrained GAN (critic and generator weights, ModelConfig, meta), atomically."""
+    blob = {
+        "format": GAN_FORMAT,
+        "version": VERSION,
+        "model": to_dict(model_cfg),
+        "critic": _plain_state(critic),
+        "generator": _plain_state(generator),
+        "meta": _check_meta(meta),
+    }
+    with atomic_path(path) as tmp:
+        torch.save(blob, tmp)
+
+
+def load_gan(
+    path: str | os.PathLike[str], map_location: str | torch.device = "cpu"
+) -> tuple[Critic, Generator, ModelConfig, dict[str, Any]]:
+    """(critic, generator, model config, meta) from a file written by `save_gan`."""
+    path = Path(path)
+    blob = _read(path, GAN_FORMAT, map_location)
+    cfg = _model_config(path, blob["model"])
+    critic = _build(path, Critic, cfg, blob["critic"])
+    generator = _build(path, Generator, cfg, blob["generator"])
+    return critic, generator, cfg, blob["meta"]

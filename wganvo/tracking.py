@@ -1,0 +1,307 @@
+"""The one place that talks to MLflow.
+
+Store. `tracking_uri()` is `MLFLOW_TRACKING_URI` when set, else the `tracking.uri` param when set,
+else `sqlite:///<project root>/mlflow.db` with an absolute path. The project root is DVC's:
+`DVC_ROOT`, which DVC sets for every stage command and, for `dvc exp run --queue` / `--temp`
+workers running in `<project>/.dvc/tmp/exps/tmpXXXX/`, points at the original project; without it
+the nearest folder holding `.dvc/` above the working directory (a copy inside `.dvc/tmp/exps/` maps
+back to its project). So every worker writes to one store. The URI is always passed explicitly:
+MLflow's own default would switch to the deprecated file store whenever a stray ./mlruns exists.
+
+Artifacts of a SQLite store go to `<store folder>/mlartifacts/` (absolute), never to ./mlruns.
+
+Concurrency. `init_store` creates the database (MLflow runs its schema migrations on first use)
+and the experiment under a file lock beside the database, so parallel `dvc repro -s` processes
+never race the first migration; afterwards SQLite serialises the writers (writes are retried a
+few times when the database is busy).
+
+Runs. `start_run` creates a run (or reopens one by id, to resume), `TrackedRun` logs params,
+buffered metrics, images and files, and `write_run_info` leaves `mlflow_run.json` beside a model
+so later stages (evaluate) log into the same run through `open_run`.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import tempfile
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wganvo.errors import ConfigError, DataError
+from wganvo.fsutil import atomic_open
+
+DB_NAME = "mlflow.db"
+ARTIFACTS_DIR = "mlartifacts"
+EXPS_TMP = (".dvc", "tmp", "exps")  # where DVC puts the working copies of queued experiments
+RUN_INFO_KEYS = ("run_id", "experiment_id", "tracking_uri")
+
+
+# --------------------------------------------------------------------------------------------
+# Where the store lives
+
+
+def project_root(start: Path | None = None) -> Path:
+    """The DVC project root (see the module docstring); `start` defaults to the working directory."""
+    env = os.environ.get("DVC_ROOT")
+    if env and start is None:
+        return Path(env).resolve()
+    here = (start or Path.cwd()).resolve()
+    for folder in (here, *here.parents):
+        if (folder / ".dvc").is_dir():
+            parts = folder.parts
+            for k in range(len(parts) - len(EXPS_TMP)):
+                if parts[k : k + len(EXPS_TMP)] == EXPS_TMP:
+                    return Path(*parts[:k])  # an experiment worker's copy: its project
+            return folder
+    return here
+
+
+def tracking_uri(project_root_dir: Path | None = None, configured: str = "") -> str:
+    """`MLFLOW_TRACKING_URI`, else `configured` (the tracking.uri param), else the project's SQLite store."""
+    env = os.environ.get("MLFLOW_TRACKING_URI", "").strip()
+    if env:
+        return env
+    if configured.strip():
+        return configured.strip()
+    root = (project_root_dir or project_root()).resolve()
+    return f"sqlite:///{root / DB_NAME}"
+
+
+def sqlite_path(uri: str) -> Path | None:
+    """The database file of a `sqlite:///...` URI (None for other stores)."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    return Path(uri[len("sqlite:///") :])
+
+
+def _client(uri: str):
+    from mlflow.tracking import MlflowClient
+
+    return MlflowClient(tracking_uri=uri)
+
+
+def init_store(uri: str, experiment: str) -> str:
+    """Create the store (and its schema) and the experiment if needed; return the experiment id.
+
+    Safe under concurrent first use: for a SQLite store the work happens under a file lock
+    (`mlflow.db-lock` beside the database), so only one process runs MLflow's migrations.
+    """
+    db = sqlite_path(uri)
+    if db is None:
+        return _get_or_create_experiment(uri, experiment, None)
+    db = db if db.is_absolute() else Path.cwd() / db  # a relative sqlite path is the working directory's
+    if not db.parent.is_dir():
+        raise ConfigError(f"tracking store {uri}: folder {db.parent} does not exist")
+    from filelock import FileLock
+
+    with FileLock(str(db) + "-lock", timeout=600):
+        return _get_or_create_experiment(uri, experiment, (db.parent / ARTIFACTS_DIR).as_uri())
+
+
+def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None) -> str:
+    import logging
+
+    # MLflow announces its migrations at INFO on every fresh store: keep the stage output clean.
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    client = _client(uri)
+    found = client.get_experiment_by_name(name)
+    if found is not None:
+        if found.lifecycle_stage == "deleted":
+            raise ConfigError(
+                f"tracking store {uri}: experiment {name!r} is deleted; restore it "
+                f"(mlflow experiments restore) or set tracking.experiment to another name"
+            )
+        return found.experiment_id
+    return client.create_experiment(name, artifact_location=artifact_location)
+
+
+# --------------------------------------------------------------------------------------------
+# Tags
+
+
+def git_commit(root: Path | None = None) -> str:
+    """HEAD's commit in `root` (with '-dirty' when tracked files changed), or 'unknown'."""
+    cwd = str(root or Path.cwd())
+    try:
+        head = subprocess.run(
+            ["git", "rev-parse", "HEAD"], cwd=cwd, capture_output=True, text=True, timeout=10, check=True
+        ).stdout.strip()
+        dirty = subprocess.run(
+            ["git", "status", "--porcelain", "--untracked-files=no"],
+            cwd=cwd, capture_output=True, text=True, timeout=30, check=True,
+        ).stdout.strip()  # fmt: skip
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+    return f"{head}-dirty" if dirty else head
+
+
+def run_tags(
+    *, stage: str, fold: str, variant: str, loss: str, run: str, params_hash: str, root: Path | None = None
+) -> dict[str, str]:
+    """The tags every run carries (INTERFACES.md), plus DVC's stage address and experiment name."""
+    tags = {
+        "stage": stage,
+        "fold": fold,
+        "variant": variant,
+        "loss": loss,
+        "run": run,
+        "git_commit": git_commit(root),
+        "params_hash": params_hash,
+        "dvc_stage": os.environ.get("DVC_STAGE", stage),
+    }
+    if os.environ.get("DVC_EXP_NAME"):
+        tags["dvc_exp"] = os.environ["DVC_EXP_NAME"]
+    return tags
+
+
+# --------------------------------------------------------------------------------------------
+# Runs
+
+
+def _retry(fn, *args, attempts: int = 6, **kwargs):
+    """Call `fn`, retrying when SQLite says the database is busy (another stage is writing)."""
+    for k in range(attempts):
+        try:
+            return fn(*args, **kwargs)
+        except Exception as e:  # MLflow wraps sqlite3.OperationalError in its own exceptions
+            if "locked" not in str(e).lower() or k == attempts - 1:
+                raise
+            time.sleep(0.2 * 2**k)
+    return None
+
+
+class TrackedRun:
+    """A handle on one MLflow run; the logger the training loops are given (see training/loop.py).
+
+    Metrics are buffered and written in batches (`flush`, at most every `flush_every` values), so
+    logging costs the loop next to nothing.
+    """
+
+    def __init__(self, uri: str, run_id: str, experiment_id: str, flush_every: int = 500):
+        self.uri = uri
+        self.run_id = run_id
+        self.experiment_id = experiment_id
+        self._client = _client(uri)
+        self._metrics: list[Any] = []
+        self._flush_every = flush_every
+
+    @property
+    def info(self) -> dict[str, str]:
+        """What `mlflow_run.json` holds."""
+        return {"run_id": self.run_id, "experiment_id": self.experiment_id, "tracking_uri": self.uri}
+
+    def log_params(self, params: Mapping[str, Any]) -> None:
+        """Log params (values as text); keys already logged with the same value are skipped (resume)."""
+        from mlflow.entities import Param
+
+        existing = self._client.get_run(self.run_id).data.params
+        items = [(k, _param_text(v)) for k, v in params.items()]
+        new = [Param(k, v) for k, v in items if k not in existing]
+        for k in range(0, len(new), 100):  # MLflow's batch limit for params
+            _retry(self._client.log_batch, self.run_id, params=new[k : k + 100])
+
+    def set_tags(self, tags: Mapping[str, Any]) -> None:
+        from mlflow.entities import RunTag
+
+        items = [RunTag(k, str(v)) for k, v in tags.items()]
+        for k in range(0, len(items), 100):
+            _retry(self._client.log_batch, self.run_id, tags=items[k : k + 100])
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        from mlflow.entities import Metric
+
+        now = int(time.time() * 1000)
+        self._metrics.extend(Metric(k, float(v), now, int(step)) for k, v in metrics.items())
+        if len(self._metrics) >= self._flush_every:
+            self.flush()
+
+    def flush(self) -> None:
+        while self._metrics:
+            chunk, self._metrics = self._metrics[:1000], self._metrics[1000:]
+            _retry(self._client.log_batch, self.run_id, metrics=chunk)
+
+    def log_artifact(self, path: str | os.PathLike[str], artifact_path: str | None = None) -> None:
+        _retry(self._client.log_artifact, self.run_id, str(path), artifact_path)
+
+    def log_image(self, image: np.ndarray, artifact_file: str) -> None:
+        """An (H, W) or (H, W, 3) uint8 image as a PNG artifact at `artifact_file` ('samples/x.png')."""
+        from wganvo.training.samples import write_png
+
+        folder, name = os.path.split(artifact_file)
+        with tempfile.TemporaryDirectory() as tmp:
+            path = Path(tmp) / name
+            write_png(path, image)
+            self.log_artifact(path, folder or None)
+
+    def end(self, status: str = "FINISHED") -> None:
+        """Flush and mark the run FINISHED (or FAILED / KILLED)."""
+        self.flush()
+        _retry(self._client.set_terminated, self.run_id, status)
+
+
+def _param_text(value: Any) -> str:
+    if isinstance(value, list | tuple):
+        return json.dumps(list(value))
+    return str(value)
+
+
+def start_run(
+    uri: str,
+    experiment_id: str,
+    run_name: str,
+    tags: Mapping[str, str],
+    resume_run_id: str | None = None,
+) -> TrackedRun:
+    """A new run named `run_name` with `tags`, or the run `resume_run_id` reopened (status RUNNING)
+    when it still exists in the store (a resumed training continues its own run)."""
+    client = _client(uri)
+    if resume_run_id:
+        try:
+            existing = client.get_run(resume_run_id)
+        except Exception:  # deleted, or another store: start afresh
+            existing = None
+        if existing is not None and existing.info.experiment_id == experiment_id:
+            _retry(client.update_run, resume_run_id, status="RUNNING")
+            run = TrackedRun(uri, resume_run_id, experiment_id)
+            run.set_tags(tags)
+            return run
+    created = _retry(client.create_run, experiment_id, tags=dict(tags), run_name=run_name)
+    return TrackedRun(uri, created.info.run_id, experiment_id)
+
+
+def write_run_info(path: str | os.PathLike[str], run: TrackedRun) -> None:
+    """`mlflow_run.json`: {"run_id", "experiment_id", "tracking_uri"} (atomically)."""
+    with atomic_open(path, "w") as f:
+        json.dump(run.info, f, indent=2)
+        f.write("\n")
+
+
+def read_run_info(path: str | os.PathLike[str]) -> dict[str, str]:
+    """The contents of an `mlflow_run.json`, checked."""
+    path = Path(path)
+    try:
+        info = json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file (written by the finetune stage)") from None
+    except json.JSONDecodeError as e:
+        raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
+    missing = [k for k in RUN_INFO_KEYS if not isinstance(info, dict) or not isinstance(info.get(k), str)]
+    if missing:
+        raise DataError(f"{path}: expected string keys {', '.join(RUN_INFO_KEYS)}; missing {', '.join(missing)}")
+    return info
+
+
+def open_run(info_path: str | os.PathLike[str], uri: str | None = None) -> TrackedRun:
+    """Reopen the run an `mlflow_run.json` names, to log more into it (the evaluate stage).
+
+    `uri` overrides the store recorded in the file (default: the recorded one).
+    """
+    info = read_run_info(info_path)
+    return TrackedRun(uri or info["tracking_uri"], info["run_id"], info["experiment_id"])

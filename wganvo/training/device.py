@@ -1,0 +1,80 @@
+"""Device and speed switches, each a param (`train.*`), so each device uses what measurably helps.
+
+- `device`: auto (CUDA when present), cpu, cuda;
+- `channels_last`: NHWC memory layout for the convolutions (faster with cuDNN on tensor cores);
+- `bf16`: bfloat16 autocast for the forward passes (CUDA, or CPUs with AVX-512 bf16);
+- `compile`: torch.compile of the critic and the generator;
+- on CUDA, batches are copied from pinned host memory with non_blocking copies.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import Iterator
+
+import torch
+
+from wganvo.config import TrainConfig
+from wganvo.errors import ConfigError
+
+
+def resolve_device(name: str, local_rank: int = 0) -> torch.device:
+    """'auto' | 'cpu' | 'cuda' -> the torch device of this process (rank `local_rank` on CUDA)."""
+    if name == "auto":
+        name = "cuda" if torch.cuda.is_available() else "cpu"
+    if name == "cuda":
+        if not torch.cuda.is_available():
+            raise ConfigError("train.device: 'cuda' asked for, but torch sees no CUDA device")
+        return torch.device("cuda", local_rank % torch.cuda.device_count())
+    if name == "cpu":
+        return torch.device("cpu")
+    raise ConfigError(f"train.device: expected 'auto', 'cpu' or 'cuda', got {name!r}")
+
+
+def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager:
+    """bf16 autocast on `device` when enabled, else a no-op context."""
+    if not enabled:
+        return contextlib.nullcontext()
+    return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
+
+
+def prepare_module(module: torch.nn.Module, device: torch.device, cfg: TrainConfig) -> torch.nn.Module:
+    """Move to `device`, in channels_last layout when asked (weights of 4-d convolutions)."""
+    module = module.to(device)
+    if cfg.channels_last:
+        module = module.to(memory_format=torch.channels_last)
+    return module
+
+
+def maybe_compile(module: torch.nn.Module, cfg: TrainConfig) -> torch.nn.Module:
+    """torch.compile(module) when `train.compile`; the returned module shares the parameters."""
+    if not cfg.compile:
+        return module
+    return torch.compile(module)
+
+
+def to_device(
+    array: torch.Tensor, device: torch.device, channels_last: bool = False
+) -> torch.Tensor:
+    """A host tensor on `device`: pinned + non_blocking on CUDA; NHWC when `channels_last` (4-d)."""
+    if device.type == "cuda":
+        array = array.pin_memory().to(device, non_blocking=True)
+    else:
+        array = array.to(device)
+    if channels_last and array.dim() == 4:
+        array = array.contiguous(memory_format=torch.channels_last)
+    return array
+
+
+@contextlib.contextmanager
+def torch_threads(n: int) -> Iterator[None]:
+    """Use `n` intra-op threads inside the block (0 keeps torch's default)."""
+    if n <= 0:
+        yield
+        return
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

@@ -1,0 +1,253 @@
+"""The training loop: a plain loop over steps with an injected logger, checkpoints and resume.
+
+    for step in start+1 .. total:
+        metrics = step_fn(step)                   # one iteration; losses as device tensors
+        every log_every steps:        check every loss is finite, log window means
+        every sample_every steps:     log an image grid (generated pairs)
+        every checkpoint_every steps: checkpoint (and always at the last step)
+
+Losses are checked in batches, not every step (no host sync per step), yet a NaN or inf names
+the exact step where it first appeared; checking always precedes a checkpoint, so the last
+checkpoint on disk is always a good one. Under DDP the checked and logged values are means over
+the ranks (a NaN anywhere stops every rank together); only rank 0 logs and writes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+import torch
+
+from wganvo.errors import TrainingError
+from wganvo.progress import ProgressFn
+from wganvo.training.checkpoint import (
+    Checkpoint,
+    capture_rng,
+    check_compatible,
+    latest_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+    load_model_state,
+    restore_rng,
+    save_checkpoint,
+)
+from wganvo.training.distributed import DistContext, gather_objects, mean_across_ranks
+from wganvo.training.feed import Feed
+
+StepFn = Callable[[int], Mapping[str, torch.Tensor]]  # step number (1-based) -> losses
+SampleFn = Callable[[], np.ndarray]
+
+
+class Logger(Protocol):
+    """What the loop logs into (tracking.TrackedRun, or a test double)."""
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None: ...
+    def log_image(self, image: np.ndarray, artifact_file: str) -> None: ...
+    def flush(self) -> None: ...
+
+
+class NullLogger:
+    """Logs nothing (ranks other than 0)."""
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        pass
+
+    def log_image(self, image: np.ndarray, artifact_file: str) -> None:
+        pass
+
+    def flush(self) -> None:
+        pass
+
+
+@dataclass
+class MemoryLogger:
+    """Keeps what it is given (tests, benchmarks)."""
+
+    metrics: list[tuple[int, dict[str, float]]] = field(default_factory=list)
+    images: list[tuple[str, np.ndarray]] = field(default_factory=list)
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        self.metrics.append((step, dict(metrics)))
+
+    def log_image(self, image: np.ndarray, artifact_file: str) -> None:
+        self.images.append((artifact_file, image))
+
+    def flush(self) -> None:
+        pass
+
+    def series(self, key: str) -> list[float]:
+        return [m[key] for _, m in self.metrics if key in m]
+
+
+@dataclass(frozen=True)
+class Schedule:
+    total: int  # the last step
+    log_every: int
+    checkpoint_every: int
+    sample_every: int = 0  # 0: no samples
+    keep_checkpoints: int = 2
+
+
+@dataclass
+class TrainState:
+    """Everything a checkpoint holds, in live form."""
+
+    modules: dict[str, torch.nn.Module]  # plain modules (not DDP-wrapped)
+    optimizers: dict[str, torch.optim.Optimizer]
+    feed: Feed
+    config: dict[str, Any]  # the resolved config, nested
+    identity: dict[str, Any]  # flattened keys a resumed run must share
+    extra: dict[str, Any] = field(default_factory=dict)
+    step: int = 0
+
+    def checkpoint(self, ctx: DistContext) -> Checkpoint:
+        """The state as a Checkpoint (collective under DDP: every rank's RNG state is gathered)."""
+        rngs = gather_objects(capture_rng(), ctx)
+        return Checkpoint(
+            step=self.step,
+            models={k: {n: v.detach().cpu() for n, v in m.state_dict().items()} for k, m in self.modules.items()},
+            optimizers={k: o.state_dict() for k, o in self.optimizers.items()},
+            rng={"ranks": rngs},
+            sampler=self.feed.state_dict(),
+            config=self.config,
+            identity=self.identity,
+            extra=dict(self.extra),
+        )
+
+    def restore(self, path: Path, ckpt: Checkpoint, ctx: DistContext) -> None:
+        """Continue from `ckpt` (already checked compatible)."""
+        for name, module in self.modules.items():
+            if name not in ckpt.models:
+                raise TrainingError(f"{path}: checkpoint has no {name} weights")
+            load_model_state(path, name, module, ckpt.models[name])
+        for name, opt in self.optimizers.items():
+            if name not in ckpt.optimizers:
+                raise TrainingError(f"{path}: checkpoint has no {name} optimiser state")
+            opt.load_state_dict(ckpt.optimizers[name])
+        try:
+            self.feed.load_state_dict(ckpt.sampler)
+        except (ValueError, KeyError) as e:
+            raise TrainingError(f"{path}: sampler state does not fit ({e})") from None
+        ranks = ckpt.rng["ranks"]
+        restore_rng(ranks[ctx.rank] if len(ranks) == ctx.world_size else ranks[0])
+        self.extra.update(ckpt.extra)
+        self.step = ckpt.step
+
+
+def find_resume(
+    folder: Path, identity: Mapping[str, Any], explicit: Path | None = None
+) -> tuple[Path, Checkpoint] | tuple[None, list[str]]:
+    """The checkpoint to continue from: `explicit` (refused with an error when incompatible), else
+    the newest in `folder` when compatible. Returns (path, checkpoint), or (None, differences)
+    where differences name the config keys of stale checkpoints in `folder` (empty if none)."""
+    if explicit is not None:
+        ckpt = load_checkpoint(explicit)
+        check_compatible(explicit, ckpt, identity)
+        return explicit, ckpt
+    path = latest_checkpoint(folder)
+    if path is None:
+        return None, []
+    ckpt = load_checkpoint(path)
+    try:
+        check_compatible(path, ckpt, identity)
+    except TrainingError as e:
+        return None, [str(e).split(": ", 2)[-1]]
+    return path, ckpt
+
+
+def remove_checkpoints(folder: Path) -> int:
+    """Delete the checkpoint files of `folder` (stale ones of another config); returns how many."""
+    found = list_checkpoints(folder)
+    for _, p in found:
+        p.unlink(missing_ok=True)
+    return len(found)
+
+
+def _stack(pending: list[Mapping[str, torch.Tensor]], keys: list[str], device: torch.device) -> torch.Tensor:
+    zero = torch.zeros((), device=device)
+    return torch.stack([torch.stack([m.get(k, zero).float() for k in keys]) for m in pending])
+
+
+def _check(
+    pending: list[tuple[int, Mapping[str, torch.Tensor]]],
+    ctx: DistContext,
+    stage: str,
+    last_good: Callable[[], str],
+) -> dict[str, tuple[float, int]]:
+    """(sum, count) per key of the pending losses; a TrainingError at the first non-finite one."""
+    keys = sorted({k for _, m in pending for k in m})
+    values = mean_across_ranks(_stack([m for _, m in pending], keys, ctx.device), ctx).cpu()
+    present = torch.tensor([[k in m for k in keys] for _, m in pending])
+    bad = present & ~torch.isfinite(values)
+    if bad.any():
+        row, col = (int(i) for i in bad.nonzero()[0])
+        step = pending[row][0]
+        raise TrainingError(
+            f"{stage}: {keys[col]} is {values[row, col].item()} at step {step}; training stopped "
+            f"({last_good()})"
+        )
+    sums = torch.where(present, values, torch.zeros_like(values)).sum(0)
+    counts = present.sum(0)
+    return {k: (float(sums[i]), int(counts[i])) for i, k in enumerate(keys) if counts[i] > 0}
+
+
+def run_loop(
+    step_fn: StepFn,
+    state: TrainState,
+    schedule: Schedule,
+    ctx: DistContext,
+    checkpoint_dir: Path,
+    logger: Logger,
+    stage: str,
+    progress: ProgressFn | None = None,
+    sample_fn: SampleFn | None = None,
+) -> None:
+    """Train from `state.step` to `schedule.total`, logging, sampling and checkpointing (above)."""
+    if progress is not None and state.step:
+        progress(min(state.step, schedule.total))
+    saved: list[Path] = []
+
+    def last_good() -> str:
+        if saved:
+            return f"the last good checkpoint is {saved[-1]}"
+        found = latest_checkpoint(checkpoint_dir)
+        return f"the last good checkpoint is {found}" if found else "no checkpoint was written yet"
+
+    pending: list[tuple[int, Mapping[str, torch.Tensor]]] = []  # not yet checked
+    window: dict[str, tuple[float, int]] = {}  # checked, not yet logged: key -> (sum, count)
+    window_start, window_steps = time.perf_counter(), 0
+    for step in range(state.step + 1, schedule.total + 1):
+        pending.append((step, step_fn(step)))
+        state.step = step
+        window_steps += 1
+        last = step == schedule.total
+        log_now = step % schedule.log_every == 0 or last
+        ckpt_now = step % schedule.checkpoint_every == 0 or last
+        if log_now or ckpt_now:
+            for key, (total, count) in _check(pending, ctx, stage, last_good).items():
+                s0, c0 = window.get(key, (0.0, 0))
+                window[key] = (s0 + total, c0 + count)
+            pending.clear()
+        if log_now:
+            means = {k: total / count for k, (total, count) in window.items()}
+            elapsed = time.perf_counter() - window_start
+            means["iterations_per_s"] = window_steps / elapsed if elapsed > 0 else math.nan
+            logger.log_metrics(means, step)
+            window.clear()
+            window_start, window_steps = time.perf_counter(), 0
+        sample_now = schedule.sample_every and (step % schedule.sample_every == 0 or last)
+        if sample_fn is not None and sample_now and ctx.is_main:  # no collectives: rank 0 alone
+            logger.log_image(sample_fn(), f"samples/step_{step:07d}.png")
+        if ckpt_now:
+            ckpt = state.checkpoint(ctx)  # collective: every rank takes part
+            if ctx.is_main:
+                saved.append(save_checkpoint(checkpoint_dir, ckpt, keep=schedule.keep_checkpoints))
+                logger.flush()
+        if progress is not None:
+            progress(1)

@@ -1,0 +1,49 @@
+"""Image grids of frame pairs (the paper's figure of generated pairs, Fig. 3) as PNG.
+
+Each pair is shown as frame i | frame j side by side, with a thin dark gutter between the frames
+and a wider one between pairs, so the slight motion inside a pair is visible.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import numpy as np
+
+from wganvo.fsutil import atomic_path
+
+
+def pairs_to_grid(pairs: np.ndarray, columns: int = 4, gap: int = 2, pair_gap: int = 8) -> np.ndarray:
+    """(N, 2, H, W) pairs, uint8 or float in [-1, 1] -> one (rows, cols) uint8 grey image."""
+    pairs = np.asarray(pairs)
+    if pairs.ndim != 4 or pairs.shape[1] != 2:
+        raise ValueError(f"pairs_to_grid expects (N, 2, H, W), got {pairs.shape}")
+    if pairs.dtype != np.uint8:
+        pairs = np.clip((pairs.astype(np.float32) + 1.0) * 127.5 + 0.5, 0, 255).astype(np.uint8)
+    n, _, h, w = pairs.shape
+    columns = max(1, min(columns, n))
+    rows = -(-n // columns)
+    cell_w = 2 * w + gap
+    grid = np.full(
+        (rows * h + (rows + 1) * pair_gap, columns * cell_w + (columns + 1) * pair_gap), 24, np.uint8
+    )
+    for k in range(n):
+        r, c = divmod(k, columns)
+        y = pair_gap + r * (h + pair_gap)
+        x = pair_gap + c * (cell_w + pair_gap)
+        grid[y : y + h, x : x + w] = pairs[k, 0]
+        grid[y : y + h, x + w + gap : x + cell_w] = pairs[k, 1]
+    return grid
+
+
+def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an (H, W) or (H, W, 3) uint8 image as PNG, atomically."""
+    import cv2
+
+    path = Path(path)
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image))
+    if not ok:
+        raise ValueError(f"{path}: PNG encoding failed for an image of shape {image.shape}")
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buf.tobytes())
