@@ -238,9 +238,7 @@ def score_trajectory(
     if len(frames) == 0:
         raise DataError(f"{name}: no poses")
     if frames[-1] >= n:
-        raise DataError(
-            f"{name}: has frame {int(frames[-1])} but the ground truth has only {n} frames (0..{n - 1})"
-        )
+        raise DataError(f"{name}: has frame {int(frames[-1])} but the ground truth has only {n} frames (0..{n - 1})")
     if np.any(np.diff(frames) <= 0) or frames[0] < 0:
         raise DataError(f"{name}: frame indices must be increasing and >= 0")
 

@@ -73,8 +73,14 @@ def plot_errors_by_length(path: str | Path, errors: SegmentErrors, title: str = 
         ax_r.plot(lengths, r, "o-", color="tab:red")
     else:
         for ax in (ax_t, ax_r):
-            ax.text(0.5, 0.5, "trajectory shorter than 100 m:\nno segments", ha="center", va="center",
-                    transform=ax.transAxes)
+            ax.text(
+                0.5,
+                0.5,
+                "trajectory shorter than 100 m:\nno segments",
+                ha="center",
+                va="center",
+                transform=ax.transAxes,
+            )
     ax_t.set_xlabel("segment length [m]")
     ax_t.set_ylabel("translation error [%]")
     ax_r.set_xlabel("segment length [m]")

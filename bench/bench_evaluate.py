@@ -1,0 +1,45 @@
+"""Inference speed of the pose network, as the evaluate stage measures it.
+
+Prints, for the CPU profile's width (0.25) and the paper's (1.0): per-frame time at batch 1 (mean
+and median ms, after warm-up; synchronised on CUDA) and throughput at batch 256 (pairs/s).
+
+    python bench/bench_evaluate.py [--device cpu|cuda] [--frames 100]
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+import torch
+
+from wganvo.config import ModelConfig
+from wganvo.evaluation.evaluate import predict_labels, throughput, time_per_frame
+from wganvo.models import Critic
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    parser.add_argument("--frames", type=int, default=100)
+    parser.add_argument("--batch", type=int, default=256)
+    args = parser.parse_args()
+    device = torch.device(args.device)
+    images = np.random.default_rng(0).integers(0, 255, (300, 96, 128), dtype=np.uint8)
+    print(f"device {device}, torch {torch.__version__}, {torch.get_num_threads()} CPU threads")
+    for width in (0.25, 1.0):
+        torch.manual_seed(0)
+        critic = Critic(ModelConfig(width=width)).to(device).eval()
+        params = sum(p.numel() for p in critic.parameters()) / 1e6
+        seconds = time_per_frame(critic, images, device, args.frames, warmup=10)
+        fps = throughput(critic, images, device, args.batch)
+        predict_labels(critic, images[:65], 64, device)  # the evaluate stage's batched path runs too
+        print(
+            f"width {width:4.2f} ({params:5.2f} M params): batch 1 {seconds.mean() * 1e3:6.2f} ms/frame mean, "
+            f"{np.median(seconds) * 1e3:6.2f} median ({1 / seconds.mean():6.1f} frames/s); "
+            f"batch {args.batch}: {fps:8.1f} pairs/s"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,56 @@
+"""Run the baselines (constant motion, classical mono and stereo VO) on a held-out sequence and score them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import ParamsOption, echo, progress_bar, stage
+
+
+@stage
+def main(
+    raw: Annotated[Path, typer.Option("--raw", help="KITTI odometry folder (sequences/, poses/)")],
+    frames: Annotated[Path, typer.Option("--frames", help="folder of the frames tables (XX.arrow, XXm.arrow)")],
+    fold: Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")],
+    out: Annotated[Path, typer.Option("--out", help="output folder, e.g. eval/03/baselines")],
+    params: ParamsOption = Path("params.yaml"),
+    track: Annotated[bool, typer.Option("--track/--no-track", help="log to MLflow")] = True,
+) -> None:
+    import time
+
+    from wganvo.config import config_hash, flatten, load_section, to_dict
+    from wganvo.data.kitti import list_frames, sequence_dir
+    from wganvo.evaluation.baselines.fold import run_fold_baselines, write_fold_outputs
+
+    cfg = load_section("baselines", params)
+    data = load_section("data", params)
+    tracking_cfg = load_section("tracking", params)
+    camera = sequence_dir(raw, fold) / "image_0"
+    n = len(list_frames(camera)) if camera.is_dir() else None
+    start = time.perf_counter()
+    with progress_bar(f"baselines {fold}", None if n is None else 4 * n - 2, "steps") as advance:
+        result = run_fold_baselines(raw, frames, data.sequences, fold, cfg, progress=advance)
+    paths = write_fold_outputs(out, result)
+    metrics = result.metrics()
+    for name, m in metrics.items():
+        counts = m["counts"]
+        fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
+        echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m{fails}")
+    echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
+    if not track:
+        return
+    from wganvo.evaluation import record
+
+    uri, experiment_id = record.store(tracking_cfg.uri, tracking_cfg.experiment)
+    params_hash = config_hash({"sequences": list(data.sequences), "baselines": to_dict(cfg)})
+    for name, m in metrics.items():
+        handle = record.start_baseline_run(uri, experiment_id, fold=fold, method=name, params_hash=params_hash)
+        files = {k: p for k, p in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
+        record.log_evaluation(handle, m, files, params=flatten(cfg, "baselines"))
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"

@@ -1,0 +1,70 @@
+"""Evaluate a trained pose model on its held-out sequence: trajectory, KITTI scores, timings, plots."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import ParamsOption, echo, progress_bar, stage
+
+
+@stage
+def main(
+    model: Annotated[Path, typer.Option("--model", help="exported pose model (models/finetune/XX/<run>/model.pt)")],
+    frames: Annotated[Path, typer.Option("--frames", help="held-out frames table (data/frames/XX.arrow)")],
+    out: Annotated[Path, typer.Option("--out", help="output folder, e.g. eval/03/wganvo_L_beta")],
+    fold: Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")],
+    run: Annotated[str, typer.Option("--run", help="finetune run name, e.g. wganvo_L_beta")],
+    mlflow_run: Annotated[
+        Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the finetune run to log into")
+    ] = None,
+    params: ParamsOption = Path("params.yaml"),
+    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
+) -> None:
+    import time
+
+    from wganvo.config import config_hash, flatten, load_section, replace, to_dict
+    from wganvo.data.frames import open_frames
+    from wganvo.errors import DataError
+    from wganvo.evaluation.evaluate import evaluate_model, write_outputs
+    from wganvo.models import load_pose_model
+    from wganvo.training.device import resolve_device
+
+    cfg = load_section("evaluate", params)
+    train = replace(load_section("train", params), device=device)
+    tracking_cfg = load_section("tracking", params)
+    table = open_frames(frames)
+    if table.sequence != fold:
+        raise DataError(f"{frames}: holds sequence {table.sequence}, but --fold is {fold}")
+    torch_device = resolve_device(train.device)
+    critic, meta = load_pose_model(model, map_location=torch_device)
+    held_out = meta.get("fold", meta.get("held_out"))
+    if held_out is not None and str(held_out) != fold:
+        raise DataError(f"{model}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
+    start = time.perf_counter()
+    with progress_bar(f"evaluate {fold} {run}", len(table) - 1, "pairs") as advance:
+        ev = evaluate_model(critic, table.images, table.poses, fold, run, cfg, torch_device, progress=advance)
+    paths = write_outputs(out, ev, extra={"fold": fold, "run": run, "model": str(model)})
+    m = ev.metrics()
+    echo(
+        f"{fold} {run}: t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m (unaligned); "
+        f"Sim(3): t_rel {_fmt(m['sim3']['t_rel'])} %, r_rel {_fmt(m['sim3']['r_rel'])} deg/100m; "
+        f"{m['timing']['ms_mean']:.2f} ms/frame, {m['timing']['throughput_fps']:.0f} pairs/s at batch "
+        f"{cfg.throughput_batch} on {ev.device} ({time.perf_counter() - start:.0f} s)"
+    )
+    if mlflow_run is None:
+        return
+    from wganvo.evaluation import record
+
+    uri, experiment_id = record.store(tracking_cfg.uri, tracking_cfg.experiment)
+    handle = record.open_training_run(
+        mlflow_run, uri, experiment_id, fold=fold, run=run, params_hash=config_hash(to_dict(cfg))
+    )
+    record.log_evaluation(handle, ev.metrics({"fold": fold}), paths, params=flatten(cfg, "evaluate"))
+    echo(f"logged to MLflow run {handle.run_id} ({uri})")
+
+
+def _fmt(value: float | None) -> str:
+    return "n/a" if value is None else f"{value:.2f}"

@@ -1,0 +1,172 @@
+"""report: tables in the paper's layout, summary.json, self-contained HTML, figures, learning check."""
+
+from __future__ import annotations
+
+import json
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from tests.evaluation import _plane_world
+from wganvo.data.kitti import write_poses
+from wganvo.errors import DataError
+from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
+from wganvo.evaluation.baselines.sequence import REPORTED_ALIGNMENT
+from wganvo.evaluation.collect import collect
+from wganvo.evaluation.report import ReportInputs, build_report
+from wganvo.evaluation.scoring import metrics_dict, score_method, write_json
+from wganvo.geometry.se3 import accumulate, make_pose, relative_poses
+
+RUNS = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
+# per-frame scale error of each method's translation: a controlled ranking
+SCALE_ERROR = {
+    "wganvo_L_beta": 0.03,
+    "only_vo_L_beta": 0.06,
+    "simultaneous_L_beta": 0.10,
+    "wganvo_L_p": 0.02,
+    "classical_stereo": 0.005,
+    "classical_mono": 0.5,  # a wrong global scale: only Sim(3) alignment makes it good
+    "constant_motion": 0.0,
+}
+
+
+def _estimate(gt: np.ndarray, method: str) -> np.ndarray:
+    rel = relative_poses(gt).copy()
+    rel[:, :3, 3] *= 1 + SCALE_ERROR[method]
+    if method == "constant_motion":  # straight on at the mean step
+        step = np.linalg.norm(rel[:, :3, 3], axis=1).mean()
+        rel = np.broadcast_to(make_pose(np.eye(3), np.array([0, 0, step])), rel.shape)
+    return accumulate(rel)
+
+
+def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90) -> Path:
+    """eval/XX/<run>/ and eval/XX/baselines/ as the evaluate and baselines stages write them."""
+    for k, fold in enumerate(folds):
+        gt = _plane_world.trajectory(frames, speed=1.5, yaw_rate=0.01 * (k + 1))
+        write_poses(root / "poses" / f"{fold}.txt", gt)
+        for run in runs:
+            folder = root / "eval" / fold / run
+            est = _estimate(gt, run)
+            write_poses(folder / "trajectory.txt", est)
+            timing = {"ms_mean": 2.0, "fps": 500.0}
+            write_json(folder / "metrics.json", metrics_dict(score_method(gt, est, run), fold, {"timing": timing}))
+            write_json(folder / "timings.json", {"ms_per_frame": list(np.linspace(1.5, 2.5, 20))})
+        folder = root / "eval" / fold / "baselines"
+        metrics, timings = {}, {}
+        for name in BASELINES:
+            est = _estimate(gt, name)
+            write_poses(folder / "trajectories" / f"{name}.txt", est)
+            score = score_method(gt, est, name, REPORTED_ALIGNMENT[name])
+            metrics[name] = metrics_dict(score, fold, {"counts": {"pairs": 89, "failures": 1}})
+            if name != "constant_motion":
+                timings[name] = {"ms_per_frame": list(np.linspace(40, 80, 89))}
+        write_json(folder / "metrics.json", metrics)
+        write_json(folder / "timings.json", timings)
+    return root
+
+
+@pytest.fixture(scope="module")
+def built(tmp_path_factory):
+    root = make_eval_tree(tmp_path_factory.mktemp("report"))
+    results = collect(root / "eval", ("03", "07"), RUNS)
+    report = build_report(ReportInputs(results, root / "poses", "Test report"), root / "reports")
+    return root, report
+
+
+def test_summary_json_has_exactly_the_issue_shape(built):
+    root, report = built
+    data = json.loads((root / "reports" / "summary.json").read_text())
+    assert set(data) == {"folds", "mean"}
+    assert set(data["folds"]) == {"03", "07"}
+    methods = set(RUNS) | set(BASELINES)
+    for fold in ("03", "07"):
+        assert set(data["folds"][fold]) == methods
+        for entry in data["folds"][fold].values():
+            assert set(entry) == {"t_rel", "r_rel"}
+    assert set(data["mean"]) == methods
+    # classical_mono is reported after Sim(3): its 50% scale error disappears
+    mono = data["folds"]["03"]["classical_mono"]["t_rel"]
+    assert mono < 1.0
+    unaligned = json.loads((root / "eval/03/baselines/metrics.json").read_text())["classical_mono"]["unaligned"]
+    assert unaligned["t_rel"] > 30
+    # the mean is the arithmetic mean over folds
+    w = [data["folds"][f]["wganvo_L_beta"]["t_rel"] for f in ("03", "07")]
+    assert data["mean"]["wganvo_L_beta"]["t_rel"] == pytest.approx(np.mean(w))
+    # 3% too long a step: 3% of each segment's chord, a little less than 3% of its path length
+    assert data["folds"]["03"]["wganvo_L_beta"]["t_rel"] == pytest.approx(3.0, abs=0.1)
+
+
+def test_tables_bold_the_best_and_skip_the_reference(built):
+    root, report = built
+    t = {f: {m: f"{v['t_rel']:.2f}" for m, v in d.items()} for f, d in report.summary["folds"].items()}
+    md = (root / "reports" / "report.md").read_text()
+    table2 = md[md.index("### Table 2") : md.index("### Table 3")]
+    row03 = next(line for line in table2.splitlines() if line.startswith("| 03 "))
+    cells = [c.strip() for c in row03.strip("|").split("|")]
+    # Sequence | WGANVO t r | Only-VO t r | Simult t r | Constant motion t r
+    assert cells[1] == f"**{t['03']['wganvo_L_beta']}**"  # the smallest scale error of the three
+    assert cells[3] == t["03"]["only_vo_L_beta"] and cells[5] == t["03"]["simultaneous_L_beta"]
+    assert not cells[7].startswith("**")  # constant motion: a reference, never bold
+    assert "| **mean** |" in table2
+    table3 = md[md.index("### Table 3") : md.index("### Table 4")]
+    row07 = next(line for line in table3.splitlines() if line.startswith("| 07 "))
+    assert [c.strip() for c in row07.strip("|").split("|")][3] == f"**{t['07']['wganvo_L_p']}**"  # L_p wins
+    table4 = md[md.index("### Table 4") : md.index("### Every metric")]
+    assert "Classical mono (Sim(3))" in table4 and "Classical stereo" in table4
+    assert not re.search(r"\d\.\d\d \(", md)  # synthetic data: no published figures beside ours
+
+
+def test_html_is_self_contained(built):
+    root, report = built
+    text = (root / "reports" / "report.html").read_text()
+    assert "<table>" in text and "Table 2" in text
+    sources = re.findall(r'src="([^"]+)"', text)
+    assert sources and all(s.startswith("data:image/png;base64,") for s in sources)
+    assert not re.search(r"(href|src)=\"(https?:)?//", text)
+    assert "@import" not in text and "<script" not in text
+    names = set(report.figures)
+    assert {"trajectories_03", "trajectories_07", "timing"} <= names
+    for path in report.figures.values():
+        assert path.is_file() and path.parent == root / "reports" / "figures"
+
+
+def test_learning_check(built):
+    _, report = built
+    assert [c.fold for c in report.learning] == ["03", "07"]
+    assert all(c.passed for c in report.learning)  # a 3% scale error against going straight on
+
+
+def test_paper_figures_appear_on_kitti_data(tmp_path):
+    root = make_eval_tree(tmp_path, folds=("03",))
+    results = collect(root / "eval", ("03",), RUNS)
+    report = build_report(ReportInputs(results, root / "poses", data_source="kitti"), root / "reports")
+    md = (root / "reports" / "report.md").read_text()
+    assert "(8.96)" in md and "(5.70)" in md  # Table 2, WGANVO on 03, as published
+    assert "(1.12)" in md and "(0.73)" in md  # Table 4, ORB-SLAM2 mono and stereo on 03
+    assert "(9.68)" in md  # Table 3, L_p on 03
+    synthetic = build_report(ReportInputs(results, root / "poses"), root / "synthetic")
+    assert "(8.96)" not in (root / "synthetic" / "report.md").read_text()
+    assert report.tables and synthetic.tables
+
+
+def test_a_missing_evaluation_is_named(tmp_path):
+    root = make_eval_tree(tmp_path, folds=("03",), runs=("wganvo_L_beta",))
+    with pytest.raises(DataError, match="eval/03/only_vo_L_beta/metrics.json"):
+        collect(root / "eval", ("03",), ("wganvo_L_beta", "only_vo_L_beta"))
+    (root / "eval/03/baselines/trajectories/classical_stereo.txt").unlink()
+    with pytest.raises(DataError, match="classical_stereo.txt"):
+        collect(root / "eval", ("03",), ("wganvo_L_beta",))
+
+
+def test_a_sequence_shorter_than_100_m_is_named_not_failed(tmp_path):
+    root = make_eval_tree(tmp_path, folds=("07",), frames=40)  # 58 m: no KITTI segment
+    results = collect(root / "eval", ("07",), RUNS)
+    report = build_report(ReportInputs(results, root / "poses"), root / "reports")
+    assert report.summary["folds"]["07"]["wganvo_L_beta"] == {"t_rel": None, "r_rel": None}
+    assert report.summary["mean"]["wganvo_L_beta"] == {"t_rel": None, "r_rel": None}
+    (check,) = report.learning
+    assert not check.defined and not check.passed and check.verdict.startswith("undefined")
+    md = (root / "reports" / "report.md").read_text()
+    assert "07 are shorter than 100 m" in md

@@ -1,0 +1,194 @@
+"""`wganvo evaluate`, `baselines`, `report` and `infer` on a tiny rendered world, with a real MLflow store."""
+
+from __future__ import annotations
+
+import json
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from typer.testing import CliRunner
+
+from stages.cli import app
+from tests.evaluation import _plane_world
+from wganvo import tracking
+from wganvo.config import ModelConfig, PreprocessConfig
+from wganvo.data.kitti import read_poses
+from wganvo.data.mirror import mirror_table
+from wganvo.data.preprocess import preprocess_sequence
+from wganvo.models import Critic, save_pose_model
+
+SIZE = (480, 160)
+CROP = (400, 150)
+PARAMS = f"""\
+data:
+  sequences: ['00', '03']
+preprocess:
+  crop: [{CROP[0]}, {CROP[1]}]
+train:
+  folds: ['03']
+  device: cpu
+finetune:
+  runs: [wganvo_L_beta]
+evaluate:
+  batch: 8
+  timing_frames: 4
+  warmup: 1
+  throughput_batch: 16
+baselines:
+  features: 800
+"""
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    """raw/ (two corridor sequences), frames/ (tables and mirrors), a pose model, its MLflow run."""
+    root = tmp_path_factory.mktemp("project")
+    (root / ".dvc").mkdir()
+    (root / "params.yaml").write_text(PARAMS)
+    for k, (seq, n) in enumerate((("00", 24), ("03", 40))):  # 03: 109 m, so it has 100 m segments
+        poses = _plane_world.s_curve(n, 2.8, 0.012)
+        _plane_world.write_sequence(root / "raw", seq, poses, size=SIZE, seed=k)
+        table = root / "frames" / f"{seq}.arrow"
+        preprocess_sequence(root / "raw", seq, table, PreprocessConfig(crop=CROP, workers=1))
+        mirror_table(table, root / "frames" / f"{seq}m.arrow")
+    torch.manual_seed(0)
+    model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta"
+    save_pose_model(model_dir / "model.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
+                    {"fold": "03", "run": "wganvo_L_beta"})  # fmt: skip
+    uri = f"sqlite:///{root / 'mlflow.db'}"
+    experiment = tracking.init_store(uri, "wganvo")
+    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", run="wganvo_L_beta",
+                             params_hash="x", root=root)  # fmt: skip
+    run = tracking.start_run(uri, experiment, "finetune wganvo_L_beta 03", tags)
+    run.log_metrics({"pose_loss": 2.0}, 1)
+    run.log_metrics({"pose_loss": 1.0}, 2)
+    run.end()
+    tracking.write_run_info(model_dir / "mlflow_run.json", run)
+    return root, uri
+
+
+def invoke(root, uri, *args):
+    env = {"MLFLOW_TRACKING_URI": uri}
+    return CliRunner().invoke(app, [*args, "--params", str(root / "params.yaml")], env=env)
+
+
+def assert_one_line_error(result, *fragments):
+    assert result.exit_code == 2, result.output
+    errors = [line for line in result.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, result.stderr
+    for fragment in fragments:
+        assert fragment in errors[0], errors[0]
+
+
+def test_evaluate_baselines_report_and_mlflow(project):
+    from mlflow.tracking import MlflowClient
+
+    root, uri = project
+    model_dir = root / "models/finetune/03/wganvo_L_beta"
+    res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
+                 "--mlflow-run", str(model_dir / "mlflow_run.json"), "--frames", str(root / "frames/03.arrow"),
+                 "--fold", "03", "--run", "wganvo_L_beta", "--out", str(root / "eval/03/wganvo_L_beta"))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    out = root / "eval/03/wganvo_L_beta"
+    assert read_poses(out / "trajectory.txt").shape == (40, 4, 4)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["fold"] == "03" and metrics["run"] == "wganvo_L_beta" and metrics["frames"] == 40
+    assert (out / "plots/trajectory.png").is_file() and (out / "plots/errors.png").is_file()
+
+    res = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
+                 "--fold", "03", "--out", str(root / "eval/03/baselines"))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    bl = json.loads((root / "eval/03/baselines/metrics.json").read_text())
+    assert bl["constant_motion"]["training_tables"] == ["00", "00m"]
+    assert bl["classical_stereo"]["t_rel"] < 2.0  # metric scale, unaligned
+    assert bl["classical_mono"]["reported"] == "sim3"
+
+    res = invoke(root, uri, "report", "--eval", str(root / "eval"), "--gt", str(root / "raw/poses"),
+                 "--models", str(root / "models"), "--out", str(root / "reports"))  # fmt: skip
+    assert res.exit_code == 0, res.output
+    summary = json.loads((root / "reports/summary.json").read_text())
+    assert set(summary["folds"]["03"]) == {"wganvo_L_beta", "constant_motion", "classical_mono", "classical_stereo"}
+    assert (root / "reports/figures/curves_03.png").is_file()  # from the run's pose_loss history
+
+    client = MlflowClient(tracking_uri=uri)
+    finetune = client.get_run(json.loads((model_dir / "mlflow_run.json").read_text())["run_id"])
+    assert finetune.data.tags["evaluated"] == "true" and finetune.data.tags["stage"] == "finetune"
+    assert {"t_rel", "r_rel", "sim3.t_rel", "unaligned.ate", "timing.ms_mean"} <= set(finetune.data.metrics)
+    assert finetune.data.metrics["t_rel"] == pytest.approx(metrics["t_rel"])
+    artifacts = {a.path for a in client.list_artifacts(finetune.info.run_id, "evaluation")}
+    assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
+    experiment = finetune.info.experiment_id
+    baseline_runs = client.search_runs([experiment], "tags.variant = 'baseline' and tags.fold = '03'")
+    assert sorted(r.data.tags["run"] for r in baseline_runs) == ["classical_mono", "classical_stereo",
+                                                                 "constant_motion"]  # fmt: skip
+    assert all("t_rel" in r.data.metrics for r in baseline_runs if r.data.tags["run"] == "classical_stereo")
+    (summary_run,) = client.search_runs([experiment], "tags.stage = 'report'")
+    names = {a.path for a in client.list_artifacts(summary_run.info.run_id, "report")}
+    assert {"report/report.html", "report/report.md", "report/summary.json"} <= names
+
+
+def test_evaluate_refuses_another_folds_frames(project):
+    root, uri = project
+    model_dir = root / "models/finetune/03/wganvo_L_beta"
+    res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
+                 "--frames", str(root / "frames/00.arrow"), "--fold", "03", "--run", "wganvo_L_beta",
+                 "--out", str(root / "eval/bad"))  # fmt: skip
+    assert_one_line_error(res, "frames/00.arrow", "sequence 00", "--fold is 03")
+    assert not (root / "eval/bad").exists()
+
+
+def test_infer_on_a_folder_and_a_video(project, tmp_path):
+    root, uri = project
+    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    crop = ["--crop", str(CROP[0]), str(CROP[1])]
+    frames = str(root / "raw/sequences/03/image_0")
+    plot = ["--plot", str(tmp_path / "a.png")]
+    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", frames,
+                                   "--out", str(tmp_path / "a.txt"), *plot, *crop])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert "frames/s" in res.stdout
+    folder_poses = read_poses(tmp_path / "a.txt")
+    assert folder_poses.shape == (40, 4, 4)
+    assert (tmp_path / "a.png").read_bytes()[:4] == b"\x89PNG"
+
+    # The same frames as a lossless video give the same trajectory: preprocessing is shared.
+    video = tmp_path / "clip.avi"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"FFV1"), 10, SIZE, isColor=True)
+    assert writer.isOpened()
+    for path in sorted((root / "raw/sequences/03/image_0").glob("*.png")):
+        writer.write(cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), cv2.COLOR_GRAY2BGR))
+    writer.release()
+    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--video", str(video),
+                                   "--out", str(tmp_path / "b.txt"), *crop])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    np.testing.assert_allclose(read_poses(tmp_path / "b.txt"), folder_poses, atol=1e-6)
+
+
+def test_infer_bad_input(project, tmp_path):
+    root, _ = project
+    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    both = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(tmp_path),
+                                    "--video", str(tmp_path / "x.mp4"), "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    assert_one_line_error(both, "exactly one of --images")
+    big = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(root / "raw/sequences/03/image_0"),
+                                   "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    assert_one_line_error(big, "crop 500x375", "smaller --crop")
+    not_a_model = tmp_path / "junk.pt"
+    not_a_model.write_bytes(b"junk")
+    junk = CliRunner().invoke(app, ["infer", "--model", str(not_a_model), "--images", str(tmp_path),
+                                    "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    assert_one_line_error(junk, "junk.pt")
+    assert not (tmp_path / "t.txt").exists()
+
+
+def test_infer_on_real_kitti_frames_with_the_default_crop(project, shared_kitti, tmp_path):
+    root, _ = project
+    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    frames = str(shared_kitti / "sequences/00/image_0")
+    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", frames,
+                                   "--out", str(tmp_path / "k.txt")])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    assert read_poses(tmp_path / "k.txt").shape == (5, 4, 4)
+    assert "1241x376, crop 500x375 at (370, 0)" in " ".join(res.stderr.split())

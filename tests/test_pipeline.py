@@ -1,0 +1,281 @@
+"""The whole pipeline end to end: a tiny `dvc repro` in a temporary copy of the repository.
+
+One module-scoped project (tiny synthetic world, tiny training) goes through, in order:
+1. two folds as two concurrent `dvc repro -s` processes (after the shared data stages), then the
+   report: no run and no metric lost in the one MLflow store;
+2. a second `dvc repro` does nothing;
+3. `mlflow server` on 127.0.0.1 against that store: its REST API lists one evaluated run per fold
+   and finetune run, each with t_rel and r_rel and its trajectory artifact;
+4. changing an evaluate param reruns only the evaluations and the report, never the training;
+   adding a fold runs only that fold's stages (and the report);
+5. `dvc exp run -S key=value` lands in the same MLflow store.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import socket
+import subprocess
+import sys
+import time
+import urllib.request
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+BIN = Path(sys.executable).parent
+FOLDS = ("03", "07")
+RUNS = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
+
+# Everything tiny: 3 sequences of 110 frames (about 120 m: the KITTI metric's 100 m segments exist).
+OVERRIDES = {
+    "data.sequences": ["00", "03", "07"],
+    "data.synthetic.frames": 110,
+    "data.synthetic.workers": 2,
+    "triangulate.features": 400,
+    "triangulate.max_points": 64,
+    "model.width": 0.125,
+    "train.folds": list(FOLDS),
+    "train.batch": 8,
+    "train.device": "cpu",
+    "pretrain.iterations": 4,
+    "pretrain.checkpoint_every": 4,
+    "pretrain.log_every": 2,
+    "pretrain.sample_every": 4,
+    "finetune.iterations": 6,
+    "finetune.iterations_only_vo": 6,
+    "finetune.iterations_simultaneous": 4,
+    "finetune.checkpoint_every": 6,
+    "finetune.log_every": 2,
+    "evaluate.timing_frames": 3,
+    "evaluate.warmup": 1,
+    "evaluate.throughput_batch": 8,
+    "baselines.features": 300,
+}
+
+pytestmark = pytest.mark.slow
+
+
+def _env(project: Path) -> dict[str, str]:
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MLFLOW_", "DVC_"))}
+    env["PATH"] = f"{BIN}{os.pathsep}{env.get('PATH', '')}"
+    env["GIT_AUTHOR_NAME"] = env["GIT_COMMITTER_NAME"] = "test"
+    env["GIT_AUTHOR_EMAIL"] = env["GIT_COMMITTER_EMAIL"] = "test@example.com"
+    return env
+
+
+def sh(project: Path, *args: str, check: bool = True, timeout: float = 600) -> subprocess.CompletedProcess:
+    result = subprocess.run(args, cwd=project, env=_env(project), capture_output=True, text=True, timeout=timeout)
+    if check and result.returncode != 0:
+        raise AssertionError(f"{' '.join(args)} exited {result.returncode}:\n{result.stdout}\n{result.stderr}")
+    return result
+
+
+def dvc(project: Path, *args: str, **kw) -> subprocess.CompletedProcess:
+    return sh(project, str(BIN / "dvc"), "--wait-for-lock", *args, **kw)
+
+
+def set_params(params: Path, overrides: dict) -> None:
+    """Change keys of params.yaml in place, keeping its comments (ruamel round trip, as DVC edits it)."""
+    from ruamel.yaml import YAML
+
+    yaml = YAML()
+    yaml.preserve_quotes = True
+    data = yaml.load(params.read_text())
+    for dotted, value in overrides.items():
+        node = data
+        *parents, key = dotted.split(".")
+        for p in parents:
+            node = node.setdefault(p, {})
+        node[key] = value
+    with params.open("w") as f:
+        yaml.dump(data, f)
+
+
+def ran_stages(output: str) -> list[str]:
+    """Stage names DVC says it ran ("Running stage 'x':")."""
+    return [line.split("'")[1] for line in output.splitlines() if line.startswith("Running stage '")]
+
+
+def copy_repo(dst: Path) -> Path:
+    """The repository's files (tracked and untracked, not ignored) in a fresh git repository."""
+    listed = (
+        subprocess.run(
+            ["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=ROOT, capture_output=True, check=True
+        )
+        .stdout.decode()
+        .split("\0")
+    )
+    for name in filter(None, listed):
+        src = ROOT / name
+        if src.is_file():
+            (dst / name).parent.mkdir(parents=True, exist_ok=True)
+            shutil.copy2(src, dst / name)
+    sh(dst, "git", "init", "-q")
+    return dst
+
+
+def commit(project: Path, message: str) -> None:
+    sh(project, "git", "add", "-A")
+    sh(project, "git", "commit", "-q", "-m", message, "--allow-empty")
+
+
+@pytest.fixture(scope="module")
+def project(tmp_path_factory):
+    """A tiny pipeline run: the shared data stages, then both folds concurrently, then the report."""
+    if shutil.which("git") is None:
+        pytest.skip("git is needed for DVC")
+    project = copy_repo(tmp_path_factory.mktemp("pipeline"))
+    set_params(project / "params.yaml", OVERRIDES)
+    commit(project, "tiny pipeline")
+    dvc(project, "repro", "triangulate", "mirror")
+    # Two folds as two concurrent processes sharing the MLflow store (and the workspace).
+    procs = []
+    for fold in FOLDS:
+        stages = [f"pretrain@{fold}"] + [f"finetune@{fold}-{r}" for r in RUNS]
+        stages += [f"evaluate@{fold}-{r}" for r in RUNS] + [f"baselines@{fold}"]
+        procs.append(
+            subprocess.Popen(
+                [str(BIN / "dvc"), "--wait-for-lock", "repro", "-s", *stages],
+                cwd=project,
+                env=_env(project),
+                stdout=subprocess.PIPE,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )  # fmt: skip
+        )
+    for proc in procs:
+        out, _ = proc.communicate(timeout=900)
+        assert proc.returncode == 0, out
+    report = dvc(project, "repro")
+    assert ran_stages(report.stdout) == ["report"], report.stdout
+    return project
+
+
+def _store(project: Path) -> str:
+    return f"sqlite:///{project / 'mlflow.db'}"
+
+
+def test_outputs_and_no_lost_metric(project):
+    summary = json.loads((project / "reports/summary.json").read_text())
+    for fold in FOLDS:
+        methods = set(summary["folds"][fold])
+        assert methods == set(RUNS) | {"constant_motion", "classical_mono", "classical_stereo"}
+        for run in RUNS:
+            assert (project / f"eval/{fold}/{run}/trajectory.txt").is_file()
+    html = (project / "reports/report.html").read_text()
+    assert "data:image/png;base64," in html and "Table 2" in html
+    lock = (project / "dvc.lock").read_text()
+    for fold in FOLDS:
+        for run in RUNS:
+            assert f"evaluate@{fold}-{run}:" in lock  # both concurrent writers' stages were recorded
+
+
+def test_second_repro_does_nothing(project):
+    again = dvc(project, "repro")
+    assert ran_stages(again.stdout) == [], again.stdout
+    assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _post(url: str, body: dict) -> dict:
+    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def _get(url: str) -> dict:
+    with urllib.request.urlopen(url, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def test_mlflow_server_lists_every_evaluated_run(project):
+    port = _free_port()
+    server = subprocess.Popen(
+        [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
+         "--backend-store-uri", _store(project), "--workers", "1"],
+        cwd=project, env=_env(project), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 90
+        while True:
+            try:
+                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            assert server.poll() is None, server.stderr.read()
+            assert time.monotonic() < deadline, "mlflow server did not come up in 90 s"
+            time.sleep(0.5)
+        experiment = _get(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"]
+        runs = _post(
+            f"{base}/api/2.0/mlflow/runs/search",
+            {"experiment_ids": [experiment["experiment_id"]], "filter": "tags.evaluated = 'true'", "max_results": 500},
+        )["runs"]
+        found = {}
+        for run in runs:
+            tags = {t["key"]: t["value"] for t in run["data"].get("tags", [])}
+            metrics = {m["key"]: m["value"] for m in run["data"].get("metrics", [])}
+            found.setdefault((tags.get("fold"), tags.get("run")), []).append((run["info"]["run_id"], metrics))
+        for fold in FOLDS:
+            for name in RUNS:
+                entries = found.get((fold, name), [])
+                assert len(entries) == 1, (fold, name, entries)  # one run holds training and evaluation
+                run_id, metrics = entries[0]
+                assert {"t_rel", "r_rel"} <= set(metrics), (fold, name, metrics)
+                listed = _get(f"{base}/api/2.0/mlflow/artifacts/list?run_id={run_id}&path=evaluation")
+                assert "evaluation/trajectory.txt" in {f["path"] for f in listed.get("files", [])}
+                assert "pose_loss" in metrics  # the training curves are in the same run
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+
+
+def _changed(status: str) -> set[str]:
+    """Stage names in `dvc status` output (unindented lines ending with ':')."""
+    return {line[:-1] for line in status.splitlines() if line and not line[0].isspace() and line.endswith(":")}
+
+
+def test_an_evaluate_param_reruns_only_evaluations(project):
+    set_params(project / "params.yaml", {"evaluate.warmup": 2})
+    status = dvc(project, "status").stdout
+    changed = sorted(_changed(status))
+    # status names the stages whose own deps changed; the report follows them on `dvc repro`
+    # (the exp run below checks what actually reruns)
+    assert changed == sorted(f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS), status
+    # and adding a fold touches nothing of the existing folds
+    set_params(project / "params.yaml", {"evaluate.warmup": 1, "train.folds": ["03", "07", "00"]})
+    status = dvc(project, "status").stdout
+    changed = _changed(status)
+    assert changed, status
+    assert all("@00" in s or s == "report" for s in changed), status
+    set_params(project / "params.yaml", {"train.folds": list(FOLDS)})
+    assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
+
+
+def test_dvc_exp_run_lands_in_the_same_store(project):
+    from mlflow.tracking import MlflowClient
+
+    client = MlflowClient(tracking_uri=_store(project))
+    experiment = client.get_experiment_by_name("wganvo").experiment_id
+    before = len(client.search_runs([experiment], "tags.stage = 'report'"))
+    commit(project, "after the first run")
+    exp = dvc(project, "exp", "run", "-S", "evaluate.warmup=2", timeout=900)
+    assert sorted(ran_stages(exp.stdout)) == sorted([f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS] + ["report"])
+    reports = client.search_runs([experiment], "tags.stage = 'report'")
+    assert len(reports) == before + 1
+    assert any(r.data.tags.get("dvc_exp") for r in reports)  # the experiment's name, for the UI
+    evaluated = client.search_runs([experiment], "tags.evaluated = 'true' and tags.stage = 'finetune'")
+    assert len(evaluated) == len(FOLDS) * len(RUNS)
+    for run in evaluated:  # each finetune run now holds both evaluations
+        assert len(client.get_metric_history(run.info.run_id, "t_rel")) == 2

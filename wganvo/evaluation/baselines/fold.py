@@ -1,0 +1,141 @@
+"""The baselines of one held-out fold: run, score and write them (the `baselines` stage).
+
+Outputs under `out` (e.g. `eval/03/baselines/`), each written atomically:
+
+    trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity
+    metrics.json                {<method>: metrics (scoring.py shape) + "counts"}   (DVC metric)
+    timings.json                {<method>: {"ms_per_frame": [...]}}  (classical methods)
+    plots/trajectory.png        ground truth and every baseline, top-down
+    plots/errors_<method>.png   error by segment length, in the method's reported alignment
+
+The constant-motion baseline's mean motion comes from the fold's training data: the frames tables
+of every sequence but the held-out one (and, with `mirrored`, their mirrors), exactly the tables
+the fold's networks were trained on.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from wganvo.config import BaselinesConfig
+from wganvo.data.frames import open_frames
+from wganvo.data.kitti import read_sequence, write_poses
+from wganvo.errors import DataError
+from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
+from wganvo.evaluation.baselines.mono import MonoOptions
+from wganvo.evaluation.baselines.sequence import METHODS, REPORTED_ALIGNMENT, BaselineResult, run_baselines
+from wganvo.evaluation.baselines.stereo import StereoOptions
+from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary, write_json
+from wganvo.progress import ProgressFn
+
+
+@dataclass(frozen=True)
+class FoldBaselines:
+    sequence: str
+    gt: np.ndarray  # (N, 4, 4)
+    results: dict[str, BaselineResult]
+    scores: dict[str, MethodScore]
+    training_motion: np.ndarray  # (4, 4) the constant-motion baseline's step
+    training_tables: list[str]  # names of the frames tables it was averaged over
+
+    def metrics(self) -> dict[str, dict]:
+        out = {}
+        for name in METHODS:
+            res = self.results[name]
+            extra = {"counts": res.counts}
+            if len(res.seconds):
+                extra["timing"] = timing_summary(res.seconds)
+            if name == "constant_motion":
+                extra["training_tables"] = self.training_tables
+                extra["step_m"] = float(np.linalg.norm(self.training_motion[:3, 3]))
+            out[name] = metrics_dict(self.scores[name], self.sequence, extra)
+        return out
+
+
+def training_tables(frames_dir: Path, sequences: Sequence[str], held_out: str, mirrored: bool) -> list[Path]:
+    """The frames tables of every sequence but `held_out` (and their mirrors when asked)."""
+    names = [s for s in sequences if s != held_out]
+    if mirrored:
+        names = [n for s in names for n in (s, s + "m")]
+    paths = [Path(frames_dir) / f"{n}.arrow" for n in names]
+    if not paths:
+        raise DataError(f"fold {held_out}: no training sequence left (data.sequences holds only the held-out one)")
+    return paths
+
+
+def training_motion(tables: Sequence[Path]) -> np.ndarray:
+    """Mean relative motion (4, 4) of the ground-truth poses in the given frames tables."""
+    trajectories = []
+    for path in tables:
+        table = open_frames(path)
+        if table.poses is None:
+            raise DataError(f"{path}: no poses (a sequence without ground truth cannot train constant motion)")
+        trajectories.append(table.poses)
+    return mean_relative_motion(trajectories)
+
+
+def run_fold_baselines(
+    raw: Path,
+    frames_dir: Path,
+    sequences: Sequence[str],
+    held_out: str,
+    cfg: BaselinesConfig,
+    progress: ProgressFn | None = None,
+) -> FoldBaselines:
+    """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout)."""
+    tables = training_tables(frames_dir, sequences, held_out, cfg.mirrored)
+    motion = training_motion(tables)
+    seq = read_sequence(raw, held_out, cameras=("image_0", "image_1"), require_poses=True)
+    gt = seq.poses()
+    mono = MonoOptions(ratio=cfg.ratio, ransac_threshold=cfg.ransac_threshold)
+    stereo = StereoOptions(
+        ratio=cfg.ratio,
+        ransac_threshold=cfg.ransac_threshold,
+        max_dy=cfg.max_dy,
+        min_depth=cfg.min_depth,
+        max_depth=cfg.max_depth,
+    )
+    results = run_baselines(seq, motion, cfg.features, mono, stereo, progress)
+    scores = {name: score_method(gt, res.poses, name, REPORTED_ALIGNMENT[name]) for name, res in results.items()}
+    return FoldBaselines(held_out, gt, results, scores, motion, [p.stem for p in tables])
+
+
+def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
+    """Write the files listed in the module docstring; returns their paths by name."""
+    out = Path(out)
+    paths: dict[str, Path] = {}
+    for name, res in fold.results.items():
+        paths[f"trajectory_{name}"] = out / "trajectories" / f"{name}.txt"
+        write_poses(paths[f"trajectory_{name}"], res.poses)
+    paths["metrics"] = out / "metrics.json"
+    write_json(paths["metrics"], fold.metrics())
+    paths["timings"] = out / "timings.json"
+    write_json(
+        paths["timings"],
+        {
+            name: {"ms_per_frame": (res.seconds * 1e3).tolist()}
+            for name, res in fold.results.items()
+            if len(res.seconds)
+        },
+    )
+    paths["trajectory_plot"] = out / "plots" / "trajectory.png"
+    # Monocular VO is drawn as scored: after Sim(3) alignment (it has no scale of its own).
+    shown = {
+        name: fold.scores[name].headline.est_aligned if REPORTED_ALIGNMENT[name] == "sim3" else fold.results[name].poses
+        for name in METHODS
+    }
+    anchored_gt = fold.scores[METHODS[0]].unaligned.gt_anchored
+    title = f"sequence {fold.sequence}: baselines (classical_mono Sim(3)-aligned)"
+    plot_trajectories_topdown(paths["trajectory_plot"], anchored_gt, shown, title=title)
+    for name in METHODS:
+        score = fold.scores[name]
+        key = f"errors_plot_{name}"
+        paths[key] = out / "plots" / f"errors_{name}.png"
+        alignment = "Sim(3) aligned" if score.reported == "sim3" else "unaligned"
+        plot_errors_by_length(paths[key], score.headline.errors, title=f"sequence {fold.sequence}: {name}, {alignment}")
+    return paths

@@ -1,0 +1,124 @@
+"""The three baselines on one KITTI-layout sequence, at native resolution.
+
+`run_baselines` reads the sequence's left and right frames and calib.txt, detects SIFT features
+once per image (the monocular and the stereo baseline share the left features), runs both
+classical VOs, and applies the constant motion of the training set. Per-frame times are what a
+method spends on a frame: its feature detection plus its pair estimation (the paper's timing
+boxplot); constant motion costs nothing and has no timings.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from wganvo.data.kitti import KittiSequence
+from wganvo.errors import DataError
+from wganvo.evaluation.baselines.constant_motion import constant_motion_trajectory
+from wganvo.evaluation.baselines.features import Features, detect, match_temporal
+from wganvo.evaluation.baselines.mono import MonoOptions, VOResult, run_mono_vo
+from wganvo.evaluation.baselines.stereo import StereoOptions, run_stereo_vo
+from wganvo.geometry.se3 import accumulate
+from wganvo.progress import ProgressFn
+
+METHODS: tuple[str, ...] = ("constant_motion", "classical_mono", "classical_stereo")
+# The alignment each method is reported with: monocular VO has no scale (paper, Sec. 4.5).
+REPORTED_ALIGNMENT = {"constant_motion": "none", "classical_mono": "sim3", "classical_stereo": "none"}
+
+
+@dataclass(frozen=True)
+class BaselineResult:
+    method: str
+    poses: np.ndarray  # (N, 4, 4) T_w_c, the first the identity
+    seconds: np.ndarray  # (N - 1,) per-frame processing time; empty for constant motion
+    counts: dict[str, int]  # pairs, failures, ...
+
+
+def read_grey(path) -> np.ndarray:
+    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if image is None:
+        raise DataError(f"{path}: not a readable image")
+    return image
+
+
+def detect_all(
+    paths: Sequence, n_features: int, progress: ProgressFn | None = None
+) -> tuple[list[Features], np.ndarray]:
+    """SIFT features of every image and the seconds each detection took."""
+    features, seconds = [], np.zeros(len(paths))
+    size = None
+    for k, path in enumerate(paths):
+        image = read_grey(path)
+        if size is None:
+            size = image.shape
+        elif image.shape != size:
+            raise DataError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, earlier frames {size[1]}x{size[0]}")
+        t0 = time.perf_counter()
+        features.append(detect(image, n_features))
+        seconds[k] = time.perf_counter() - t0
+        if progress is not None:
+            progress(1)
+    return features, seconds
+
+
+def _timed(fn, *args, **kwargs):
+    """Run a VO and measure the time of every pair through its progress callback."""
+    stamps = [time.perf_counter()]
+    result: VOResult = fn(*args, progress=lambda _n: stamps.append(time.perf_counter()), **kwargs)
+    return result, np.diff(np.asarray(stamps))
+
+
+def run_baselines(
+    sequence: KittiSequence,
+    training_motion: np.ndarray,
+    n_features: int = 2000,
+    mono: MonoOptions | None = None,
+    stereo: StereoOptions | None = None,
+    progress: ProgressFn | None = None,
+) -> dict[str, BaselineResult]:
+    """Every baseline on `sequence` (needs image_0 and image_1); `training_motion` (4, 4) is the
+    constant-motion baseline's mean relative motion. Progress: one unit per image, then per pair
+    of each VO (4 N - 2 in all)."""
+    for cam in ("image_0", "image_1"):
+        if cam not in sequence.images:
+            raise DataError(f"{sequence.path}: the stereo baseline needs {cam} (read the sequence with it)")
+    mono, stereo = mono or MonoOptions(), stereo or StereoOptions()
+    calib = sequence.calib()
+    P0, P1 = calib["P0"], calib["P1"]
+    K = P0[:, :3].copy()
+    n = len(sequence)
+    left, t_left = detect_all(sequence.images["image_0"], n_features, progress)
+    right, t_right = detect_all(sequence.images["image_1"], n_features, progress)
+
+    # Both VOs match frame i's left features to frame i+1's: match once (mono's ratio test).
+    matches, t_match = [], np.zeros(max(n - 1, 0))
+    for i in range(n - 1):
+        t0 = time.perf_counter()
+        matches.append(match_temporal(left[i], left[i + 1], mono.ratio))
+        t_match[i] = time.perf_counter() - t0
+    mono_result, t_mono = _timed(run_mono_vo, left, K, mono, matches=matches)
+    if progress is not None:
+        progress(max(n - 1, 0))
+    stereo_result, t_stereo = _timed(run_stereo_vo, left, right, P0, P1, stereo, matches=matches)
+    if progress is not None:
+        progress(max(n - 1, 0))
+
+    # A frame's time: detecting its features (left; and right for stereo) and estimating its pair.
+    return {
+        "constant_motion": BaselineResult(
+            "constant_motion", constant_motion_trajectory(training_motion, n), np.zeros(0), {"pairs": n - 1}
+        ),
+        "classical_mono": BaselineResult(
+            "classical_mono", accumulate(mono_result.motions), t_left[1:] + t_match + t_mono, mono_result.counts()
+        ),
+        "classical_stereo": BaselineResult(
+            "classical_stereo",
+            accumulate(stereo_result.motions),
+            t_left[1:] + t_right[:-1] + t_match + t_stereo,
+            stereo_result.counts(),
+        ),
+    }

@@ -1,0 +1,141 @@
+"""Gather what the evaluate and baselines stages wrote, for the report.
+
+Layout read (INTERFACES.md):
+
+    eval/XX/<run>/{metrics.json, trajectory.txt, timings.json}                       evaluate
+    eval/XX/baselines/{metrics.json, timings.json, trajectories/<method>.txt}        baselines
+
+Every method of every fold becomes a `MethodResult`: its metrics JSON (scoring.py shape), its
+trajectory and its per-frame times. A missing file is a DataError naming it: the report never
+silently leaves out a method it was asked for.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wganvo.data.kitti import read_poses
+from wganvo.errors import DataError
+from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
+from wganvo.evaluation.scoring import read_json
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    method: str
+    metrics: dict[str, Any]  # the metrics JSON of this method on this fold
+    trajectory_path: Path
+    ms_per_frame: np.ndarray  # (F,) per-frame times; empty where the method has none
+
+    @property
+    def t_rel(self) -> float:
+        """Headline t_rel in % (the method's reported alignment); nan when undefined."""
+        return _number(self.metrics.get("t_rel"))
+
+    @property
+    def r_rel(self) -> float:
+        return _number(self.metrics.get("r_rel"))
+
+    @property
+    def reported(self) -> str:
+        return str(self.metrics.get("reported", "none"))
+
+    def aligned(self, alignment: str) -> tuple[float, float]:
+        """(t_rel, r_rel) of `unaligned` or `sim3`."""
+        block = self.metrics.get(alignment) or {}
+        return _number(block.get("t_rel")), _number(block.get("r_rel"))
+
+    def poses(self) -> np.ndarray:
+        return read_poses(self.trajectory_path)
+
+
+@dataclass(frozen=True)
+class FoldResults:
+    sequence: str
+    methods: dict[str, MethodResult] = field(default_factory=dict)
+
+
+def _number(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else math.nan
+
+
+def _ms(timings: dict[str, Any] | None) -> np.ndarray:
+    if not timings:
+        return np.zeros(0)
+    return np.asarray(timings.get("ms_per_frame", []), np.float64)
+
+
+def load_run(eval_dir: Path, fold: str, run: str) -> MethodResult:
+    folder = Path(eval_dir) / fold / run
+    metrics = read_json(folder / "metrics.json")
+    timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else None
+    trajectory = folder / "trajectory.txt"
+    if not trajectory.is_file():
+        raise DataError(f"{trajectory}: no such trajectory (run the evaluate stage of fold {fold}, {run})")
+    return MethodResult(run, metrics, trajectory, _ms(timings))
+
+
+def load_baselines(eval_dir: Path, fold: str) -> dict[str, MethodResult]:
+    folder = Path(eval_dir) / fold / "baselines"
+    metrics = read_json(folder / "metrics.json")
+    timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else {}
+    out = {}
+    for name in BASELINES:
+        if name not in metrics:
+            raise DataError(f"{folder / 'metrics.json'}: no {name} entry")
+        trajectory = folder / "trajectories" / f"{name}.txt"
+        if not trajectory.is_file():
+            raise DataError(f"{trajectory}: no such trajectory (run the baselines stage of fold {fold})")
+        out[name] = MethodResult(name, metrics[name], trajectory, _ms(timings.get(name)))
+    return out
+
+
+def collect(
+    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], baselines: bool = True
+) -> dict[str, FoldResults]:
+    """{fold: FoldResults} with every run and (optionally) every baseline of every fold."""
+    out = {}
+    for fold in folds:
+        methods = {run: load_run(eval_dir, fold, run) for run in runs}
+        if baselines:
+            methods.update(load_baselines(eval_dir, fold))
+        out[fold] = FoldResults(fold, methods)
+    return out
+
+
+def summary(results: dict[str, FoldResults]) -> dict[str, Any]:
+    """`reports/summary.json`: per fold and method the headline t_rel (%) and r_rel (deg/100m),
+    unaligned except classical_mono (Sim(3)), and their arithmetic mean over the folds (null
+    where any fold has none).
+
+    {"folds": {"03": {"wganvo_L_beta": {"t_rel": 9.1, "r_rel": 3.2}, ...}}, "mean": {...}}
+    """
+    folds: dict[str, dict[str, dict[str, float | None]]] = {}
+    for fold, res in results.items():
+        folds[fold] = {name: {"t_rel": _finite(m.t_rel), "r_rel": _finite(m.r_rel)} for name, m in res.methods.items()}
+    methods: list[str] = []
+    for res in results.values():
+        methods.extend(name for name in res.methods if name not in methods)
+    mean = {}
+    for name in methods:
+        values = [res.methods[name] for res in results.values() if name in res.methods]
+        mean[name] = {
+            "t_rel": _finite(_mean([m.t_rel for m in values])),
+            "r_rel": _finite(_mean([m.r_rel for m in values])),
+        }
+    return {"folds": folds, "mean": mean}
+
+
+def _mean(values: list[float]) -> float:
+    """The mean, or nan when a fold has no value (a mean over some folds would not compare)."""
+    return float(np.mean(values)) if values and all(math.isfinite(v) for v in values) else math.nan
+
+
+def _finite(value: float) -> float | None:
+    return float(value) if math.isfinite(value) else None

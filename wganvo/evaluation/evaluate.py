@@ -1,0 +1,189 @@
+"""Evaluate a trained pose model on a held-out sequence: trajectory, KITTI scores, timings.
+
+1. Every consecutive pair (i, i+1), i = 0..N-2, of the sequence's frames table goes through the
+   critic's pose head in batches (the last, partial batch included: no pair is dropped), giving
+   t (3) and q (4, w first) of T_i_(i+1) (DESIGN.md conventions);
+2. the motions accumulate to the full trajectory T_w_i, N poses, the first the identity
+   (T_w_(i+1) = T_w_i @ T_i_(i+1));
+3. it is scored with the KITTI metric unaligned (the method claims metric scale) and, beside that,
+   after Sim(3) alignment (scoring.py);
+4. per-frame inference time at batch 1 (a frame's pair from host uint8 to its pose on the host,
+   after warm-up, synchronised on CUDA) for the paper's timing boxplot, and throughput at a large
+   batch.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from wganvo.config import EvaluateConfig
+from wganvo.data.kitti import write_poses
+from wganvo.errors import DataError
+from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary, write_json
+from wganvo.geometry.quaternion import label_to_pose
+from wganvo.geometry.se3 import accumulate
+from wganvo.models.critic import images_to_input
+from wganvo.progress import ProgressFn
+
+
+def _sync(device: torch.device) -> None:
+    if device.type == "cuda":
+        torch.cuda.synchronize(device)
+
+
+def _pairs(images: np.ndarray, first: np.ndarray) -> torch.Tensor:
+    """uint8 (B, 2, H, W) of the pairs (i, i+1) for every i in `first`."""
+    return torch.from_numpy(np.stack([images[first], images[first + 1]], axis=1))
+
+
+@torch.inference_mode()
+def predict_labels(
+    model: torch.nn.Module,
+    images: np.ndarray,
+    batch: int,
+    device: torch.device,
+    progress: ProgressFn | None = None,
+) -> np.ndarray:
+    """(N, H, W) uint8 frames -> (N - 1, 7) float64 labels [t, q] of every consecutive pair.
+
+    `model(x, heads="pose")` returns (_, t (B, 3), q (B, 4)) for x (B, 2, H, W) in [-1, 1].
+    """
+    n = len(images)
+    if n < 2:
+        raise DataError(f"a sequence needs at least 2 frames to evaluate, got {n}")
+    if batch < 1:
+        raise ValueError(f"batch must be >= 1, got {batch}")
+    out = np.empty((n - 1, 7), np.float64)
+    for start in range(0, n - 1, batch):
+        first = np.arange(start, min(start + batch, n - 1))
+        x = images_to_input(_pairs(images, first).to(device))
+        _, t, q = model(x, heads="pose")
+        out[first, :3] = t.double().cpu().numpy()
+        out[first, 3:] = q.double().cpu().numpy()
+        if progress is not None:
+            progress(len(first))
+    return out
+
+
+def predict_trajectory(
+    model: torch.nn.Module, images: np.ndarray, batch: int, device: torch.device, progress: ProgressFn | None = None
+) -> np.ndarray:
+    """(N, H, W) uint8 frames -> (N, 4, 4) T_w_i, the first the identity."""
+    return accumulate(label_to_pose(predict_labels(model, images, batch, device, progress)))
+
+
+@torch.inference_mode()
+def time_per_frame(
+    model: torch.nn.Module, images: np.ndarray, device: torch.device, frames: int, warmup: int
+) -> np.ndarray:
+    """Seconds (frames,) that each frame's pair takes at batch 1, host uint8 in, pose on the host out."""
+    n_pairs = len(images) - 1
+    out = np.empty(frames)
+    for k in range(warmup + frames):
+        i = np.array([k % n_pairs])
+        _sync(device)
+        t0 = time.perf_counter()
+        x = images_to_input(_pairs(images, i).to(device))
+        _, t, q = model(x, heads="pose")
+        torch.cat([t, q], dim=1).cpu()
+        _sync(device)
+        if k >= warmup:
+            out[k - warmup] = time.perf_counter() - t0
+    return out
+
+
+@torch.inference_mode()
+def throughput(model: torch.nn.Module, images: np.ndarray, device: torch.device, batch: int, repeats: int = 3) -> float:
+    """Pairs per second at `batch` (pairs repeat cyclically when the sequence is shorter), after one warm-up."""
+    n_pairs = len(images) - 1
+    first = np.arange(batch) % n_pairs
+    x = _pairs(images, first)
+    model(images_to_input(x.to(device)), heads="pose")  # warm-up
+    _sync(device)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        _, t, q = model(images_to_input(x.to(device)), heads="pose")
+        torch.cat([t, q], dim=1).cpu()
+    _sync(device)
+    return batch * repeats / (time.perf_counter() - t0)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One model on one held-out sequence."""
+
+    sequence: str
+    method: str
+    poses: np.ndarray  # (N, 4, 4) estimated T_w_i
+    gt: np.ndarray  # (N, 4, 4) ground truth
+    score: MethodScore
+    seconds: np.ndarray  # (timing_frames,) per-frame inference time at batch 1
+    throughput: float  # pairs per second at cfg.throughput_batch
+    device: str
+
+    def metrics(self, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+        timing = {**timing_summary(self.seconds), "throughput_fps": self.throughput, "device": self.device}
+        return metrics_dict(self.score, self.sequence, {"timing": timing, **(extra or {})})
+
+
+def evaluate_model(
+    model: torch.nn.Module,
+    images: np.ndarray,
+    gt: np.ndarray,
+    sequence: str,
+    method: str,
+    cfg: EvaluateConfig,
+    device: torch.device,
+    progress: ProgressFn | None = None,
+) -> Evaluation:
+    """Trajectory, both scores and timings of `model` on (N, H, W) frames with (N, 4, 4) ground truth."""
+    if gt is None:
+        raise DataError(f"sequence {sequence}: no ground-truth poses to score against")
+    if len(gt) != len(images):
+        raise DataError(f"sequence {sequence}: {len(gt)} poses for {len(images)} frames")
+    model = model.to(device).eval()
+    poses = predict_trajectory(model, images, cfg.batch, device, progress)
+    score = score_method(gt, poses, method, reported="none")
+    seconds = time_per_frame(model, images, device, cfg.timing_frames, cfg.warmup)
+    fps = throughput(model, images, device, cfg.throughput_batch)
+    return Evaluation(sequence, method, poses, np.asarray(gt, np.float64), score, seconds, fps, str(device))
+
+
+def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None) -> dict[str, Path]:
+    """Write trajectory.txt, metrics.json, timings.json and plots/{trajectory,errors}.png under `out`.
+
+    Each file is written atomically; returns their paths by name.
+    """
+    out = Path(out)
+    paths = {
+        "trajectory": out / "trajectory.txt",
+        "metrics": out / "metrics.json",
+        "timings": out / "timings.json",
+        "trajectory_plot": out / "plots" / "trajectory.png",
+        "errors_plot": out / "plots" / "errors.png",
+    }
+    write_poses(paths["trajectory"], ev.poses)
+    metrics = ev.metrics(extra)
+    write_json(paths["metrics"], metrics)
+    timings = {"method": ev.method, "device": ev.device, "ms_per_frame": (ev.seconds * 1e3).tolist()}
+    write_json(paths["timings"], timings)
+    head = ev.score.headline
+    plot_trajectories_topdown(
+        paths["trajectory_plot"],
+        ev.gt,
+        {ev.method: ev.poses},
+        title=f"sequence {ev.sequence}: {ev.method}  (t_rel {_fmt(head.t_rel)} %, r_rel {_fmt(head.r_rel)} deg/100m)",
+    )
+    plot_errors_by_length(paths["errors_plot"], head.errors, title=f"sequence {ev.sequence}: {ev.method}, unaligned")
+    return paths
+
+
+def _fmt(value: float) -> str:
+    return "n/a" if not np.isfinite(value) else f"{value:.2f}"

@@ -1,0 +1,353 @@
+"""The report: the paper's tables and figures from every evaluation of the pipeline.
+
+Writes under `out` (atomically, file by file):
+
+    report.md       Markdown; figures referenced as figures/*.png
+    report.html     self-contained: CSS inline, every figure embedded as a base64 PNG, nothing fetched
+    summary.json    {"folds": {fold: {method: {"t_rel", "r_rel"}}}, "mean": {method: {...}}}  (DVC metric)
+    figures/        trajectories_<fold>.png, timing.png, samples_<fold>.png, curves_<fold>.png
+
+Contents: Table 2 (types of training), Table 3 (losses), Table 4 (classical baselines), each with
+the constant-motion reference and the mean over folds, the paper's published figures beside ours
+on real KITTI data; every metric of every method (unaligned and Sim(3)); the learning check
+(WGANVO at most half the error of constant motion on every held-out sequence); figures.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+import re
+import shutil
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wganvo.data.kitti import read_poses
+from wganvo.evaluation.collect import FoldResults, summary
+from wganvo.evaluation.report_figures import fold_trajectories, timing_boxplot, training_curves
+from wganvo.evaluation.scoring import write_json
+from wganvo.evaluation.tables import PAPER_TABLES, Table, build_table, plain_table, to_html, to_markdown
+from wganvo.fsutil import atomic_dir, atomic_open, atomic_path
+
+WGANVO = "wganvo_L_beta"
+CONSTANT = "constant_motion"
+LEARNING_FACTOR = 0.5  # WGANVO's errors must be at most half of constant motion's (issue 6)
+METHOD_ORDER = (
+    "wganvo_L_beta",
+    "only_vo_L_beta",
+    "simultaneous_L_beta",
+    "wganvo_L_p",
+    "classical_stereo",
+    "classical_mono",
+    "constant_motion",
+)
+
+Curves = Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]]  # run -> key -> (steps, values)
+
+
+@dataclass(frozen=True)
+class ReportInputs:
+    results: dict[str, FoldResults]  # from collect.collect
+    gt_dir: Path  # KITTI poses/ folder: XX.txt per fold
+    title: str = "WGANVO reproduction"
+    data_source: str = "synthetic"  # the paper's figures are shown beside ours unless synthetic
+    samples: Mapping[str, Path] = field(default_factory=dict)  # fold -> PNG grid of generated pairs
+    curves: Mapping[str, Curves] = field(default_factory=dict)  # fold -> training curves
+
+    @property
+    def show_paper(self) -> bool:
+        return self.data_source != "synthetic"
+
+
+@dataclass(frozen=True)
+class LearningCheck:
+    fold: str
+    t_ratio: float  # WGANVO t_rel / constant motion t_rel
+    r_ratio: float
+
+    @property
+    def defined(self) -> bool:
+        """False where a score is missing (a sequence shorter than 100 m has no KITTI segment)."""
+        return math.isfinite(self.t_ratio) and math.isfinite(self.r_ratio)
+
+    @property
+    def passed(self) -> bool:
+        return self.defined and self.t_ratio <= LEARNING_FACTOR and self.r_ratio <= LEARNING_FACTOR
+
+    @property
+    def verdict(self) -> str:
+        if not self.defined:
+            return "undefined (no 100 m segment: the sequence is too short for the KITTI metric)"
+        return "passed" if self.passed else "FAILED"
+
+
+@dataclass(frozen=True)
+class Report:
+    tables: list[Table]
+    summary: dict[str, Any]
+    learning: list[LearningCheck]
+    figures: dict[str, Path]  # name -> PNG
+    paths: dict[str, Path]  # report_md, report_html, summary
+
+
+def learning_checks(results: Mapping[str, FoldResults]) -> list[LearningCheck]:
+    out = []
+    for fold, res in results.items():
+        if WGANVO in res.methods and CONSTANT in res.methods:
+            w, c = res.methods[WGANVO], res.methods[CONSTANT]
+            out.append(LearningCheck(fold, _ratio(w.t_rel, c.t_rel), _ratio(w.r_rel, c.r_rel)))
+    return out
+
+
+def _ratio(a: float, b: float) -> float:
+    return a / b if math.isfinite(a) and math.isfinite(b) and b > 0 else math.nan
+
+
+def _f(value: float, digits: int = 2) -> str:
+    return "–" if value is None or not math.isfinite(value) else f"{value:.{digits}f}"
+
+
+def metrics_rows(results: Mapping[str, FoldResults]) -> tuple[list[str], list[list[str]]]:
+    """Every metric of every method: the full picture behind the paper's tables."""
+    header = [
+        "Sequence",
+        "Method",
+        "reported",
+        "t_rel unaligned (%)",
+        "r_rel unaligned (deg/100m)",
+        "t_rel Sim(3) (%)",
+        "r_rel Sim(3) (deg/100m)",
+        "ATE (m)",
+        "ATE Sim(3) (m)",
+        "failures",
+        "ms/frame",
+        "frames/s",
+    ]
+    rows = []
+    for fold, res in results.items():
+        for name in METHOD_ORDER:
+            if name not in res.methods:
+                continue
+            m = res.methods[name]
+            t_u, r_u = m.aligned("unaligned")
+            t_s, r_s = m.aligned("sim3")
+            timing = m.metrics.get("timing") or {}
+            counts = m.metrics.get("counts") or {}
+            rows.append(
+                [
+                    fold,
+                    name,
+                    "Sim(3)" if m.reported == "sim3" else "unaligned",
+                    _f(t_u),
+                    _f(r_u),
+                    _f(t_s),
+                    _f(r_s),
+                    _f(_num((m.metrics.get("unaligned") or {}).get("ate"))),
+                    _f(_num((m.metrics.get("sim3") or {}).get("ate"))),
+                    str(counts["failures"]) if "failures" in counts else "",
+                    _f(_num(timing.get("ms_mean"))),
+                    _f(_num(timing.get("fps")), 0),
+                ]
+            )
+    return header, rows
+
+
+def _num(value: Any) -> float:
+    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else math.nan
+
+
+def make_figures(inputs: ReportInputs, folder: Path) -> dict[str, Path]:
+    """Every figure of the report under `folder`; returns {name: path} in display order."""
+    folder.mkdir(parents=True, exist_ok=True)
+    figures: dict[str, Path] = {}
+    for fold, res in inputs.results.items():
+        gt = read_poses(Path(inputs.gt_dir) / f"{fold}.txt")
+        figures[f"trajectories_{fold}"] = fold_trajectories(folder / f"trajectories_{fold}.png", gt, res, METHOD_ORDER)
+    pooled: dict[str, list[np.ndarray]] = {}
+    for res in inputs.results.values():
+        for name in METHOD_ORDER:
+            if name in res.methods and len(res.methods[name].ms_per_frame):
+                pooled.setdefault(name, []).append(res.methods[name].ms_per_frame)
+    if pooled:
+        times = {name: np.concatenate(v) for name, v in pooled.items()}
+        title = "per-frame time, all held-out sequences"
+        figures["timing"] = timing_boxplot(folder / "timing.png", times, title)
+    for fold, src in inputs.samples.items():
+        dst = folder / f"samples_{fold}.png"
+        with atomic_path(dst) as tmp:
+            shutil.copyfile(src, tmp)
+        figures[f"samples_{fold}"] = dst
+    for fold, curves in inputs.curves.items():
+        path = folder / f"curves_{fold}.png"
+        figures[f"curves_{fold}"] = training_curves(path, curves, title=f"training, fold {fold}")
+    return figures
+
+
+FIGURE_CAPTIONS = {
+    "trajectories": "Trajectories of held-out sequence {fold}: ground truth and every method, top-down (x-z). "
+    "Classical mono is drawn after its Sim(3) alignment; the others as estimated.",
+    "timing": "Time to process each frame (ms, log scale), pooled over the held-out sequences: the networks "
+    "at batch 1 (after warm-up), the classical methods including their feature detection.",
+    "samples": "Pairs of frames generated by the GAN pretrained for fold {fold} (frame i | frame i+1).",
+    "curves": "Training curves of fold {fold}.",
+}
+
+
+def _caption(name: str) -> str:
+    kind, _, fold = name.partition("_")
+    return FIGURE_CAPTIONS.get(kind, name).format(fold=fold)
+
+
+def render_markdown(inputs: ReportInputs, report: Report, figures_rel: str = "figures") -> str:
+    parts = [f"# {inputs.title}", "", _intro(inputs, report), ""]
+    parts += [to_markdown(t) for t in report.tables]
+    header, rows = metrics_rows(inputs.results)
+    parts += ["### Every metric", "", plain_table(header, rows)[0], ""]
+    parts += ["### Learning check", "", _learning_text(report.learning), ""]
+    parts += ["## Figures", ""]
+    for name, path in report.figures.items():
+        parts += [f"![{name}]({figures_rel}/{path.name})", "", f"*{_caption(name)}*", ""]
+    parts += ["## Comparing runs in MLflow", "", _mlflow_text(), ""]
+    return "\n".join(parts)
+
+
+def _intro(inputs: ReportInputs, report: Report) -> str:
+    folds = ", ".join(inputs.results)
+    methods: list[str] = []
+    for res in inputs.results.values():
+        methods.extend(m for m in res.methods if m not in methods)
+    source = {
+        "synthetic": "the procedurally rendered KITTI-format world (not KITTI: the paper's figures are not comparable "
+        "and are not shown)",
+        "kitti": "the real KITTI odometry data (the paper's published figures in parentheses)",
+        "local": "a local copy of the KITTI odometry data (the paper's published figures in parentheses)",
+    }.get(inputs.data_source, inputs.data_source)
+    return (
+        f"Data: {source}. Held-out sequences (one fold each, leave-one-sequence-out): {folds}. "
+        f"Methods: {', '.join(methods)}. KITTI odometry metric: t_rel in %, r_rel in deg/100m, averaged "
+        "over all 100-800 m segments of a sequence; unaligned for methods with metric scale, Sim(3)-aligned "
+        "for monocular classical VO. Best value of each row and metric in bold."
+    ) + _short_text(inputs.results)
+
+
+def _short_text(results: Mapping[str, FoldResults]) -> str:
+    """A warning naming the held-out sequences too short for any 100 m segment (t_rel undefined)."""
+    short = [
+        fold
+        for fold, res in results.items()
+        if any(((m.metrics.get("unaligned") or {}).get("segments") or 0) == 0 for m in res.methods.values())
+    ]
+    if not short:
+        return ""
+    return (
+        f" **Sequence(s) {', '.join(short)} are shorter than 100 m, the KITTI metric's shortest segment: "
+        "their t_rel and r_rel are undefined (–); compare ATE in the table of every metric.**"
+    )
+
+
+def _learning_text(checks: Sequence[LearningCheck]) -> str:
+    if not checks:
+        return "Not evaluated (needs wganvo_L_beta and constant_motion)."
+    lines = [
+        f"WGANVO (wganvo_L_beta) must reach at most {LEARNING_FACTOR:g} x the constant-motion baseline's "
+        "t_rel and r_rel on every held-out sequence.",
+        "",
+    ]
+    for c in checks:
+        lines.append(f"- sequence {c.fold}: t_rel ratio {_f(c.t_ratio)}, r_rel ratio {_f(c.r_ratio)}: **{c.verdict}**")
+    return "\n".join(lines)
+
+
+def _mlflow_text() -> str:
+    return (
+        "Run `mlflow ui --backend-store-uri sqlite:///mlflow.db` in the project folder and open the `wganvo` "
+        "experiment. Every finetune run holds its training curves and its evaluation (metrics `t_rel`, `r_rel`, "
+        "`sim3.t_rel`, ..., artifacts under `evaluation/`); baselines have runs of their own (tag "
+        "`variant = baseline`); this report is the run tagged `stage = report`. Filter with, e.g., "
+        "`tags.fold = '03'` or `tags.run = 'wganvo_L_beta'`, select runs and press Compare."
+    )
+
+
+_CSS = """
+body{font-family:system-ui,-apple-system,'Segoe UI',sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;
+color:#222;line-height:1.45}
+table{border-collapse:collapse;margin:1em 0;font-size:0.9em}
+th,td{border:1px solid #ccc;padding:4px 8px;text-align:right}
+thead th{background:#f2f2f2;text-align:center}
+tbody th{text-align:left;background:#fafafa}
+tr.mean{border-top:2px solid #888}
+p.caption,figcaption{color:#555;font-size:0.9em;font-style:italic}
+figure{margin:1.5em 0}
+figure.half{display:inline-block;width:46%;margin:1em 1%;vertical-align:top}
+img{max-width:100%;border:1px solid #eee}
+.passed{color:#176b20;font-weight:bold}.failed{color:#b00020;font-weight:bold}
+"""
+
+
+def _embed(path: Path) -> str:
+    data = base64.b64encode(Path(path).read_bytes()).decode("ascii")
+    return f"data:image/png;base64,{data}"
+
+
+def _md_inline_to_html(text: str) -> str:
+    """The few inline Markdown forms the report's prose uses: **bold** and `code`."""
+    text = html.escape(text)
+    text = re.sub(r"\*\*(.+?)\*\*", r"<b>\1</b>", text)
+    return re.sub(r"`(.+?)`", r"<code>\1</code>", text)
+
+
+def render_html(inputs: ReportInputs, report: Report) -> str:
+    e = html.escape
+    body = [f"<h1>{e(inputs.title)}</h1>", f"<p>{_md_inline_to_html(_intro(inputs, report))}</p>"]
+    body += [to_html(t) for t in report.tables]
+    header, rows = metrics_rows(inputs.results)
+    body += ["<h3>Every metric</h3>", plain_table(header, rows)[1]]
+    body.append("<h3>Learning check</h3>")
+    if report.learning:
+        body.append(f"<p>{_md_inline_to_html(_learning_text(report.learning).splitlines()[0])}</p><ul>")
+        for c in report.learning:
+            cls = "passed" if c.passed else "failed"
+            body.append(
+                f"<li>sequence {e(c.fold)}: t_rel ratio {_f(c.t_ratio)}, r_rel ratio {_f(c.r_ratio)}: "
+                f'<span class="{cls}">{e(c.verdict)}</span></li>'
+            )
+        body.append("</ul>")
+    else:
+        body.append(f"<p>{e(_learning_text([]))}</p>")
+    body.append("<h2>Figures</h2>")
+    for name, path in report.figures.items():
+        half = ' class="half"' if name.startswith(("trajectories_", "samples_")) else ""
+        body.append(
+            f'<figure{half}><img alt="{e(name)}" src="{_embed(path)}">'
+            f"<figcaption>{e(_caption(name))}</figcaption></figure>"
+        )
+    body += ["<h2>Comparing runs in MLflow</h2>", f"<p>{_md_inline_to_html(_mlflow_text())}</p>"]
+    return (
+        '<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f"<title>{e(inputs.title)}</title>\n<style>{_CSS}</style>\n</head>\n<body>\n"
+        + "\n".join(body)
+        + "\n</body>\n</html>\n"
+    )
+
+
+def build_report(inputs: ReportInputs, out: Path) -> Report:
+    """Tables, figures, report.md, report.html and summary.json under `out`."""
+    out = Path(out)
+    tables = [t for spec in PAPER_TABLES if (t := build_table(spec, inputs.results, inputs.show_paper)) is not None]
+    # The figures folder is replaced as a whole, so figures of folds no longer reported do not linger.
+    with atomic_dir(out / "figures") as tmp:
+        made = make_figures(inputs, tmp)
+    figures = {name: out / "figures" / path.name for name, path in made.items()}
+    report = Report(tables, summary(inputs.results), learning_checks(inputs.results), figures, {})
+    paths = {"report_md": out / "report.md", "report_html": out / "report.html", "summary": out / "summary.json"}
+    with atomic_open(paths["report_md"], "w") as f:
+        f.write(render_markdown(inputs, report))
+    with atomic_open(paths["report_html"], "w") as f:
+        f.write(render_html(inputs, report))
+    write_json(paths["summary"], report.summary)
+    return Report(tables, report.summary, report.learning, figures, paths)

@@ -1,0 +1,125 @@
+"""Scoring one estimated trajectory the same way for every method, and the metrics JSON it writes.
+
+Every method (the WGANVO variants and the baselines) is scored twice with the project's KITTI
+metric: unaligned (`none`, for methods that claim metric scale) and after Sim(3) Umeyama alignment
+(`sim3`, as the paper scores monocular ORB-SLAM2). Which of the two is the method's headline
+figure is its `reported` alignment: `none` for everything but the monocular baseline.
+
+The metrics JSON of one method (a DVC metric; `null` where a value is undefined, e.g. t_rel of a
+trajectory shorter than 100 m):
+
+    {"sequence": "03", "method": "wganvo_L_beta", "frames": 150, "reported": "none",
+     "t_rel": 9.1, "r_rel": 3.2,                      # % and deg/100m, of the reported alignment
+     "unaligned": {"t_rel", "r_rel", "ate", "rpe_t", "rpe_r", "segments"},
+     "sim3": {...same keys...},
+     ...extra keys (timing, failure counts)}
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from wganvo.evaluation.kitti_metric import TrajectoryScore, score_trajectory
+from wganvo.fsutil import atomic_open
+
+ALIGNED_KEYS = {"none": "unaligned", "sim3": "sim3"}
+
+
+@dataclass(frozen=True)
+class MethodScore:
+    """Both scores of one method on one sequence."""
+
+    method: str
+    reported: str  # "none" or "sim3"
+    unaligned: TrajectoryScore
+    sim3: TrajectoryScore
+
+    @property
+    def headline(self) -> TrajectoryScore:
+        return self.unaligned if self.reported == "none" else self.sim3
+
+
+def score_method(gt: np.ndarray, est: np.ndarray, method: str, reported: str = "none") -> MethodScore:
+    """Score (N, 4, 4) est against (N, 4, 4) gt, unaligned and after Sim(3) alignment."""
+    if reported not in ALIGNED_KEYS:
+        raise ValueError(f"reported alignment must be one of {', '.join(ALIGNED_KEYS)}, got {reported!r}")
+    gt = np.asarray(gt, np.float64)
+    est = np.asarray(est, np.float64)
+    if len(est) != len(gt):
+        raise ValueError(f"{method}: {len(est)} estimated poses for {len(gt)} ground-truth frames")
+    return MethodScore(
+        method=method,
+        reported=reported,
+        unaligned=score_trajectory(gt, est, align="none", name=method),
+        sim3=score_trajectory(gt, est, align="sim3", name=method),
+    )
+
+
+def finite_or_none(value: Any) -> Any:
+    """JSON has no NaN: nan and inf become null, recursively; numpy scalars become Python numbers."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_or_none(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def metrics_dict(score: MethodScore, sequence: str, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """The metrics JSON content of one method (see the module docstring)."""
+    head = score.headline
+    out: dict[str, Any] = {
+        "sequence": sequence,
+        "method": score.method,
+        "frames": int(len(score.unaligned.gt_anchored)),
+        "reported": score.reported,
+        "t_rel": head.t_rel,
+        "r_rel": head.r_rel,
+        "unaligned": score.unaligned.summary(),
+        "sim3": score.sim3.summary(),
+    }
+    if extra:
+        out.update(extra)
+    return finite_or_none(out)
+
+
+def write_json(path: str | Path, data: Any) -> None:
+    """Write JSON atomically, sorted keys left as given, NaN as null."""
+    with atomic_open(path, "w") as f:
+        json.dump(finite_or_none(data), f, indent=2, allow_nan=False)
+        f.write("\n")
+
+
+def read_json(path: str | Path) -> Any:
+    from wganvo.errors import DataError
+
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file") from None
+    except json.JSONDecodeError as e:
+        raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
+
+
+def timing_summary(seconds: np.ndarray) -> dict[str, float]:
+    """Per-frame times (s) -> mean/median/p90 in ms and frames per second."""
+    s = np.asarray(seconds, np.float64)
+    if s.size == 0:
+        return {"ms_mean": float("nan"), "ms_median": float("nan"), "ms_p90": float("nan"), "fps": float("nan")}
+    mean = float(s.mean())
+    return {
+        "ms_mean": mean * 1e3,
+        "ms_median": float(np.median(s)) * 1e3,
+        "ms_p90": float(np.percentile(s, 90)) * 1e3,
+        "fps": 1.0 / mean if mean > 0 else float("inf"),
+    }
