@@ -2,27 +2,29 @@
 # world in about 20 minutes on 2 cores). Sequence ids are strings: always quote them ('08', not 08).
 
 data:
-  source: synthetic          # synthetic | kitti | local
-  sequences: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']
-  cameras: [image_0, image_1]
-  synthetic:
-    frames: 200
+  source: synthetic          # synthetic | kitti | local (README: data sources)
+  sequences: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']  # KITTI: 00-21, poses for 00-10
+  cameras: [image_0, image_1]  # left, right grey; image_2, image_3 colour (kitti, local)
+  synthetic:                 # the rendered KITTI-format world (data.source: synthetic)
+    frames: 150              # per sequence, 10 Hz
     seed: 0
-    exposure: false
-    noise: 0.0
-    workers: 0
+    highway: ['01']          # motorway sequences (21-25 m/s, as KITTI 01); the others drive in town
+    exposure: false          # slow random exposure drift
+    noise: 0.0               # Gaussian sensor noise, std in grey levels
+    workers: 0               # rendering processes; 0 = one per core
   kitti:
-    base_url: https://s3.eu-central-1.amazonaws.com/avg-kitti/
-    color: false
-    retries: 5
-    timeout: 60.0
+    base_url: https://s3.eu-central-1.amazonaws.com/avg-kitti/   # the KITTI host, or a mirror
+    color: false               # also fetch data_odometry_color.zip (image_2, image_3; about 65 GB)
+    retries: 5                 # per request, with exponential backoff; reset whenever bytes arrive
+    timeout: 60.0              # seconds a connection may stall
   local:
-    root: ''
+    root: ''                   # an existing KITTI odometry folder holding sequences/ and poses/
 
 preprocess:
   crop: [500, 375]           # width, height (paper, Sec. 4.1)
   size: [128, 96]            # width, height (paper, Sec. 4.1)
-  workers: 0
+  crop_tolerance: 5          # px a crop may exceed the image (cut to fit; KITTI 04-12 are 370 rows high)
+  workers: 0                 # decoding threads; 0 = one per core
 
 mirror:
   paper_translation: false   # true: the paper's eq. 5 (t unchanged; inconsistent with the images)
@@ -38,44 +40,53 @@ triangulate:
   workers: 0
 
 pairs:
-  strides: [1]
+  strides: [1, 2]            # pairs (i, i+k): k = 2 doubles the data and the range of speeds (paper, Sec. 4.3)
 
 model:
-  width: 0.25
-  z_dim: 128
-  dropout: 0.5
-  init_std: 0.02
+  width: 0.125               # channel and pose-head multiplier; 1.0 = the paper's network
+  z_dim: 128                 # generator input (paper, Sec. 3.1)
+  dropout: 0.0               # pose-head dropout; paper: 0.5 (too much for the narrow CPU head)
+  init_std: 0.02             # weight initialisation std (DCGAN / WGAN-GP)
 
 train:
-  folds: ['03', '07']
+  folds: ['03', '07']        # held-out sequences, one fold each; paper: all of 00-10
   seed: 0
-  device: auto
-  batch: 32
-  channels_last: false
-  bf16: false
-  compile: false
-  loader_workers: 0
+  device: auto               # auto | cpu | cuda
+  batch: 32                  # global batch, split over torchrun processes; paper: 100
+  mirrored: true             # train on the mirrored sequences too (paper, Sec. 4.1.1)
+  channels_last: false       # NHWC convolutions (CUDA)
+  bf16: false                # bf16 autocast of the forward passes
+  compile: false             # torch.compile the critic and the generator
+  prefetch: 0                # batches gathered ahead in a background thread
+  threads: 0                 # torch CPU threads; 0 = torch's default
+  keep_checkpoints: 2        # newest checkpoints kept per run
 
 pretrain:
-  iterations: 300
-  n_critic: 5
-  gp_lambda: 10.0
-  lr: 1.0e-4
-  betas: [0.0, 0.9]
-  shared: false
-  checkpoint_every: 100
-  log_every: 10
-  sample_every: 100
+  iterations: 40             # generator steps (each after n_critic critic steps); paper: 10k
+  n_critic: 5                # critic steps per generator step (WGAN-GP)
+  gp_lambda: 10.0            # gradient penalty weight (WGAN-GP)
+  lr: 1.0e-4                 # Adam (paper, Sec. 4.3)
+  betas: [0.0, 0.9]          # Adam betas (WGAN-GP)
+  checkpoint_every: 20
+  log_every: 5
+  sample_every: 10           # generated pairs as an image grid in MLflow
+  samples: 16                # pairs in the grid
 
 finetune:
   runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]
-  iterations: 1000
-  iterations_single: 1000
-  lr: 1.0e-4
-  beta: 100.0
-  checkpoint_every: 250
-  log_every: 10
-  validation_fraction: 0.0
+  iterations: 2000           # wganvo: pose steps after pretraining; paper: 40k
+  iterations_only_vo: 2000   # paper: 50k
+  iterations_simultaneous: 300  # critic + pose steps, a generator step every n_critic; paper: 50k
+  lr: 1.0e-3                 # Adam, pose regression; paper: 1e-4
+  betas: [0.9, 0.999]        # Adam betas of the pose optimiser (the paper names none)
+  beta: 100.0                # L_beta's rotation weight (paper, eq. 3)
+  init_bias: true            # start t's output bias at the mean training translation
+  warmup: 300                # pose steps of linear lr warm-up (at most a quarter of the run)
+  lr_decay: true             # linear decay of the pose lr to 0 (paper: constant)
+  reverse_pairs: 0.2         # probability of training a pair backwards (j, i); 0 in the paper
+  checkpoint_every: 500
+  log_every: 20
+  sample_every: 100          # simultaneous runs: generated pairs as an image grid
 
 evaluate:
   batch: 64
@@ -84,13 +95,17 @@ evaluate:
   throughput_batch: 256
 
 baselines:
-  features: 2000
-  ratio: 0.8
-  ransac_threshold: 1.0
+  features: 2000             # SIFT features per native-resolution image
+  ratio: 0.8                 # Lowe's ratio test
+  ransac_threshold: 1.0      # px, essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
+  max_dy: 1.0                # px, stereo matches on the same rectified row
+  min_depth: 1.0             # m, stereo points kept for PnP
+  max_depth: 80.0            # m
+  mirrored: true             # constant motion: average the mirrored training sequences too
 
 report:
   title: WGANVO reproduction
 
 tracking:
-  experiment: wganvo
-  uri: ''
+  experiment: wganvo         # MLflow experiment of every run
+  uri: ''                    # '' = sqlite:///<project root>/mlflow.db; MLFLOW_TRACKING_URI overrides

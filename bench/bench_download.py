@@ -45,8 +45,10 @@ def main() -> None:
         files = sorted(tree.rglob("image_*/*.png"))
         t = time.perf_counter()
         archives = build_archives(tree)
-        print(f"{len(files)} frames of 1241x376, {sum(p.stat().st_size for p in files) / len(files) / 1e3:.0f} kB "
-              f"each; grey archive {len(archives[GRAY]) / 1e6:.1f} MB (built in {time.perf_counter() - t:.1f} s)")
+        print(
+            f"{len(files)} frames of 1241x376, {sum(p.stat().st_size for p in files) / len(files) / 1e3:.0f} kB "
+            f"each; grey archive {len(archives[GRAY]) / 1e6:.1f} MB (built in {time.perf_counter() - t:.1f} s)"
+        )
 
         cfg = ServerConfig(files=archives)
         with serve(cfg) as url:
@@ -55,9 +57,11 @@ def main() -> None:
             fetch_kitti(plan, tmp / "raw")
             dt = time.perf_counter() - t
         grey = [s for s in cfg.log if s.path == GRAY]
-        print(f"range fetch, 1 of 2 sequences: {plan.fetch_bytes / 1e6:.1f} MB in {dt:.2f} s = "
-              f"{plan.fetch_bytes / 1e6 / dt:.0f} MB/s; {len(grey)} requests to the grey archive "
-              f"({cfg.sent(GRAY) / len(archives[GRAY]):.0%} of its bytes)")
+        print(
+            f"range fetch, 1 of 2 sequences: {plan.fetch_bytes / 1e6:.1f} MB in {dt:.2f} s = "
+            f"{plan.fetch_bytes / 1e6 / dt:.0f} MB/s; {len(grey)} requests to the grey archive "
+            f"({cfg.sent(GRAY) / len(archives[GRAY]):.0%} of its bytes)"
+        )
 
         shutil.rmtree(tmp / "cache")
         cfg = ServerConfig(files=archives, honour_range=False)
@@ -77,16 +81,20 @@ def main() -> None:
         for p in files:
             cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
         decode = len(files) / (time.perf_counter() - t)
-        print(f"PNG check: structural {structural:,.0f} files/s, full decode {decode:,.0f} files/s "
-              f"({structural / decode:.0f}x); all 87k KITTI grey frames: {87104 / structural:.1f} s vs "
-              f"{87104 / decode / 60:.0f} min")
+        print(
+            f"PNG check: structural {structural:,.0f} files/s, full decode {decode:,.0f} files/s "
+            f"({structural / decode:.0f}x); all 87k KITTI grey frames: {87104 / structural:.1f} s vs "
+            f"{87104 / decode / 60:.0f} min"
+        )
 
         big = make_kitti_tree(tmp / "big", {"00": 5000}, cameras=("image_0", "image_1"))  # tiny frames, many
         t = time.perf_counter()
         link_local(big, tmp / "linked", ["00"], ["image_0", "image_1"], ["00"])
         dt = time.perf_counter() - t
-        print(f"local link tree of 10,000 frames (validation included): {10000 / dt:,.0f} frames/s; "
-              f"all 87k KITTI grey frames: {87104 / (10000 / dt):.0f} s")
+        print(
+            f"local link tree of 10,000 frames (validation included): {10000 / dt:,.0f} frames/s; "
+            f"all 87k KITTI grey frames: {87104 / (10000 / dt):.0f} s"
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -23,7 +23,18 @@ def _root() -> None:
 
 # command name -> module in stages/ defining `main`; in pipeline order, then user tools.
 COMMANDS = {
+    "download": "stages.download",
+    "preprocess": "stages.preprocess",
+    "mirror": "stages.mirror",
+    "triangulate": "stages.triangulate",
+    "pretrain": "stages.pretrain",
+    "finetune": "stages.finetune",
+    "evaluate": "stages.evaluate",
+    "baselines": "stages.baselines",
+    "report": "stages.report",
     "kitti-eval": "stages.kitti_eval",
+    "profile": "stages.profile",
+    "infer": "stages.infer",
 }
 
 for _name, _module in COMMANDS.items():

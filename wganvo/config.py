@@ -38,19 +38,20 @@ KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # seque
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    frames: int = 200  # frames per sequence (CPU profile: sized for the 20-minute budget)
-    seed: int = 0
-    exposure: bool = False  # random global exposure changes between frames
-    noise: float = 0.0  # std of additive sensor noise, grey levels
+    frames: int = 150  # frames per sequence, 10 Hz (CPU profile: sized for the 20-minute budget)
+    seed: int = 0  # with the sequence id, determines trajectory, world, exposure and noise
+    highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
+    exposure: bool = False  # slow random exposure drift between frames (about +-25 %)
+    noise: float = 0.0  # std of additive Gaussian sensor noise, grey levels
     workers: int = 0  # processes; 0 = one per core
 
 
 @dataclass(frozen=True)
 class KittiDownloadConfig:
-    base_url: str = "https://s3.eu-central-1.amazonaws.com/avg-kitti/"
+    base_url: str = "https://s3.eu-central-1.amazonaws.com/avg-kitti/"  # the KITTI host, or a mirror
     color: bool = False  # also fetch data_odometry_color.zip (image_2, image_3)
-    retries: int = 5
-    timeout: float = 60.0
+    retries: int = 5  # failures in a row per request (exponential backoff); progress resets the count
+    timeout: float = 60.0  # seconds a connection may stall
 
 
 @dataclass(frozen=True)
@@ -72,7 +73,8 @@ class DataConfig:
 class PreprocessConfig:
     crop: tuple[int, int] = (500, 375)  # width, height of the central crop (paper, Sec. 4.1)
     size: tuple[int, int] = (128, 96)  # width, height after resizing (paper, Sec. 4.1)
-    workers: int = 0  # decoding processes; 0 = one per core
+    crop_tolerance: int = 5  # px a crop may exceed the image, cut to fit (KITTI 04-12: 370 rows < 375)
+    workers: int = 0  # decoding threads; 0 = one per core
 
 
 @dataclass(frozen=True)
@@ -95,52 +97,61 @@ class TriangulateConfig:
 
 @dataclass(frozen=True)
 class PairsConfig:
-    strides: tuple[int, ...] = (1,)  # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
+    strides: tuple[int, ...] = (1, 2)  # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
 
 
 @dataclass(frozen=True)
 class ModelConfig:
-    width: float = 0.25  # channel multiplier; 1.0 = the paper's network (CPU profile: 0.25)
+    width: float = 0.125  # channel (and pose-head) multiplier; 1.0 = the paper's network (CPU profile: 0.125)
     z_dim: int = 128  # generator input (paper, Sec. 3.1)
-    dropout: float = 0.5  # pose head dropout
-    init_std: float = 0.02  # weight initialisation std
+    dropout: float = 0.0  # pose head dropout; paper: 0.5 (CPU profile: 0, the narrow head cannot spare it)
+    init_std: float = 0.02  # weight initialisation std (DCGAN / WGAN-GP)
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each
+    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each; paper: all 11
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    batch: int = 32  # paper: 100
-    channels_last: bool = False
-    bf16: bool = False  # bf16 autocast
-    compile: bool = False  # torch.compile
-    loader_workers: int = 0
+    batch: int = 32  # global batch, split over DDP ranks (paper: 100; CPU profile: 32)
+    mirrored: bool = True  # train on the mirrored sequences too (paper, Sec. 4.1.1)
+    channels_last: bool = False  # NHWC convolutions (helps on CUDA)
+    bf16: bool = False  # bf16 autocast of the forward passes
+    compile: bool = False  # torch.compile the critic and the generator
+    prefetch: int = 0  # batches gathered ahead in a background thread (0: in the loop's thread)
+    threads: int = 0  # torch CPU threads; 0 = torch's default
+    keep_checkpoints: int = 2  # newest checkpoints kept per run
 
 
 @dataclass(frozen=True)
 class PretrainConfig:
-    iterations: int = 300  # generator steps; paper: 10k (WGANVO) before finetuning
+    iterations: int = 40  # generator steps; paper: 10k (WGANVO, Sec. 4.3)
     n_critic: int = 5  # critic steps per generator step (WGAN-GP)
     gp_lambda: float = 10.0  # gradient penalty weight (WGAN-GP)
     lr: float = 1e-4  # Adam (paper, Sec. 4.3)
     betas: tuple[float, float] = (0.0, 0.9)  # Adam betas (WGAN-GP)
-    shared: bool = False  # one pretrain on every sequence for all folds (transductive; off by default)
-    checkpoint_every: int = 100
-    log_every: int = 10
-    sample_every: int = 100
+    checkpoint_every: int = 20  # generator steps
+    log_every: int = 5
+    sample_every: int = 10  # generated pairs logged as an image grid
+    samples: int = 16  # pairs in the grid
 
 
 @dataclass(frozen=True)
 class FinetuneConfig:
     runs: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
-    iterations: int = 1000  # pose steps after pretraining; paper: 40k
-    iterations_single: int = 1000  # only_vo and simultaneous; paper: 50k
-    lr: float = 1e-4  # Adam (paper, Sec. 4.3)
+    iterations: int = 2000  # wganvo: pose steps after pretraining; paper: 40k
+    iterations_only_vo: int = 2000  # pose steps from scratch; paper: 50k
+    iterations_simultaneous: int = 300  # critic+pose steps (a generator step every n_critic); paper: 50k
+    lr: float = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
+    betas: tuple[float, float] = (0.9, 0.999)  # Adam betas of the pose optimiser (the paper names none)
     beta: float = 100.0  # L_beta weight of the rotation term (paper, eq. 3)
-    checkpoint_every: int = 250
-    log_every: int = 10
-    validation_fraction: float = 0.0  # > 0: select the checkpoint on a split of the training sequences
+    init_bias: bool = True  # start t's output bias at the mean training translation (not in the paper)
+    warmup: int = 300  # pose steps of linear lr warm-up, at most a quarter of the run (the paper: none)
+    lr_decay: bool = True  # linear decay of the pose lr to 0 over the run (the paper: constant)
+    reverse_pairs: float = 0.2  # probability of training a pair backwards, (j, i) (not in the paper)
+    checkpoint_every: int = 500
+    log_every: int = 20
+    sample_every: int = 100  # simultaneous runs: generated pairs as an image grid
 
 
 @dataclass(frozen=True)
@@ -153,9 +164,13 @@ class EvaluateConfig:
 
 @dataclass(frozen=True)
 class BaselinesConfig:
-    features: int = 2000
-    ratio: float = 0.8
-    ransac_threshold: float = 1.0  # px
+    features: int = 2000  # SIFT features per native-resolution image
+    ratio: float = 0.8  # Lowe's ratio test
+    ransac_threshold: float = 1.0  # px: essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
+    max_dy: float = 1.0  # px: stereo matches on the same rectified row
+    min_depth: float = 1.0  # m: stereo points kept for PnP
+    max_depth: float = 80.0  # m
+    mirrored: bool = True  # constant motion averages the mirrored training sequences too
 
 
 @dataclass(frozen=True)
