@@ -186,13 +186,14 @@ stages:
       - pretrain.lr
       - pretrain.betas
       - pretrain.samples
-      - finetune.iterations
-      - finetune.iterations_only_vo
-      - finetune.iterations_simultaneous
+      - finetune.iterations.${item.run}
       - finetune.lr
       - finetune.betas
       - finetune.beta
       - finetune.init_bias
+      - finetune.warmup
+      - finetune.lr_decay
+      - finetune.reverse_pairs
       - finetune.checkpoint_every
       - finetune.log_every
       - finetune.sample_every

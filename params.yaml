@@ -6,7 +6,7 @@ data:
   sequences: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']  # KITTI: 00-21, poses for 00-10
   cameras: [image_0, image_1]  # left, right grey; image_2, image_3 colour (kitti, local)
   synthetic:                 # the rendered KITTI-format world (data.source: synthetic)
-    frames: 150              # per sequence, 10 Hz
+    frames: 300              # per sequence, 10 Hz
     seed: 0
     highway: ['01']          # motorway sequences (21-25 m/s, as KITTI 01); the others drive in town
     exposure: false          # slow random exposure drift
@@ -33,7 +33,7 @@ triangulate:
   features: 2000
   ratio: 0.8
   max_dy: 1.0
-  min_depth: 1.0
+  min_depth: 3.0             # m; the ground is >= 6 m away inside the centred crop
   max_depth: 80.0
   max_points: 256
   seed: 0
@@ -74,9 +74,11 @@ pretrain:
 
 finetune:
   runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]
-  iterations: 2000           # wganvo: pose steps after pretraining; paper: 40k
-  iterations_only_vo: 2000   # paper: 50k
-  iterations_simultaneous: 300  # critic + pose steps, a generator step every n_critic; paper: 50k
+  iterations:                # steps of each run (its own key: changing one reruns only that run)
+    wganvo_L_beta: 2000      # pose steps after pretraining; paper: 40k
+    only_vo_L_beta: 2000     # pose steps from scratch; paper: 50k
+    simultaneous_L_beta: 300 # critic + pose steps, a generator step every n_critic; paper: 50k
+    wganvo_L_p: 2000         # paper: 40k
   lr: 1.0e-3                 # Adam, pose regression; paper: 1e-4
   betas: [0.9, 0.999]        # Adam betas of the pose optimiser (the paper names none)
   beta: 100.0                # L_beta's rotation weight (paper, eq. 3)

@@ -159,8 +159,9 @@ def main() -> None:
     it = 1 / timed(gan_iteration, max(3, args.steps // 10), device)
     print(f"   pretrain        {it:8.2f} it/s  ({pretrain.iterations} iterations: {pretrain.iterations / it:6.0f} s)")
     it = 1 / timed(lambda: pose_step(m, feed.next_batch(), objective), args.steps, device)
-    print(f"   finetune pose   {it:8.2f} it/s  (wganvo {finetune.iterations}: {finetune.iterations / it:6.0f} s, "
-          f"only_vo {finetune.iterations_only_vo}: {finetune.iterations_only_vo / it:6.0f} s)")  # fmt: skip
+    n_wganvo, n_vo = finetune.iterations["wganvo_L_beta"], finetune.iterations["only_vo_L_beta"]
+    print(f"   finetune pose   {it:8.2f} it/s  (wganvo_L_beta {n_wganvo}: {n_wganvo / it:6.0f} s, "
+          f"only_vo_L_beta {n_vo}: {n_vo / it:6.0f} s)")  # fmt: skip
     count = [0]
 
     def simultaneous():
@@ -170,7 +171,7 @@ def main() -> None:
             generator_step(m, share)
 
     it = 1 / timed(simultaneous, max(5, args.steps // 3), device)
-    n = finetune.iterations_simultaneous
+    n = finetune.iterations["simultaneous_L_beta"]
     print(f"   simultaneous    {it:8.2f} it/s  ({n} iterations: {n / it:6.0f} s)")
     feed.close()
     if tmp is not None:

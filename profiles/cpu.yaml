@@ -19,9 +19,11 @@ pretrain:
   sample_every: 10
   samples: 16
 finetune:
-  iterations: 2000
-  iterations_only_vo: 2000
-  iterations_simultaneous: 300
+  iterations:
+    wganvo_L_beta: 2000
+    only_vo_L_beta: 2000
+    simultaneous_L_beta: 300
+    wganvo_L_p: 2000
   lr: 1.0e-3
   betas: [0.9, 0.999]
   init_bias: true

@@ -20,9 +20,11 @@ pretrain:
   sample_every: 500
   samples: 16
 finetune:
-  iterations: 40000
-  iterations_only_vo: 50000
-  iterations_simultaneous: 50000
+  iterations:
+    wganvo_L_beta: 40000
+    only_vo_L_beta: 50000
+    simultaneous_L_beta: 50000
+    wganvo_L_p: 40000
   lr: 1.0e-4
   betas: [0.9, 0.999]
   init_bias: false           # the paper's initialisation: every bias zero

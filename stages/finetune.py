@@ -33,7 +33,7 @@ def main(
     ] = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
-        int | None, typer.Option("--iterations", help="steps of this run (overrides the finetune.iterations* key)")
+        int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
     ] = None,
     device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
     resume: Annotated[
@@ -48,8 +48,7 @@ def main(
     spec = parse_run(run, "--run")
     finetune_cfg = load_section("finetune", params)
     if iterations is not None:
-        key = {"wganvo": "iterations", "only_vo": "iterations_only_vo", "simultaneous": "iterations_simultaneous"}
-        finetune_cfg = replace(finetune_cfg, **{key[spec.variant]: iterations})
+        finetune_cfg = replace(finetune_cfg, iterations={**finetune_cfg.iterations, spec.name: iterations})
     train_cfg = replace(load_section("train", params), device=device)
     data_cfg = load_section("data", params)
     main_rank = is_main_rank()

@@ -66,8 +66,14 @@ def test_yaml_1_2_reads_exponents_as_floats(tmp_path):
 @pytest.mark.parametrize(
     "text, match",
     [
-        ("finetune:\n  iterations: 1.5\n", r"finetune\.iterations: expected int, got 1\.5"),
-        ("finetune:\n  iterations: true\n", r"finetune\.iterations: expected int, got True"),
+        ("pretrain:\n  iterations: 1.5\n", r"pretrain\.iterations: expected int, got 1\.5"),
+        ("pretrain:\n  iterations: true\n", r"pretrain\.iterations: expected int, got True"),
+        ("finetune:\n  iterations: 2000\n", r"finetune\.iterations: expected a mapping, got 2000"),
+        ("finetune:\n  iterations: {wganvo_L_beta: 1.5}\n", r"finetune\.iterations\.wganvo_L_beta: expected int"),
+        (
+            "finetune:\n  runs: [wganvo_L_beta]\n  iterations: {only_vo_L_beta: 5}\n",
+            r"finetune\.iterations: no entry for run 'wganvo_L_beta' of finetune\.runs",
+        ),
         ("mirror:\n  paper_translation: 1\n", r"mirror\.paper_translation: expected bool"),
         ("data:\n  source: kitty\n", r"data\.source: expected one of 'synthetic', 'kitti', 'local'"),
         ("preprocess:\n  crop: [500]\n", r"preprocess\.crop: expected a list of 2 values, got 1"),

@@ -7,7 +7,8 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
 3. `mlflow server` on 127.0.0.1 against that store: its REST API lists one evaluated run per fold
    and finetune run, each with t_rel and r_rel and its trajectory artifact;
 4. changing an evaluate param reruns only the evaluations and the report, never the training;
-   adding a fold runs only that fold's stages (and the report);
+   changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
+   the report);
 5. `dvc exp run -S key=value` lands in the same MLflow store.
 """
 
@@ -45,9 +46,7 @@ OVERRIDES = {
     "pretrain.checkpoint_every": 4,
     "pretrain.log_every": 2,
     "pretrain.sample_every": 4,
-    "finetune.iterations": 6,
-    "finetune.iterations_only_vo": 6,
-    "finetune.iterations_simultaneous": 4,
+    "finetune.iterations": {"wganvo_L_beta": 6, "only_vo_L_beta": 6, "simultaneous_L_beta": 4, "wganvo_L_p": 6},
     "finetune.checkpoint_every": 6,
     "finetune.log_every": 2,
     "evaluate.timing_frames": 3,
@@ -253,6 +252,11 @@ def test_an_evaluate_param_reruns_only_evaluations(project):
     # status names the stages whose own deps changed; the report follows them on `dvc repro`
     # (the exp run below checks what actually reruns)
     assert changed == sorted(f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS), status
+    # one run's own param (its steps) reruns only that run in every fold, not the other variants
+    set_params(project / "params.yaml", {"evaluate.warmup": 1, "finetune.iterations.simultaneous_L_beta": 5})
+    changed = sorted(_changed(dvc(project, "status").stdout))
+    assert changed == sorted(f"finetune@{f}-simultaneous_L_beta" for f in FOLDS), changed
+    set_params(project / "params.yaml", {"finetune.iterations.simultaneous_L_beta": 4})
     # and adding a fold touches nothing of the existing folds
     set_params(project / "params.yaml", {"evaluate.warmup": 1, "train.folds": ["03", "07", "00"]})
     status = dvc(project, "status").stdout

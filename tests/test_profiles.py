@@ -46,12 +46,20 @@ def test_paper_then_cpu_round_trip_keeps_comments_quotes_and_other_keys(project)
     before = load_params(params)
     changes = apply_profile(params, read_profile(profile_path("paper", params)))
     keys = {c.key for c in changes}
-    assert {"model.width", "train.batch", "train.folds", "pretrain.iterations", "finetune.iterations"} <= keys
+    assert {
+        "model.width",
+        "train.batch",
+        "train.folds",
+        "pretrain.iterations",
+        "finetune.iterations.wganvo_L_beta",
+    } <= keys
     paper = load_params(params)
     assert paper.model.width == 1.0 and paper.train.batch == 100
     assert paper.train.folds == tuple(f"{i:02d}" for i in range(11))
-    assert (paper.pretrain.iterations, paper.finetune.iterations, paper.finetune.iterations_only_vo,
-            paper.finetune.iterations_simultaneous) == (10000, 40000, 50000, 50000)  # fmt: skip
+    assert paper.pretrain.iterations == 10000
+    assert paper.finetune.iterations == {
+        "wganvo_L_beta": 40000, "only_vo_L_beta": 50000, "simultaneous_L_beta": 50000, "wganvo_L_p": 40000,
+    }  # fmt: skip
     assert paper.data == before.data and paper.evaluate == before.evaluate  # other sections untouched
     text = params.read_text()
     assert "folds: ['00', '01', '02'," in text  # quoted ids, flow style kept

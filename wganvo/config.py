@@ -38,7 +38,7 @@ KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # seque
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    frames: int = 150  # frames per sequence, 10 Hz (CPU profile: sized for the 20-minute budget)
+    frames: int = 300  # frames per sequence, 10 Hz (sized for the 20-minute budget of the CPU profile)
     seed: int = 0  # with the sequence id, determines trajectory, world, exposure and noise
     highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
     exposure: bool = False  # slow random exposure drift between frames (about +-25 %)
@@ -88,7 +88,7 @@ class TriangulateConfig:
     features: int = 2000  # SIFT features per image
     ratio: float = 0.8  # Lowe's ratio test
     max_dy: float = 1.0  # rectified rows: |y_left - y_right| <= max_dy px
-    min_depth: float = 1.0  # metres
+    min_depth: float = 3.0  # metres (nearer points are rare in a centred crop; the right-image search shrinks)
     max_depth: float = 80.0  # metres
     max_points: int = 256  # per frame, chosen deterministically
     seed: int = 0
@@ -139,9 +139,17 @@ class PretrainConfig:
 @dataclass(frozen=True)
 class FinetuneConfig:
     runs: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
-    iterations: int = 2000  # wganvo: pose steps after pretraining; paper: 40k
-    iterations_only_vo: int = 2000  # pose steps from scratch; paper: 50k
-    iterations_simultaneous: int = 300  # critic+pose steps (a generator step every n_critic); paper: 50k
+    # Steps of each run, by name: its own key, so that DVC reruns only that run when it changes.
+    # wganvo: pose steps after pretraining (paper: 40k); only_vo: pose steps from scratch (paper:
+    # 50k); simultaneous: critic+pose steps, a generator step every n_critic (paper: 50k).
+    iterations: dict[str, int] = field(
+        default_factory=lambda: {
+            "wganvo_L_beta": 2000,
+            "only_vo_L_beta": 2000,
+            "simultaneous_L_beta": 300,
+            "wganvo_L_p": 2000,
+        }
+    )
     lr: float = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
     betas: tuple[float, float] = (0.9, 0.999)  # Adam betas of the pose optimiser (the paper names none)
     beta: float = 100.0  # L_beta weight of the rotation term (paper, eq. 3)
@@ -152,6 +160,14 @@ class FinetuneConfig:
     checkpoint_every: int = 500
     log_every: int = 20
     sample_every: int = 100  # simultaneous runs: generated pairs as an image grid
+
+    def __post_init__(self) -> None:
+        missing = [run for run in self.runs if run not in self.iterations]
+        if missing:
+            raise ConfigError(f"finetune.iterations: no entry for run {missing[0]!r} of finetune.runs")
+        for run, n in self.iterations.items():
+            if n < 1:
+                raise ConfigError(f"finetune.iterations.{run}: expected at least 1 step, got {n}")
 
 
 @dataclass(frozen=True)
@@ -239,6 +255,11 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
             except ConfigError as e:
                 errors.append(str(e))
         raise ConfigError(errors[0] if errors else f"{path}: unexpected {_describe(value)}")
+    if origin is dict:
+        key_tp, value_tp = typing.get_args(tp)
+        if not isinstance(value, Mapping):
+            raise ConfigError(f"{path}: expected a mapping, got {_describe(value)}")
+        return {_convert(k, key_tp, path): _convert(v, value_tp, f"{path}.{k}") for k, v in value.items()}
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list | tuple):
@@ -286,9 +307,7 @@ def _build(cls: type, data: Mapping[str, Any], path: str) -> Any:
             where = f"{path}.{key}" if path else str(key)
             known = ", ".join(sorted(names))
             raise ConfigError(f"{where}: unknown key (known keys here: {known})")
-    kwargs = {
-        key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()
-    }
+    kwargs = {key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()}
     return cls(**kwargs)
 
 
@@ -355,6 +374,8 @@ def to_dict(cfg: Any) -> Any:
         return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
     if isinstance(cfg, list | tuple):
         return [to_dict(v) for v in cfg]
+    if isinstance(cfg, dict):
+        return {k: to_dict(v) for k, v in cfg.items()}
     return cfg
 
 

@@ -32,9 +32,11 @@ pretrain:
   sample_every: 2
   samples: 4
 finetune:
-  iterations: 10
-  iterations_only_vo: 10
-  iterations_simultaneous: 60
+  iterations:
+    wganvo_L_beta: 10
+    only_vo_L_beta: 10
+    simultaneous_L_beta: 60
+    wganvo_L_p: 10
   checkpoint_every: 5
   log_every: 5
   sample_every: 20
@@ -144,7 +146,8 @@ def test_bad_input_is_one_line_and_exit_2(project, env, tmp_path, args, message)
 
 def test_nan_loss_stops_naming_the_step_and_keeps_the_last_good_checkpoint(project, env, tmp_path):
     # An absurd learning rate blows the weights up within a few steps.
-    text = PARAMS.replace("  iterations_only_vo: 10", "  iterations_only_vo: 40\n  lr: 1.0e+30")
+    text = PARAMS.replace("    only_vo_L_beta: 10", "    only_vo_L_beta: 40")
+    text = text.replace("    wganvo_L_p: 10", "    wganvo_L_p: 10\n  lr: 1.0e+30")
     (project / "nan.yaml").write_text(text.replace("checkpoint_every: 5", "checkpoint_every: 1"))
     out = tmp_path / "nan"
     proc = wganvo(*finetune_args("only_vo_L_beta", out, "--params", "nan.yaml"), cwd=project, env=env, check=False)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import pytest
@@ -39,10 +40,16 @@ def tiny_configs(**overrides):
     train = TrainConfig(folds=("03",), batch=8, device="cpu", seed=0)
     pretrain = PretrainConfig(iterations=4, checkpoint_every=2, log_every=1, sample_every=2, samples=4)
     finetune = FinetuneConfig(
-        iterations=12, iterations_only_vo=12, iterations_simultaneous=6, checkpoint_every=4, log_every=2,
+        iterations={"wganvo_L_beta": 12, "only_vo_L_beta": 12, "simultaneous_L_beta": 6, "wganvo_L_p": 12},
+        checkpoint_every=4, log_every=2,
         sample_every=3, lr=3e-4, reverse_pairs=0.0, lr_decay=False,
     )  # fmt: skip
     tracking = TrackingConfig()
     out = {"model": model, "train": train, "pretrain": pretrain, "finetune": finetune, "tracking": tracking}
     out.update(overrides)
     return out
+
+
+def with_steps(finetune, **steps: int):
+    """`finetune` with some runs' step counts changed: with_steps(ft, only_vo_L_beta=40)."""
+    return dataclasses.replace(finetune, iterations={**finetune.iterations, **steps})

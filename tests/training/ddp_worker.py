@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from tests.training.conftest import tiny_configs  # noqa: E402
+from tests.training.conftest import tiny_configs, with_steps  # noqa: E402
 from wganvo.training.runner import TrainingData, run_finetune, run_pretrain  # noqa: E402
 
 
@@ -36,7 +36,7 @@ def main() -> None:
         samples_path=None, model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], tracking=cfg["tracking"],
     )  # fmt: skip
     results["pretrain"] = pre
-    ft = dataclasses.replace(cfg["finetune"], iterations_only_vo=60, log_every=10, checkpoint_every=20, lr=1e-3)
+    ft = dataclasses.replace(with_steps(cfg["finetune"], only_vo_L_beta=60), log_every=10, checkpoint_every=20, lr=1e-3)
     for run in ("only_vo_L_beta", "simultaneous_L_beta"):
         results[run] = run_finetune(
             data=data, fold="03", run_name=run, pretrained=None, model_path=out / run / "model.pt",
@@ -55,7 +55,7 @@ def main() -> None:
             data=data, fold="03", run_name="only_vo_L_beta", pretrained=None,
             model_path=out / "interrupted" / "model.pt", run_info_path=out / "interrupted" / "mlflow_run.json",
             checkpoint_dir=out / "interrupted" / "checkpoints", model=cfg["model"], train=cfg["train"],
-            pretrain=cfg["pretrain"], finetune=dataclasses.replace(ft, iterations_only_vo=40),
+            pretrain=cfg["pretrain"], finetune=with_steps(ft, only_vo_L_beta=40),
             tracking=cfg["tracking"], progress=stop_at_20,
         )  # fmt: skip
     except KeyboardInterrupt:

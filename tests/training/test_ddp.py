@@ -14,7 +14,7 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs
+from tests.training.conftest import tiny_configs, with_steps
 from wganvo.training.runner import TrainingData, run_finetune
 
 WORKER = Path(__file__).with_name("ddp_worker.py")
@@ -47,7 +47,7 @@ def test_two_gloo_ranks_agree_learn_and_resume_in_one_process(world, tmp_path, s
 
     # 3. The checkpoint rank 0 wrote (of a run stopped after step 20) resumes in a single process.
     cfg = tiny_configs()
-    ft = dataclasses.replace(cfg["finetune"], iterations_only_vo=40, log_every=10, checkpoint_every=20, lr=1e-3)
+    ft = dataclasses.replace(with_steps(cfg["finetune"], only_vo_L_beta=40), log_every=10, checkpoint_every=20, lr=1e-3)
     assert not (out / "interrupted" / "model.pt").exists()
     info = json.loads((out / "only_vo_L_beta" / "mlflow_run.json").read_text())
     result = run_finetune(

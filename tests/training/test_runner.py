@@ -10,7 +10,7 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs
+from tests.training.conftest import tiny_configs, with_steps
 from wganvo.config import replace
 from wganvo.errors import ConfigError, TrainingError
 from wganvo.models import load_gan, load_pose_model
@@ -75,7 +75,7 @@ def test_pretrain_writes_the_gan_samples_and_a_tracked_run(world, tmp_path, stor
 
 def test_only_vo_learns_the_pose(world, tmp_path, store):
     # The translation bias starts at the mean motion, so the loss can only fall by reading the images.
-    ft = dataclasses.replace(tiny_configs()["finetune"], iterations_only_vo=150, log_every=15, lr=1e-3)
+    ft = dataclasses.replace(with_steps(tiny_configs()["finetune"], only_vo_L_beta=150), log_every=15, lr=1e-3)
     out, result = _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=ft)
     history = MlflowClient(store).get_metric_history(result.run_id, "pose_loss")
     losses = [m.value for m in sorted(history, key=lambda m: m.step)]
@@ -104,7 +104,7 @@ def test_every_variant_runs(world, tmp_path, store):
 
 def test_wganvo_starts_from_the_pretrained_critic(world, tmp_path, store):
     pre, _ = _pretrain(world, tmp_path)
-    ft = dataclasses.replace(tiny_configs()["finetune"], iterations=1, lr=1e-12)
+    ft = dataclasses.replace(with_steps(tiny_configs()["finetune"], wganvo_L_beta=1), lr=1e-12)
     out, _ = _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pre / "gan.pt", finetune=ft)
     gan_critic = load_gan(pre / "gan.pt")[0]
     tuned, _ = load_pose_model(out / "model.pt")
@@ -162,7 +162,7 @@ def test_a_longer_pretrain_continues_a_shorter_one_exactly(world, tmp_path, stor
 
 def test_a_finetune_of_another_length_starts_afresh(world, tmp_path, store):
     ft = tiny_configs()["finetune"]
-    _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=dataclasses.replace(ft, iterations_only_vo=4))
+    _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=with_steps(ft, only_vo_L_beta=4))
     notices = []
     _, result = _finetune(world, tmp_path, "only_vo_L_beta", "vo", notices=notices)
     assert result.resumed_from == 0  # its lr schedule depends on the length: no resuming
@@ -237,7 +237,7 @@ def test_checkpoints_of_other_data_are_not_resumed(world, tmp_path, store):
     from tests.training.tiny_world import make_world
 
     other = make_world(tmp_path / "other", seed=1)
-    ft = dataclasses.replace(tiny_configs()["finetune"], iterations_only_vo=4)
+    ft = with_steps(tiny_configs()["finetune"], only_vo_L_beta=4)
     _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=ft)
     notices = []
     cfg = tiny_configs(finetune=ft)

@@ -43,8 +43,7 @@ SCHEDULE_KEYS = frozenset(
         "train.device", "train.prefetch", "train.threads", "train.keep_checkpoints", "train.compile",
         "pretrain.iterations", "pretrain.checkpoint_every", "pretrain.log_every",
         "pretrain.sample_every", "pretrain.samples",
-        "finetune.iterations", "finetune.iterations_only_vo", "finetune.iterations_simultaneous",
-        "finetune.checkpoint_every", "finetune.log_every", "finetune.sample_every",
+        "finetune.iterations", "finetune.checkpoint_every", "finetune.log_every", "finetune.sample_every",
     }
 )  # fmt: skip
 
@@ -70,7 +69,13 @@ class RunResult:
 
 
 def identity(config: Mapping[str, Any]) -> dict[str, Any]:
-    return {k: v for k, v in flatten(config).items() if k not in SCHEDULE_KEYS}
+    """The resolved config less SCHEDULE_KEYS (a key's sub-keys too: finetune.iterations.<run>)."""
+    return {k: v for k, v in flatten(config).items() if not _scheduled(k)}
+
+
+def _scheduled(key: str) -> bool:
+    parts = key.split(".")
+    return any(".".join(parts[:n]) in SCHEDULE_KEYS for n in range(1, len(parts) + 1))
 
 
 def train_dict(train: TrainConfig) -> dict[str, Any]:
@@ -204,7 +209,6 @@ def finish(run, status: str) -> None:
             run.end(status)
         except Exception:  # never hide the training error behind a tracking one
             pass
-
 
 
 class LastMetrics:

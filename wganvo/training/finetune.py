@@ -65,11 +65,10 @@ from wganvo.training.steps import (
 
 def iterations_of(spec: RunSpec, finetune: FinetuneConfig) -> int:
     """The run's step count: wganvo's pose phase, only_vo's or simultaneous' whole training."""
-    return {
-        "wganvo": finetune.iterations,
-        "only_vo": finetune.iterations_only_vo,
-        "simultaneous": finetune.iterations_simultaneous,
-    }[spec.variant]
+    try:
+        return finetune.iterations[spec.name]
+    except KeyError:
+        raise ConfigError(f"finetune.iterations: no entry for run {spec.name!r}") from None
 
 
 def run_finetune(
@@ -137,8 +136,12 @@ def run_finetune(
         "run": spec.name,
         "variant": spec.variant,
         "loss": spec.loss,
-        "data": {"train_tables": dataset.names, "strides": list(data.strides), "pairs": len(dataset),
-                 "fingerprint": data_fingerprint(dataset)},
+        "data": {
+            "train_tables": dataset.names,
+            "strides": list(data.strides),
+            "pairs": len(dataset),
+            "fingerprint": data_fingerprint(dataset),
+        },
         "model": to_dict(model),
         "train": train_dict(train),
         "finetune": {k: v for k, v in to_dict(finetune).items() if k != "runs"},
