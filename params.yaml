@@ -75,10 +75,10 @@ pretrain:
 finetune:
   runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]
   iterations:                # steps of each run (its own key: changing one reruns only that run)
-    wganvo_L_beta: 2000      # pose steps after pretraining; paper: 40k
-    only_vo_L_beta: 2000     # pose steps from scratch; paper: 50k
-    simultaneous_L_beta: 300 # critic + pose steps, a generator step every n_critic; paper: 50k
-    wganvo_L_p: 2000         # paper: 40k
+    wganvo_L_beta: 1600      # pose steps after pretraining; paper: 40k
+    only_vo_L_beta: 1600     # pose steps from scratch; paper: 50k
+    simultaneous_L_beta: 200 # critic + pose steps, a generator step every n_critic; paper: 50k
+    wganvo_L_p: 1600         # paper: 40k
   lr: 1.0e-3                 # Adam, pose regression; paper: 1e-4
   betas: [0.9, 0.999]        # Adam betas of the pose optimiser (the paper names none)
   beta: 100.0                # L_beta's rotation weight (paper, eq. 3)

@@ -20,10 +20,10 @@ pretrain:
   samples: 16
 finetune:
   iterations:
-    wganvo_L_beta: 2000
-    only_vo_L_beta: 2000
-    simultaneous_L_beta: 300
-    wganvo_L_p: 2000
+    wganvo_L_beta: 1600
+    only_vo_L_beta: 1600
+    simultaneous_L_beta: 200
+    wganvo_L_p: 1600
   lr: 1.0e-3
   betas: [0.9, 0.999]
   init_bias: true

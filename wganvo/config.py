@@ -144,10 +144,10 @@ class FinetuneConfig:
     # 50k); simultaneous: critic+pose steps, a generator step every n_critic (paper: 50k).
     iterations: dict[str, int] = field(
         default_factory=lambda: {
-            "wganvo_L_beta": 2000,
-            "only_vo_L_beta": 2000,
-            "simultaneous_L_beta": 300,
-            "wganvo_L_p": 2000,
+            "wganvo_L_beta": 1600,
+            "only_vo_L_beta": 1600,
+            "simultaneous_L_beta": 200,
+            "wganvo_L_p": 1600,
         }
     )
     lr: float = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
