@@ -1,5 +1,5 @@
 # WGANVO pipeline parameters: the CPU profile (runs the whole pipeline on the embedded synthetic
-# world in about 20 minutes on 2 cores). Sequence ids are strings: always quote them ('08', not 08).
+# world in about 16 minutes on 2 cores). Sequence ids are strings: always quote them ('08', not 08).
 
 data:
   source: synthetic          # synthetic | kitti | local (README: data sources)

@@ -41,8 +41,9 @@ def plot_trajectories_topdown(
     """Top-down (x-z) view of ground truth and estimates, (N, 4, 4) each, equal axes. Returns `path`."""
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=110)
-    ax.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", lw=2.0, label="ground truth")
-    ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", ms=6, label="start")
+    # Ground truth dashed and on top: an accurate estimate would otherwise hide it.
+    ax.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", lw=1.6, ls="--", zorder=4, label="ground truth")
+    ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", ms=6, zorder=5, label="start")
     for k, (name, poses) in enumerate(estimates.items()):
         colour = COLOURS.get(name, f"C{k}")
         ax.plot(poses[:, 0, 3], poses[:, 2, 3], color=colour, lw=1.4, label=name)
