@@ -1,6 +1,6 @@
 """Inference speed of the pose network, as the evaluate stage measures it.
 
-Prints, for the CPU profile's width (0.25) and the paper's (1.0): per-frame time at batch 1 (mean
+Prints, for the CPU profile's width (0.125) and the paper's (1.0): per-frame time at batch 1 (mean
 and median ms, after warm-up; synchronised on CUDA) and throughput at batch 256 (pairs/s).
 
     python bench/bench_evaluate.py [--device cpu|cuda] [--frames 100]
@@ -27,7 +27,7 @@ def main() -> None:
     device = torch.device(args.device)
     images = np.random.default_rng(0).integers(0, 255, (300, 96, 128), dtype=np.uint8)
     print(f"device {device}, torch {torch.__version__}, {torch.get_num_threads()} CPU threads")
-    for width in (0.25, 1.0):
+    for width in (0.125, 1.0):
         torch.manual_seed(0)
         critic = Critic(ModelConfig(width=width)).to(device).eval()
         params = sum(p.numel() for p in critic.parameters()) / 1e6

@@ -1,7 +1,7 @@
 """Rendering rate of the synthetic KITTI-format world, in stereo frames per second.
 
     python bench/bench_render.py                  # a sample: 3 sequences x 40 frames, all cores
-    python bench/bench_render.py --full           # the default dataset of params.yaml (11 x 150)
+    python bench/bench_render.py --full           # the default dataset of params.yaml (11 x 300)
     python bench/bench_render.py --workers 1      # one process
 
 Prints the single-process rate of the renderer alone (no PNG), then the rate and wall time of
