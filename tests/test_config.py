@@ -51,6 +51,13 @@ def test_unknown_key_names_the_key(tmp_path):
         load_params(write(tmp_path, "fintune:\n  lr: 0.1\n"))
 
 
+def test_a_key_that_lives_elsewhere_says_where(tmp_path):
+    with pytest.raises(
+        ConfigError, match=r"data\.kitti_root: unknown key \(use data\.local\.root, with data\.source: local\)$"
+    ):
+        load_params(write(tmp_path, "data:\n  kitti_root: /data/kitti\n"))
+
+
 def test_unquoted_sequence_id_is_rejected_with_advice(tmp_path):
     with pytest.raises(ConfigError, match=r"data\.sequences\[1\]: .*'08'.*number 8"):
         load_params(write(tmp_path, "data:\n  sequences: ['07', 08]\n"))

@@ -299,12 +299,22 @@ def _convert_sequence_id(value: Any, path: str) -> str:
     return value
 
 
+# Keys people will reach for that live elsewhere here (the issue tracker's and older names).
+MOVED_KEYS = {
+    "data.kitti_root": "data.local.root, with data.source: local",
+    "finetune.iterations_only_vo": "finetune.iterations.only_vo_L_beta",
+    "finetune.iterations_simultaneous": "finetune.iterations.simultaneous_L_beta",
+}
+
+
 def _build(cls: type, data: Mapping[str, Any], path: str) -> Any:
     hints = typing.get_type_hints(cls, include_extras=True)
     names = {f.name for f in dataclasses.fields(cls)}
     for key in data:
         if key not in names:
             where = f"{path}.{key}" if path else str(key)
+            if where in MOVED_KEYS:
+                raise ConfigError(f"{where}: unknown key (use {MOVED_KEYS[where]})")
             known = ", ".join(sorted(names))
             raise ConfigError(f"{where}: unknown key (known keys here: {known})")
     kwargs = {key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()}
