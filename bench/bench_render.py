@@ -78,7 +78,8 @@ def main() -> None:
     if not args.full:
         print(
             f"default dataset ({default_frames} stereo frames): {default_frames / rate:.0f} s at the measured rate, "
-            f"{default_frames * cpu / total / workers:.0f} s on {workers} idle cores"
+            f"{default_frames * cpu / total / workers:.0f} s on {workers} idle cores (an upper bound: a small "
+            f"sample spends more of its time building worlds and on an uneven split of sequences; --full measures it)"
         )
 
 
