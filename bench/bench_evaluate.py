@@ -27,7 +27,7 @@ def main() -> None:
     device = torch.device(args.device)
     images = np.random.default_rng(0).integers(0, 255, (300, 96, 128), dtype=np.uint8)
     print(f"device {device}, torch {torch.__version__}, {torch.get_num_threads()} CPU threads")
-    for width in (0.125, 1.0):
+    for width in (ModelConfig().width, 1.0):  # the CPU profile's and the paper's
         torch.manual_seed(0)
         critic = Critic(ModelConfig(width=width)).to(device).eval()
         params = sum(p.numel() for p in critic.parameters()) / 1e6

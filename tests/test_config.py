@@ -33,6 +33,11 @@ def test_repository_params_load_and_sequence_ids_are_strings():
     assert all(isinstance(s, str) for s in params.train.folds)
 
 
+def test_the_dataclass_defaults_are_the_shipped_params():
+    # params.yaml, profiles/cpu.yaml (test_profiles.py) and these defaults hold one CPU profile.
+    assert to_dict(load_params(ROOT / "params.yaml")) == to_dict(Params())
+
+
 def test_defaults_fill_missing_keys(tmp_path):
     params = load_params(write(tmp_path, "finetune:\n  lr: 0.001\n"))
     assert params.finetune.lr == 0.001
