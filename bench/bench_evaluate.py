@@ -35,7 +35,7 @@ def main() -> None:
         fps = throughput(critic, images, device, args.batch)
         predict_labels(critic, images[:65], 64, device)  # the evaluate stage's batched path runs too
         print(
-            f"width {width:4.2f} ({params:5.2f} M params): batch 1 {seconds.mean() * 1e3:6.2f} ms/frame mean, "
+            f"width {width:<5g} ({params:5.2f} M params): batch 1 {seconds.mean() * 1e3:6.2f} ms/frame mean, "
             f"{np.median(seconds) * 1e3:6.2f} median ({1 / seconds.mean():6.1f} frames/s); "
             f"batch {args.batch}: {fps:8.1f} pairs/s"
         )
