@@ -25,6 +25,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from wganvo.config import PreprocessConfig  # noqa: E402
+from wganvo.cores import available_cores  # noqa: E402
 from wganvo.data.kitti import poses_path, sequence_dir, write_calib, write_poses  # noqa: E402
 from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
 
@@ -75,7 +76,7 @@ def main() -> None:
             runs.append((workers, len(table) / (time.perf_counter() - t)))
             cpu.append((time.process_time() - c) / len(table))
         parallel = [fps for w, fps in runs if w == 0]
-        cores = os.cpu_count() or 1
+        cores = available_cores()
         print(f"preprocess: {statistics.median(parallel):.0f} frames/s with {cores} threads "
               f"(runs {', '.join(f'{f:.0f}' for f in parallel)}), {runs[-1][1]:.0f} frames/s with 1 thread; "
               f"{statistics.median(cpu) * 1e3:.2f} CPU ms a frame, i.e. {cores / statistics.median(cpu):.0f} "

@@ -22,6 +22,7 @@ from pathlib import Path
 
 def main() -> None:
     from wganvo.config import KITTI_SEQUENCES, SyntheticConfig, load_section, replace
+    from wganvo.cores import resolve_workers
     from wganvo.data.synthetic import make_sequence, render_dataset, render_stereo
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -56,7 +57,7 @@ def main() -> None:
     print(f"renderer alone, one process, sequence {sequences[0]}: {one:.1f} stereo frames/s")
 
     total = len(sequences) * cfg.frames
-    workers = cfg.workers or os.cpu_count()
+    workers = resolve_workers(cfg.workers)
     with tempfile.TemporaryDirectory(prefix="bench_render_") as tmp:
         cpu0 = _cpu_seconds()
         t = time.perf_counter()

@@ -24,6 +24,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from wganvo.config import PreprocessConfig, TriangulateConfig  # noqa: E402
+from wganvo.cores import available_cores  # noqa: E402
 from wganvo.data.kitti import read_calib, sequence_dir, write_calib  # noqa: E402
 from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
 from wganvo.data.triangulate import triangulate_sequence  # noqa: E402
@@ -74,7 +75,7 @@ def main() -> None:
         points, _ = triangulate_sequence(tmp / "raw", "06", tmp / "06.arrow", tmp / "p.arrow", tmp / "pm.arrow", cfg)
         fps = len(points) / (time.perf_counter() - t)
         cpu = (time.process_time() - c) / len(points)
-        cores = os.cpu_count() or 1
+        cores = available_cores()
         print(f"triangulate: {fps:.1f} stereo frames/s with {cores} threads, SIFT features {cfg.features}, "
               f"{np.median(points.counts):.0f} points per frame (cap {cfg.max_points}); {cpu * 1e3:.0f} CPU ms a "
               f"frame, i.e. {cores / cpu:.1f} frames/s on {cores} idle cores; "

@@ -72,11 +72,6 @@ def read_grey(path: str | os.PathLike[str]) -> np.ndarray:
 # Parallel work
 
 
-def resolve_workers(workers: int) -> int:
-    """Thread/process count of a `workers` param: 0 = one per core."""
-    return workers if workers > 0 else (os.cpu_count() or 1)
-
-
 def map_ordered(fn: Callable[[int], None], n: int, workers: int, progress: ProgressFn | None = None) -> None:
     """Run fn(0..n-1) on a thread pool; the first failure (in index order) is raised, the rest cancelled."""
     if workers <= 1:

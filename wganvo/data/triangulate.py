@@ -26,7 +26,8 @@ import numpy as np
 
 from wganvo.config import TriangulateConfig
 from wganvo.data.frames import open_frames
-from wganvo.data.images import map_ordered, read_grey, resolve_workers
+from wganvo.cores import resolve_workers
+from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
 from wganvo.data.points import PointTable, open_points, write_points
 from wganvo.errors import ConfigError, DataError

@@ -24,6 +24,7 @@ import cv2
 import numpy as np
 
 from wganvo.config import SyntheticConfig
+from wganvo.cores import resolve_workers
 from wganvo.data import kitti
 from wganvo.data.synthetic import rig
 from wganvo.data.synthetic.motion import HIGHWAY, URBAN, Trajectory, make_trajectory
@@ -207,7 +208,7 @@ def render_dataset(
         for cam in cameras:
             (kitti.sequence_dir(out, sequence) / cam).mkdir(parents=True, exist_ok=True)
     total = len(sequences) * cfg.frames
-    workers = min(cfg.workers or os.cpu_count() or 1, total)
+    workers = min(resolve_workers(cfg.workers), total)
     if workers <= 1:
         for sequence in sequences:
             _render_chunk(str(out), sequence, 0, cfg.frames, cameras, cfg, progress)
