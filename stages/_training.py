@@ -1,12 +1,22 @@
-"""What the pretrain and finetune commands share."""
+"""What the pretrain and finetune commands share: their common options and a rank-0 progress bar."""
 
 from __future__ import annotations
 
 import contextlib
 import os
 from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Annotated
+
+import typer
 
 from stages._common import progress_bar
+
+DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")]
+ResumeOption = Annotated[
+    Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
+]
+FreshOption = Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")]
 
 
 def is_main_rank() -> bool:

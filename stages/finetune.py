@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from stages._common import ParamsOption, echo, stage
-from stages._training import is_main_rank, lazy_progress
+from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
 
 
 @stage
@@ -35,44 +35,21 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
     ] = None,
-    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
-    resume: Annotated[
-        Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
-    ] = None,
-    fresh: Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")] = False,
+    device: DeviceOption = None,
+    resume: ResumeOption = None,
+    fresh: FreshOption = False,
 ) -> None:
-    from wganvo.config import load_section, replace
-    from wganvo.training.runner import TrainingData, iterations_of, run_finetune
-    from wganvo.training.runs import parse_run
+    from wganvo.training.job import Outputs, TrainJob
+    from wganvo.training.scaffold import train
 
-    spec = parse_run(run, "--run")
-    finetune_cfg = load_section("finetune", params)
-    if iterations is not None:
-        finetune_cfg = replace(finetune_cfg, iterations={**finetune_cfg.iterations, spec.name: iterations})
-    train_cfg = replace(load_section("train", params), device=device)
-    data_cfg = load_section("data", params)
+    job = TrainJob.from_params(
+        params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
+        out=Outputs(model, checkpoints, run_info=run_info), iterations=iterations, device=device, resume=resume,
+        fresh=fresh,
+    )  # fmt: skip
     main_rank = is_main_rank()
-    data = TrainingData(frames, points, data_cfg.sequences, load_section("pairs", params).strides)
-    total = iterations_of(spec, finetune_cfg)
-    with lazy_progress(f"finetune {fold} {run}", total) as advance:
-        result = run_finetune(
-            data=data,
-            fold=fold,
-            run_name=run,
-            pretrained=pretrained,
-            model_path=model,
-            run_info_path=run_info,
-            checkpoint_dir=checkpoints,
-            model=load_section("model", params),
-            train=train_cfg,
-            pretrain=load_section("pretrain", params),
-            finetune=finetune_cfg,
-            tracking=load_section("tracking", params),
-            progress=advance,
-            notice=echo if main_rank else None,
-            resume=resume,
-            fresh=fresh,
-        )
+    with lazy_progress(f"finetune {fold} {job.run}", job.finetune.iterations.get(job.run)) as advance:
+        result = train(job, progress=advance, notice=echo if main_rank else None)
     if main_rank:
         m = result.metrics
         trained = result.step - result.resumed_from

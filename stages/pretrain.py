@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from stages._common import ParamsOption, echo, stage
-from stages._training import is_main_rank, lazy_progress
+from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
 
 
 @stage
@@ -29,36 +29,20 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
     ] = None,
-    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
-    resume: Annotated[
-        Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
-    ] = None,
-    fresh: Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")] = False,
+    device: DeviceOption = None,
+    resume: ResumeOption = None,
+    fresh: FreshOption = False,
 ) -> None:
-    from wganvo.config import load_section, replace
-    from wganvo.training.runner import TrainingData, run_pretrain
+    from wganvo.training.job import PRETRAIN, Outputs, TrainJob
+    from wganvo.training.scaffold import train
 
-    data_cfg = load_section("data", params)
-    pretrain_cfg = replace(load_section("pretrain", params), iterations=iterations)
-    train_cfg = replace(load_section("train", params), device=device)
+    job = TrainJob.from_params(
+        params, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples),
+        iterations=iterations, device=device, resume=resume, fresh=fresh,
+    )  # fmt: skip
     main_rank = is_main_rank()
-    data = TrainingData(frames, None, data_cfg.sequences, load_section("pairs", params).strides)
-    with lazy_progress(f"pretrain {fold}", pretrain_cfg.iterations) as advance:
-        result = run_pretrain(
-            data=data,
-            fold=fold,
-            model_path=model,
-            checkpoint_dir=checkpoints,
-            samples_path=samples,
-            model=load_section("model", params),
-            train=train_cfg,
-            pretrain=pretrain_cfg,
-            tracking=load_section("tracking", params),
-            progress=advance,
-            notice=echo if main_rank else None,
-            resume=resume,
-            fresh=fresh,
-        )
+    with lazy_progress(f"pretrain {fold}", job.pretrain.iterations) as advance:
+        result = train(job, progress=advance, notice=echo if main_rank else None)
     if main_rank:
         m = result.metrics
         trained = result.step - result.resumed_from

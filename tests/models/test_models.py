@@ -8,6 +8,7 @@ import torch
 from wganvo.config import ModelConfig
 from wganvo.errors import DataError
 from wganvo.models import Critic, Generator, images_to_input, load_gan, load_pose_model, save_gan, save_pose_model
+from wganvo.models.export import load_model_state
 
 
 def _convs(module: torch.nn.Module, cls: type) -> list[torch.nn.Module]:
@@ -139,3 +140,36 @@ def test_bad_model_files_are_one_line_errors(tmp_path):
     (tmp_path / "junk.pt").write_bytes(b"not a torch file")
     with pytest.raises(DataError, match="not a readable model file"):
         load_pose_model(tmp_path / "junk.pt")
+
+
+def test_weights_of_another_architecture_are_one_line(tmp_path):
+    small = Critic(ModelConfig(width=0.125)).state_dict()
+    with pytest.raises(DataError, match=r"critic weights from a different architecture \(shapes differ") as e:
+        load_model_state(tmp_path / "c.pt", "critic", Critic(ModelConfig(width=0.25)), small)
+    assert "\n" not in str(e.value)
+    small.pop("value_head.bias")
+    with pytest.raises(DataError, match="missing: value_head.bias"):
+        load_model_state(tmp_path / "c.pt", "critic", Critic(ModelConfig(width=0.125)), small)
+
+
+def test_layer_norm_per_element_or_per_channel_as_the_authors():
+    torch.manual_seed(0)
+    element = Critic(ModelConfig(width=1.0))
+    torch.manual_seed(0)
+    channel = Critic(ModelConfig(width=1.0, layer_norm="channel"))
+    count = lambda m: sum(p.numel() for p in m.parameters())  # noqa: E731
+    assert round(count(element) / 1e6, 2) == 14.63
+    assert round(count(channel) / 1e6, 2) == 14.28  # the authors' critic
+    # Both normalise over (C, H, W) per sample; at initialisation (gain 1, bias 0) they agree.
+    x = torch.randn(3, 2, 96, 128)
+    a, b = element.trunk(x), channel.trunk(x)
+    torch.testing.assert_close(a, b, rtol=1e-5, atol=1e-5)
+    norm = channel.trunk[3]
+    assert tuple(norm.weight.shape) == (128,)
+    with torch.no_grad():
+        norm.weight[0] = 2.0  # a per-channel gain scales channel 0 only
+    h = channel.trunk[:3](x)
+    out = norm(h)
+    ref = torch.nn.functional.layer_norm(h, h.shape[1:])
+    torch.testing.assert_close(out[:, 0], 2 * ref[:, 0])
+    torch.testing.assert_close(out[:, 1:], ref[:, 1:])

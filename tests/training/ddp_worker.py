@@ -2,7 +2,7 @@
 
     ddp_worker.py FRAMES POINTS OUT
 
-Each rank trains the tiny world's fold 03 with the real runner (a WGAN-GP pretrain, then an
+Each rank trains the tiny world's fold 03 with the real run scaffold (a WGAN-GP pretrain, then an
 only_vo and a simultaneous finetune) and writes the weights it ends with to OUT/<run>/rank<r>.pt,
 so the test can compare the ranks (parameters); rank 0 also writes the usual outputs and MLflow runs.
 Last, an only_vo run of 40 steps in OUT/interrupted is stopped after its step-20 checkpoint, for
@@ -21,28 +21,21 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from tests.training.conftest import tiny_configs, with_steps  # noqa: E402
-from wganvo.training.runner import TrainingData, run_finetune, run_pretrain  # noqa: E402
+from tests.training.conftest import tiny_configs, tiny_job, with_steps  # noqa: E402
+from wganvo.training.scaffold import train  # noqa: E402
 
 
 def main() -> None:
     frames, points, out = (Path(a) for a in sys.argv[1:4])
+    world = (frames, points)
     rank = int(os.environ["RANK"])
     cfg = tiny_configs()
-    data = TrainingData(frames, points, ("00", "01", "02", "03"))
     results = {}
-    pre = run_pretrain(
-        data=data, fold="03", model_path=out / "pretrain" / "gan.pt", checkpoint_dir=out / "pretrain" / "checkpoints",
-        samples_path=None, model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], tracking=cfg["tracking"],
-    )  # fmt: skip
-    results["pretrain"] = pre
+    pre = tiny_job(world, out / "pretrain")
+    results["pretrain"] = train(dataclasses.replace(pre, out=dataclasses.replace(pre.out, samples=None)))
     ft = dataclasses.replace(with_steps(cfg["finetune"], only_vo_L_beta=60), log_every=10, checkpoint_every=20, lr=1e-3)
     for run in ("only_vo_L_beta", "simultaneous_L_beta"):
-        results[run] = run_finetune(
-            data=data, fold="03", run_name=run, pretrained=None, model_path=out / run / "model.pt",
-            run_info_path=out / run / "mlflow_run.json", checkpoint_dir=out / run / "checkpoints",
-            model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], finetune=ft, tracking=cfg["tracking"],
-        )  # fmt: skip
+        results[run] = train(tiny_job(world, out / run, run, finetune=ft))
     stopped = [0]
 
     def stop_at_20(k: int) -> None:
@@ -51,13 +44,8 @@ def main() -> None:
             raise KeyboardInterrupt  # both ranks stop after the same step
 
     try:
-        run_finetune(
-            data=data, fold="03", run_name="only_vo_L_beta", pretrained=None,
-            model_path=out / "interrupted" / "model.pt", run_info_path=out / "interrupted" / "mlflow_run.json",
-            checkpoint_dir=out / "interrupted" / "checkpoints", model=cfg["model"], train=cfg["train"],
-            pretrain=cfg["pretrain"], finetune=with_steps(ft, only_vo_L_beta=40),
-            tracking=cfg["tracking"], progress=stop_at_20,
-        )  # fmt: skip
+        train(tiny_job(world, out / "interrupted", "only_vo_L_beta", finetune=with_steps(ft, only_vo_L_beta=40)),
+              progress=stop_at_20)  # fmt: skip
     except KeyboardInterrupt:
         pass
     for name, result in results.items():

@@ -16,7 +16,6 @@ from wganvo.training.checkpoint import (
     latest_checkpoint,
     list_checkpoints,
     load_checkpoint,
-    load_model_state,
     restore_rng,
     save_checkpoint,
 )
@@ -49,7 +48,7 @@ def test_round_trip_weights_only_and_pruning(tmp_path):
     ck = load_checkpoint(latest_checkpoint(tmp_path))
     assert ck.step == 6 and ck.sampler["position"] == 3 and ck.extra == {"mlflow_run_id": "abc"}
     fresh = Critic(ModelConfig(width=0.125))
-    load_model_state("x", "critic", fresh, ck.models["critic"])
+    fresh.load_state_dict(ck.models["critic"])
     for a, b in zip(fresh.state_dict().values(), critic.state_dict().values(), strict=True):
         assert torch.equal(a, b)
     opt = torch.optim.Adam(fresh.parameters(), lr=1e-3)
@@ -80,16 +79,6 @@ def test_different_config_names_the_keys(tmp_path):
 def test_config_differences_treat_tuples_as_lists():
     assert config_differences({"a": [1, 2]}, {"a": (1, 2)}) == []
     assert config_differences({"a": [1, 2]}, {"a": (1, 3)}) == ["a ([1, 2] -> (1, 3))"]
-
-
-def test_weights_of_another_architecture_are_one_line(tmp_path):
-    small = Critic(ModelConfig(width=0.125)).state_dict()
-    with pytest.raises(TrainingError, match=r"critic weights from a different architecture \(shapes differ") as e:
-        load_model_state(tmp_path / "c.pt", "critic", Critic(ModelConfig(width=0.25)), small)
-    assert "\n" not in str(e.value)
-    small.pop("value_head.bias")
-    with pytest.raises(TrainingError, match="missing: value_head.bias"):
-        load_model_state(tmp_path / "c.pt", "critic", Critic(ModelConfig(width=0.125)), small)
 
 
 def test_unreadable_files(tmp_path):

@@ -14,8 +14,8 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs, with_steps
-from wganvo.training.runner import TrainingData, run_finetune
+from tests.training.conftest import tiny_configs, tiny_job, with_steps
+from wganvo.training.scaffold import train
 
 WORKER = Path(__file__).with_name("ddp_worker.py")
 
@@ -50,12 +50,6 @@ def test_two_gloo_ranks_agree_learn_and_resume_in_one_process(world, tmp_path, s
     ft = dataclasses.replace(with_steps(cfg["finetune"], only_vo_L_beta=40), log_every=10, checkpoint_every=20, lr=1e-3)
     assert not (out / "interrupted" / "model.pt").exists()
     info = json.loads((out / "only_vo_L_beta" / "mlflow_run.json").read_text())
-    result = run_finetune(
-        data=TrainingData(frames, points, ("00", "01", "02", "03")), fold="03", run_name="only_vo_L_beta",
-        pretrained=None, model_path=out / "interrupted" / "model.pt",
-        run_info_path=out / "interrupted" / "mlflow_run.json",
-        checkpoint_dir=out / "interrupted" / "checkpoints", model=cfg["model"], train=cfg["train"],
-        pretrain=cfg["pretrain"], finetune=ft, tracking=cfg["tracking"],
-    )  # fmt: skip
+    result = train(tiny_job(world, out / "interrupted", "only_vo_L_beta", finetune=ft))
     assert result.resumed_from == 20 and result.step == 40
     assert info["run_id"] == run_id and (out / "interrupted" / "model.pt").exists()

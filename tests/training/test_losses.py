@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from wganvo.config import ModelConfig
-from wganvo.geometry.torch_ops import matrix_to_quaternion
+from wganvo.geometry.quaternion import matrix_to_quaternion
 from wganvo.models import Critic, Generator
 from wganvo.training.feed import Batch
 from wganvo.training.losses import (
@@ -84,13 +84,12 @@ def test_training_step_penalty_equals_the_reference_function():
     m = StepModules(critic=critic, generator=gen)
     real = torch.rand(3, 2, 96, 128) * 2 - 1
     state = torch.get_rng_state()
-    _, _, grad, _, _ = _critic_forward(m, real, heads="value")
+    _, _, got, _, _ = _critic_forward(m, real, heads="value")
     torch.set_rng_state(state)  # the same fake pairs and alphas again
     with torch.no_grad():
         fake = gen(torch.randn(3, cfg.z_dim))
     alpha = sample_alpha(real)
     reference = gradient_penalty(lambda x: critic(x, heads="value")[0], real, fake, alpha)
-    got = ((grad.flatten(1).norm(dim=1) - 1) ** 2).mean()
     assert got.item() == pytest.approx(reference.item(), rel=1e-5)
 
 
@@ -146,9 +145,9 @@ def test_reprojection_loss_moves_frame_j_points_by_T_i_j():
     # Points of frame j in camera-j coordinates are moved into camera i by the true T_i_j = [R | t]:
     # with the estimate equal to the inverse motion the loss is large, with the true one zero.
     R = torch.tensor([[math.cos(0.2), 0.0, math.sin(0.2)], [0.0, 1.0, 0.0], [-math.sin(0.2), 0.0, math.cos(0.2)]])
-    q = matrix_to_quaternion(R)[None]
+    q = torch.from_numpy(matrix_to_quaternion(R.double().numpy())).float()[None]
     t = torch.tensor([[0.2, 0.0, 1.5]])
-    q_inv = matrix_to_quaternion(R.T)[None]
+    q_inv = torch.from_numpy(matrix_to_quaternion(R.T.double().numpy())).float()[None]
     t_inv = -(R.T @ t[0])[None]
     points = torch.tensor([[[1.0, 0.5, 12.0], [-2.0, -0.3, 20.0], [0.5, 1.0, 8.0]]])
     mask = torch.ones(1, 3, dtype=torch.bool)

@@ -10,41 +10,22 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs, with_steps
+from tests.training.conftest import tiny_configs, tiny_job, with_steps
 from wganvo.config import replace
 from wganvo.errors import ConfigError, TrainingError
 from wganvo.models import load_gan, load_pose_model
-from wganvo.training.runner import TrainingData, run_finetune, run_pretrain
-
-SEQUENCES = ("00", "01", "02", "03")
-
-
-def _data(world, points=True):
-    frames, pts = world
-    return TrainingData(frames, pts if points else None, SEQUENCES)
+from wganvo.training.scaffold import train
 
 
 def _pretrain(world, tmp_path, name="pre", **over):
-    cfg = tiny_configs(**over)
     out = tmp_path / name
-    result = run_pretrain(
-        data=_data(world, points=False), fold="03", model_path=out / "gan.pt", checkpoint_dir=out / "checkpoints",
-        samples_path=out / "samples.png", model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"],
-        tracking=cfg["tracking"],
-    )  # fmt: skip
-    return out, result
+    return out, train(tiny_job(world, out, points=False, **over))
 
 
 def _finetune(world, tmp_path, run, name, pretrained=None, notices=None, **over):
-    cfg = tiny_configs(**over)
     out = tmp_path / name
-    result = run_finetune(
-        data=_data(world), fold="03", run_name=run, pretrained=pretrained, model_path=out / "model.pt",
-        run_info_path=out / "mlflow_run.json", checkpoint_dir=out / "checkpoints", model=cfg["model"],
-        train=cfg["train"], pretrain=cfg["pretrain"], finetune=cfg["finetune"], tracking=cfg["tracking"],
-        notice=None if notices is None else notices.append,
-    )  # fmt: skip
-    return out, result
+    job = tiny_job(world, out, run, pretrained=pretrained, **over)
+    return out, train(job, notice=None if notices is None else notices.append)
 
 
 def test_pretrain_writes_the_gan_samples_and_a_tracked_run(world, tmp_path, store):
@@ -128,18 +109,12 @@ def _stop_after(n: int):
 
 
 def test_interrupted_finetune_resumes_to_the_same_weights(world, tmp_path, store):
-    cfg = tiny_configs()
     full, _ = _finetune(world, tmp_path, "simultaneous_L_beta", "full")
-    args = dict(
-        data=_data(world), fold="03", run_name="simultaneous_L_beta", pretrained=None,
-        model_path=tmp_path / "split" / "model.pt", run_info_path=tmp_path / "split" / "mlflow_run.json",
-        checkpoint_dir=tmp_path / "split" / "checkpoints",
-        **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
-    )  # fmt: skip
+    job = tiny_job(world, tmp_path / "split", "simultaneous_L_beta")
     with pytest.raises(_Stop):
-        run_finetune(**args, progress=_stop_after(4))  # checkpoint_every = 4
+        train(job, progress=_stop_after(4))  # checkpoint_every = 4
     notices = []
-    second = run_finetune(**args, notice=notices.append)
+    second = train(job, notice=notices.append)
     assert second.resumed_from == 4 and any("resuming from" in n for n in notices)
     a, _ = load_pose_model(full / "model.pt")
     b, _ = load_pose_model(tmp_path / "split" / "model.pt")
@@ -176,14 +151,8 @@ def test_checkpoints_of_another_config_are_replaced_or_refused(world, tmp_path, 
     other = dataclasses.replace(other, beta=50.0)
     _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=other, notices=notices)
     assert any("of another config replaced (finetune.beta (100.0 -> 50.0))" in n for n in notices)
-    cfg = tiny_configs()
     with pytest.raises(TrainingError, match=r"checkpoint from a different config: finetune.beta \(50.0 -> 100.0\)"):
-        run_finetune(
-            data=_data(world), fold="03", run_name="only_vo_L_beta", pretrained=None,
-            model_path=tmp_path / "x" / "model.pt", run_info_path=tmp_path / "x" / "mlflow_run.json",
-            checkpoint_dir=tmp_path / "x" / "checkpoints", resume=sorted((out / "checkpoints").iterdir())[-1],
-            **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
-        )  # fmt: skip
+        train(tiny_job(world, tmp_path / "x", "only_vo_L_beta", resume=sorted((out / "checkpoints").iterdir())[-1]))
 
 
 @pytest.mark.parametrize(
@@ -203,13 +172,8 @@ def test_bad_runs_are_one_line_errors(world, tmp_path, store, run, over, pretrai
 
 
 def test_l_p_without_points_is_refused(world, tmp_path, store):
-    cfg = tiny_configs()
     with pytest.raises(ConfigError, match="uses L_p, which needs triangulated points"):
-        run_finetune(
-            data=_data(world, points=False), fold="03", run_name="wganvo_L_p", pretrained=tmp_path / "gan.pt",
-            model_path=tmp_path / "m.pt", run_info_path=tmp_path / "r.json", checkpoint_dir=tmp_path / "c",
-            **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
-        )  # fmt: skip
+        train(tiny_job(world, tmp_path / "lp", "wganvo_L_p", points=False, pretrained=tmp_path / "gan.pt"))
 
 
 def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store):
@@ -240,12 +204,6 @@ def test_checkpoints_of_other_data_are_not_resumed(world, tmp_path, store):
     ft = with_steps(tiny_configs()["finetune"], only_vo_L_beta=4)
     _finetune(world, tmp_path, "only_vo_L_beta", "vo", finetune=ft)
     notices = []
-    cfg = tiny_configs(finetune=ft)
-    result = run_finetune(
-        data=TrainingData(other[0], other[1], SEQUENCES), fold="03", run_name="only_vo_L_beta", pretrained=None,
-        model_path=tmp_path / "vo" / "model.pt", run_info_path=tmp_path / "vo" / "mlflow_run.json",
-        checkpoint_dir=tmp_path / "vo" / "checkpoints", notice=notices.append,
-        **{k: cfg[k] for k in ("model", "train", "pretrain", "finetune", "tracking")},
-    )  # fmt: skip
+    result = train(tiny_job(other, tmp_path / "vo", "only_vo_L_beta", finetune=ft), notice=notices.append)
     assert result.resumed_from == 0
     assert any("data.fingerprint" in n for n in notices)

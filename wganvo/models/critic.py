@@ -3,7 +3,9 @@
 Input: a pair of frames (B, 2, 96, 128) in [-1, 1], frame i first. Trunk: five 5x5 stride-2
 convolutions to 64 (no normalisation), 128, 256, 512, 512 channels, LayerNorm over (C, H, W) on all
 but the first (WGAN-GP forbids batch norm in the critic: the gradient penalty is per sample),
-LeakyReLU 0.2; flattened to 512 x 3 x 4 = 6144 features. Two heads:
+LeakyReLU 0.2; flattened to 512 x 3 x 4 = 6144 features. `model.layer_norm` picks the norm's
+parameters: per element (14.63 M parameters in all at width 1.0) or per channel, as the
+authors' code (14.28 M). Two heads:
 - value: Linear -> 1, the critic's (unbounded) score of the pair being real;
 - pose: Linear 512, ReLU, dropout, Linear 512, ReLU, dropout, Linear 7 = t (3) and q (4), q
   normalised to unit length inside the network (w first; q and -q are the same rotation, the loss
@@ -20,7 +22,7 @@ from torch import nn
 
 from wganvo.config import ModelConfig
 from wganvo.geometry.torch_ops import normalize_quaternion
-from wganvo.models.layers import CRITIC_CHANNELS, KERNEL, POSE_HIDDEN, init_weights, scaled
+from wganvo.models.layers import CRITIC_CHANNELS, KERNEL, POSE_HIDDEN, ChannelLayerNorm, init_weights, scaled
 
 IMAGE_SIZE = (96, 128)  # height, width (paper, Sec. 4.1)
 FEATURE_SIZE = (3, 4)  # 96 x 128 halved five times
@@ -52,7 +54,7 @@ class Critic(nn.Module):
             h, w = h // 2, w // 2
             layers.append(nn.Conv2d(c_in, c_out, KERNEL, stride=2, padding=2))
             if k > 0:  # no normalisation on the first layer (DCGAN, WGAN-GP)
-                layers.append(nn.LayerNorm([c_out, h, w]))
+                layers.append(nn.LayerNorm([c_out, h, w]) if cfg.layer_norm == "element" else ChannelLayerNorm(c_out))
             layers.append(nn.LeakyReLU(0.2, inplace=True))
             c_in = c_out
         assert (h, w) == FEATURE_SIZE

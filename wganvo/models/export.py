@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import json
 import os
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -80,15 +81,30 @@ def _model_config(path: Path, data: Any) -> ModelConfig:
         raise DataError(f"{path}: {e}") from None
 
 
-def _build(path: Path, cls: type, cfg: ModelConfig, state: dict[str, torch.Tensor]) -> torch.nn.Module:
-    from wganvo.errors import TrainingError
-    from wganvo.training.checkpoint import load_model_state
+def load_model_state(
+    path: str | os.PathLike[str], name: str, module: torch.nn.Module, state: Mapping, error: type = DataError
+) -> None:
+    """`module.load_state_dict(state)`, with a one-line `error` naming the tensors that do not fit."""
+    own = module.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
+    if missing or unexpected or shapes:
+        parts = []
+        if shapes:
+            shown = ", ".join(f"{k} {tuple(state[k].shape)} -> {tuple(own[k].shape)}" for k in shapes[:4])
+            parts.append(f"shapes differ: {shown}" + (f" (+{len(shapes) - 4} more)" if len(shapes) > 4 else ""))
+        if missing:
+            parts.append(f"missing: {', '.join(missing[:4])}" + (" ..." if len(missing) > 4 else ""))
+        if unexpected:
+            parts.append(f"unexpected: {', '.join(unexpected[:4])}" + (" ..." if len(unexpected) > 4 else ""))
+        raise error(f"{path}: {name} weights from a different architecture ({'; '.join(parts)})")
+    module.load_state_dict(state)
 
+
+def _build(path: Path, cls: type, cfg: ModelConfig, state: dict[str, torch.Tensor]) -> torch.nn.Module:
     module = cls(cfg)
-    try:
-        load_model_state(path, cls.__name__.lower(), module, state)
-    except TrainingError as e:
-        raise DataError(str(e)) from None
+    load_model_state(path, cls.__name__.lower(), module, state)
     return module
 
 

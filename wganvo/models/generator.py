@@ -1,8 +1,7 @@
 """The WGANVO generator: a noise vector to a whole pair of consecutive frames (paper, Sec. 3, Fig. 2).
 
-z (z_dim, standard normal) -> Linear -> 512 x 6 x 8, BatchNorm, ReLU -> three 5x5 stride-2 transposed
-convolutions to 256, 128, 64 channels (BatchNorm, ReLU) -> a 5x5 stride-2 transposed convolution to
-2 x 96 x 128, tanh. The two output channels are frame i and frame j, in [-1, 1] like the critic's
+z (z_dim, standard normal) -> Linear -> 512 x 6 x 8, BatchNorm, ReLU -> four 5x5 stride-2 transposed
+convolutions: to 256, 128 and 64 channels (each with BatchNorm, ReLU), then to 2 x 96 x 128, tanh. The two output channels are frame i and frame j, in [-1, 1] like the critic's
 input. Channel counts scale with `ModelConfig.width` (1.0 = the paper).
 """
 
@@ -46,10 +45,3 @@ class Generator(nn.Module):
         h = self.project(z).view(B, self.base_channels, *BASE_SIZE)  # (B, 512w, 6, 8)
         h = torch.relu(self.project_norm(h))
         return torch.tanh(self.blocks(h))  # (B, 2, 96, 128)
-
-    def sample_noise(self, n: int, generator: torch.Generator | None = None) -> torch.Tensor:
-        """n standard-normal inputs (n, z_dim) on the generator's device."""
-        device = self.project.weight.device
-        if generator is not None and generator.device != device:
-            return torch.randn(n, self.cfg.z_dim, generator=generator).to(device)
-        return torch.randn(n, self.cfg.z_dim, generator=generator, device=device)

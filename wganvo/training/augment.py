@@ -1,6 +1,6 @@
 """Reversed pairs: a training pair played backwards, (j, i) with the inverse motion T_j_i.
 
-Not in the paper: an option (`train.reverse_pairs`, the probability per pair; 0 in the paper
+Not in the paper: an option (`finetune.reverse_pairs`, the probability per pair; 0 in the paper
 profile) for small datasets. A network that sees the same two frames with opposite labels,
 depending on their order, cannot regress the motion from the appearance of a place and has to
 read the motion between the frames: on the CPU profile's few thousand pairs this is what makes

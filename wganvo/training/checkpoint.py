@@ -168,22 +168,3 @@ def check_compatible(path: str | os.PathLike[str], ckpt: Checkpoint, identity: M
     diffs = config_differences(ckpt.identity, identity)
     if diffs:
         raise TrainingError(f"{path}: checkpoint from a different config: {', '.join(diffs)}")
-
-
-def load_model_state(path: str | os.PathLike[str], name: str, module: torch.nn.Module, state: Mapping) -> None:
-    """`module.load_state_dict(state)`, with a one-line error naming the tensors that do not fit."""
-    own = module.state_dict()
-    missing = sorted(set(own) - set(state))
-    unexpected = sorted(set(state) - set(own))
-    shapes = sorted(k for k in set(own) & set(state) if tuple(own[k].shape) != tuple(state[k].shape))
-    if missing or unexpected or shapes:
-        parts = []
-        if shapes:
-            shown = ", ".join(f"{k} {tuple(state[k].shape)} -> {tuple(own[k].shape)}" for k in shapes[:4])
-            parts.append(f"shapes differ: {shown}" + (f" (+{len(shapes) - 4} more)" if len(shapes) > 4 else ""))
-        if missing:
-            parts.append(f"missing: {', '.join(missing[:4])}" + (" ..." if len(missing) > 4 else ""))
-        if unexpected:
-            parts.append(f"unexpected: {', '.join(unexpected[:4])}" + (" ..." if len(unexpected) > 4 else ""))
-        raise TrainingError(f"{path}: {name} weights from a different architecture ({'; '.join(parts)})")
-    module.load_state_dict(state)

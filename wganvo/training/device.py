@@ -10,7 +10,6 @@
 from __future__ import annotations
 
 import contextlib
-from collections.abc import Iterator
 
 import torch
 
@@ -64,17 +63,3 @@ def to_device(
     if channels_last and array.dim() == 4:
         array = array.contiguous(memory_format=torch.channels_last)
     return array
-
-
-@contextlib.contextmanager
-def torch_threads(n: int) -> Iterator[None]:
-    """Use `n` intra-op threads inside the block (0 keeps torch's default)."""
-    if n <= 0:
-        yield
-        return
-    before = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(before)

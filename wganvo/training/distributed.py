@@ -16,6 +16,7 @@ from typing import Any
 
 import torch
 import torch.distributed as dist
+from torch.nn.parallel import DistributedDataParallel as DDP
 
 from wganvo.training.device import resolve_device
 
@@ -56,8 +57,6 @@ def wrap(module: torch.nn.Module, ctx: DistContext, find_unused: bool = False) -
     """
     if not ctx.distributed:
         return module
-    from torch.nn.parallel import DistributedDataParallel as DDP
-
     ids = [ctx.device.index] if ctx.device.type == "cuda" else None
     if ctx.device.type == "cuda":  # batch statistics over the global batch (SyncBatchNorm is CUDA-only)
         module = torch.nn.SyncBatchNorm.convert_sync_batchnorm(module)
@@ -82,20 +81,6 @@ def gather_objects(obj: Any, ctx: DistContext) -> list[Any]:
     return out
 
 
-def broadcast_object(obj: Any, ctx: DistContext) -> Any:
-    """Rank 0's `obj` on every rank."""
-    if not ctx.distributed:
-        return obj
-    box = [obj]
-    dist.broadcast_object_list(box, src=0)
-    return box[0]
-
-
 def barrier(ctx: DistContext) -> None:
     if ctx.distributed:
         dist.barrier()
-
-
-def shutdown(ctx: DistContext) -> None:
-    if ctx.distributed and dist.is_initialized():
-        dist.destroy_process_group()

@@ -25,18 +25,9 @@ import numpy as np
 import torch
 
 from wganvo.errors import TrainingError
+from wganvo.models.export import load_model_state
 from wganvo.progress import ProgressFn
-from wganvo.training.checkpoint import (
-    Checkpoint,
-    capture_rng,
-    check_compatible,
-    latest_checkpoint,
-    list_checkpoints,
-    load_checkpoint,
-    load_model_state,
-    restore_rng,
-    save_checkpoint,
-)
+from wganvo.training.checkpoint import Checkpoint, capture_rng, latest_checkpoint, restore_rng, save_checkpoint
 from wganvo.training.distributed import DistContext, gather_objects, mean_across_ranks
 from wganvo.training.feed import Feed
 
@@ -125,7 +116,7 @@ class TrainState:
         for name, module in self.modules.items():
             if name not in ckpt.models:
                 raise TrainingError(f"{path}: checkpoint has no {name} weights")
-            load_model_state(path, name, module, ckpt.models[name])
+            load_model_state(path, name, module, ckpt.models[name], TrainingError)
         for name, opt in self.optimizers.items():
             if name not in ckpt.optimizers:
                 raise TrainingError(f"{path}: checkpoint has no {name} optimiser state")
@@ -138,35 +129,6 @@ class TrainState:
         restore_rng(ranks[ctx.rank] if len(ranks) == ctx.world_size else ranks[0])
         self.extra.update(ckpt.extra)
         self.step = ckpt.step
-
-
-def find_resume(
-    folder: Path, identity: Mapping[str, Any], explicit: Path | None = None
-) -> tuple[Path, Checkpoint] | tuple[None, list[str]]:
-    """The checkpoint to continue from: `explicit` (refused with an error when incompatible), else
-    the newest in `folder` when compatible. Returns (path, checkpoint), or (None, differences)
-    where differences name the config keys of stale checkpoints in `folder` (empty if none)."""
-    if explicit is not None:
-        ckpt = load_checkpoint(explicit)
-        check_compatible(explicit, ckpt, identity)
-        return explicit, ckpt
-    path = latest_checkpoint(folder)
-    if path is None:
-        return None, []
-    ckpt = load_checkpoint(path)
-    try:
-        check_compatible(path, ckpt, identity)
-    except TrainingError as e:
-        return None, [str(e).split(": ", 2)[-1]]
-    return path, ckpt
-
-
-def remove_checkpoints(folder: Path) -> int:
-    """Delete the checkpoint files of `folder` (stale ones of another config); returns how many."""
-    found = list_checkpoints(folder)
-    for _, p in found:
-        p.unlink(missing_ok=True)
-    return len(found)
 
 
 def _stack(pending: list[Mapping[str, torch.Tensor]], keys: list[str], device: torch.device) -> torch.Tensor:

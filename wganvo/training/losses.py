@@ -67,11 +67,6 @@ def gradient_penalty(
     return ((norms - 1.0) ** 2).mean()
 
 
-def penalty_from_gradient(grad: torch.Tensor) -> torch.Tensor:
-    """(||g||_2 - 1)^2 averaged over samples, g (B, C, H, W) flattened per sample -> ()."""
-    return ((grad.flatten(1).norm(2, dim=1) - 1.0) ** 2).mean()
-
-
 def pose_loss_terms(
     t_hat: torch.Tensor, q_hat: torch.Tensor, t: torch.Tensor, q: torch.Tensor
 ) -> tuple[torch.Tensor, torch.Tensor]:

@@ -6,12 +6,13 @@ and a wider one between pairs, so the slight motion inside a pair is visible.
 
 from __future__ import annotations
 
-import os
-from pathlib import Path
+from collections.abc import Callable
 
 import numpy as np
+import torch
 
-from wganvo.fsutil import atomic_path
+from wganvo.data.pairs import PairDataset
+from wganvo.models import Generator
 
 
 def pairs_to_grid(pairs: np.ndarray, columns: int = 4, gap: int = 2, pair_gap: int = 8) -> np.ndarray:
@@ -37,13 +38,27 @@ def pairs_to_grid(pairs: np.ndarray, columns: int = 4, gap: int = 2, pair_gap: i
     return grid
 
 
-def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
-    """Write an (H, W) or (H, W, 3) uint8 image as PNG, atomically."""
-    import cv2
+def generated_grid(generator: Generator, n: int, seed: int, device: torch.device) -> Callable[[], np.ndarray]:
+    """A function drawing a grid of `n` generated pairs from fixed noise.
 
-    path = Path(path)
-    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image))
-    if not ok:
-        raise ValueError(f"{path}: PNG encoding failed for an image of shape {image.shape}")
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(buf.tobytes())
+    The noise has its own generator, seeded once: the training RNG is untouched, and every grid
+    of a run shows the same z, so the grids show the generator learning.
+    """
+    z = torch.randn(n, generator.cfg.z_dim, generator=torch.Generator().manual_seed(seed)).to(device)
+
+    def sample() -> np.ndarray:
+        was_training = generator.training
+        generator.eval()
+        with torch.no_grad():
+            pairs = generator(z).float().cpu().numpy()
+        generator.train(was_training)
+        return pairs_to_grid(pairs)
+
+    return sample
+
+
+def real_grid(dataset: PairDataset, n: int, seed: int) -> np.ndarray:
+    """A grid of `n` training pairs drawn with `seed` (beside the generated ones, for comparison)."""
+    rng = torch.Generator().manual_seed(seed)
+    idx = torch.randperm(len(dataset), generator=rng)[:n].numpy()
+    return pairs_to_grid(dataset.batch(idx).images)

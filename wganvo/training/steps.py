@@ -7,7 +7,7 @@ bf16 autocast.
 
 The critic sees real and generated pairs in one forward pass (2B rows; the critic has no batch
 statistics, LayerNorm is per sample, so this equals two passes) and the interpolates of the
-gradient penalty in a second one, whose input gradient is all the penalty needs.
+gradient penalty (losses.gradient_penalty) in a second one.
 """
 
 from __future__ import annotations
@@ -21,8 +21,8 @@ from wganvo.training.feed import Batch
 from wganvo.training.losses import (
     critic_loss,
     generator_loss,
-    interpolate,
-    penalty_from_gradient,
+    gradient_penalty,
+    pose_loss,
     pose_loss_terms,
     reprojection_loss,
     sample_alpha,
@@ -68,30 +68,32 @@ def _generate(m: StepModules, n: int) -> torch.Tensor:
 
 
 def _critic_forward(m: StepModules, real: torch.Tensor, heads: str):
-    """Scores (and pose) of real and generated pairs, and the gradient at the interpolates."""
+    """Scores (and pose) of real and generated pairs, and the gradient penalty at their interpolates."""
     B = real.shape[0]
     with torch.no_grad():
         fake = _generate(m, B)
     alpha = sample_alpha(real)  # (B, 1, 1, 1): one interpolation weight per sample
-    x_hat = interpolate(real, fake, alpha).requires_grad_(True)
+    with autocast(m.device, m.bf16):
+        value, t_hat, q_hat = m.critic(torch.cat([real, fake]), heads=heads)  # (2B, ...)
+    value = value.float()
+    s_real, s_fake = value[:B], value[B:]
     # The interpolates go through the plain critic: under DDP one wrapped forward per backward (the
     # wrapper tracks which parameters a forward used; the gradients of both passes still reach the
     # same parameters, whose DDP hooks average them over the ranks), and eager because
     # torch.compile'd graphs do not support the penalty's double backward.
     plain = m.critic_plain if m.critic_plain is not None else m.critic
-    with autocast(m.device, m.bf16):
-        value, t_hat, q_hat = m.critic(torch.cat([real, fake]), heads=heads)  # (2B, ...)
-        s_hat = plain(x_hat, heads="value")[0]
-    value = value.float()
-    s_real, s_fake = value[:B], value[B:]
-    (grad,) = torch.autograd.grad(s_hat.float().sum(), x_hat, create_graph=True)
-    return s_real, s_fake, grad, t_hat, q_hat
+
+    def score(x: torch.Tensor) -> torch.Tensor:
+        with autocast(m.device, m.bf16):
+            return plain(x, heads="value")[0].float()
+
+    gp = gradient_penalty(score, real, fake, alpha)
+    return s_real, s_fake, gp, t_hat, q_hat
 
 
 def critic_step(m: StepModules, real: Batch, gp_lambda: float) -> Metrics:
     """One WGAN-GP critic update on a real batch and as many generated pairs."""
-    s_real, s_fake, grad, _, _ = _critic_forward(m, real.x, heads="value")
-    gp = penalty_from_gradient(grad)
+    s_real, s_fake, gp, _, _ = _critic_forward(m, real.x, heads="value")
     loss = critic_loss(s_real, s_fake) + gp_lambda * gp
     m.opt_critic.zero_grad(set_to_none=True)
     loss.backward()
@@ -134,7 +136,7 @@ def pose_objective(obj: PoseObjective, t_hat: torch.Tensor, q_hat: torch.Tensor,
     l_x, l_q = pose_loss_terms(t_hat, q_hat, b.t, b.q)
     out = {"translation_error": l_x, "rotation_error": l_q}
     if obj.loss == "L_beta":
-        out["pose_loss"] = l_x + obj.beta * l_q  # eq. 3
+        out["pose_loss"] = pose_loss(t_hat, q_hat, b.t, b.q, obj.beta)  # eq. 3
     else:
         out["pose_loss"] = reprojection_loss(t_hat, q_hat, b.t, b.q, b.K, b.points, b.mask)  # eq. 7
     return out
@@ -157,9 +159,8 @@ def simultaneous_step(m: StepModules, b: Batch, obj: PoseObjective, gp_lambda: f
     The sum is minimised by one backward pass; the critic optimiser moves the trunk and value
     head, the pose optimiser the pose head (disjoint parameters, so nothing moves twice).
     """
-    s_real, s_fake, grad, t_hat, q_hat = _critic_forward(m, b.x, heads="all")
+    s_real, s_fake, gp, t_hat, q_hat = _critic_forward(m, b.x, heads="all")
     B = b.x.shape[0]
-    gp = penalty_from_gradient(grad)
     adversarial = critic_loss(s_real, s_fake) + gp_lambda * gp
     pose = pose_objective(obj, t_hat[:B], q_hat[:B], b)
     m.opt_critic.zero_grad(set_to_none=True)

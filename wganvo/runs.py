@@ -10,6 +10,9 @@ losses
 - `L_beta`: ||t - t_hat|| + beta ||q - q_hat|| (eq. 1-3);
 - `L_p`: reprojection of triangulated points (eq. 7-9).
 The paper's tables need wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta and wganvo_L_p.
+
+This is the one place that knows how a run's name is built and read (the config validates
+`runs` with it, training picks the variant by it, MLflow tags carry its parts).
 """
 
 from __future__ import annotations
@@ -44,7 +47,7 @@ class RunSpec:
         return self.loss == "L_p"
 
 
-def parse_run(name: str, where: str = "finetune.runs") -> RunSpec:
+def parse_run(name: str, where: str = "runs") -> RunSpec:
     """'wganvo_L_beta' -> RunSpec('wganvo', 'L_beta'); a one-line ConfigError for anything else."""
     for loss in LOSSES:
         suffix = "_" + loss

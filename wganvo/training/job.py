@@ -1,0 +1,170 @@
+"""A training job: what one pretrain or finetune run reads, writes and is configured with.
+
+A stage builds one `TrainJob` from its command line and params.yaml (`TrainJob.from_params`),
+and `scaffold.train` runs it. The job knows its fold's training data (`dataset`), and the
+resolved config every checkpoint, MLflow run and exported model records (`config`).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from wganvo.config import (
+    FinetuneConfig,
+    ModelConfig,
+    Params,
+    PretrainConfig,
+    TrackingConfig,
+    TrainConfig,
+    load_params,
+    replace,
+    to_dict,
+)
+from wganvo.data.pairs import PairDataset, training_split
+from wganvo.errors import ConfigError
+from wganvo.runs import RunSpec, parse_run
+
+PRETRAIN = "pretrain"  # the run name of a fold's GAN pretraining
+
+
+@dataclass(frozen=True)
+class TrainData:
+    """Where a fold's pairs come from."""
+
+    frames_dir: Path
+    points_dir: Path | None
+    sequences: tuple[str, ...]  # every sequence of the dataset (data.sequences)
+    strides: tuple[int, ...] = (1,)  # pairs.strides
+
+
+@dataclass(frozen=True)
+class Outputs:
+    """What a run writes."""
+
+    model: Path  # gan.pt (pretrain) or the pose model, model.pt (finetune)
+    checkpoints: Path  # the run's checkpoint folder
+    samples: Path | None = None  # pretrain: a PNG grid of generated pairs
+    run_info: Path | None = None  # finetune: mlflow_run.json, read by the evaluate stage
+
+
+@dataclass(frozen=True)
+class TrainJob:
+    fold: str  # the held-out sequence
+    run: str  # 'pretrain' or a finetune run '<variant>_<loss>'
+    data: TrainData
+    out: Outputs
+    model: ModelConfig
+    train: TrainConfig
+    pretrain: PretrainConfig
+    finetune: FinetuneConfig
+    tracking: TrackingConfig
+    pretrained: Path | None = None  # wganvo runs: the fold's gan.pt
+    resume: Path | None = None  # continue from this checkpoint (refused if its config differs)
+    fresh: bool = False  # ignore and remove existing checkpoints
+
+    @classmethod
+    def from_params(
+        cls,
+        params: Params | str | os.PathLike[str],
+        *,
+        fold: str,
+        run: str,
+        frames: Path,
+        out: Outputs,
+        points: Path | None = None,
+        pretrained: Path | None = None,
+        iterations: int | None = None,
+        device: str | None = None,
+        resume: Path | None = None,
+        fresh: bool = False,
+    ) -> TrainJob:
+        """The job of a stage: params.yaml (validated whole) with the command line's overrides."""
+        p = params if isinstance(params, Params) else load_params(params)
+        pretrain, finetune = p.pretrain, p.finetune
+        if iterations is not None and run == PRETRAIN:
+            pretrain = replace(pretrain, iterations=iterations)
+        elif iterations is not None:
+            finetune = replace(finetune, iterations={**finetune.iterations, parse_run(run, "--run").name: iterations})
+        return cls(
+            fold=fold,
+            run=run,
+            data=TrainData(frames, points, p.data.sequences, p.pairs.strides),
+            out=out,
+            model=p.model,
+            train=replace(p.train, device=device),
+            pretrain=pretrain,
+            finetune=finetune,
+            tracking=p.tracking,
+            pretrained=pretrained,
+            resume=resume,
+            fresh=fresh,
+        )
+
+    @property
+    def spec(self) -> RunSpec | None:
+        """The finetune run's variant and loss (None for the pretraining)."""
+        return None if self.run == PRETRAIN else parse_run(self.run, "--run")
+
+    @property
+    def stage(self) -> str:
+        return PRETRAIN if self.run == PRETRAIN else "finetune"
+
+    def dataset(self, with_points: bool) -> PairDataset:
+        """The fold's training pairs: every sequence but the held-out one (and its mirror)."""
+        if self.fold not in self.data.sequences:
+            raise ConfigError(f"fold {self.fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
+        return training_split(
+            self.data.frames_dir,
+            self.data.points_dir if with_points else None,
+            self.data.sequences,
+            self.fold,
+            mirrored=self.train.mirrored,
+            strides=self.data.strides,
+        )
+
+    def config(self, dataset: PairDataset) -> dict[str, Any]:
+        """The resolved config of the run, as its checkpoints, MLflow run and exported model record it.
+
+        A finetune run records its own length as `schedule.iterations` (resuming compares that, not
+        the other runs' lengths), and the WGAN-GP keys when it trains adversarially.
+        """
+        data = {
+            "train_tables": dataset.names,
+            "strides": list(self.data.strides),
+            "pairs": len(dataset),
+            "fingerprint": fingerprint(dataset),
+        }
+        spec = self.spec
+        if spec is None:
+            return {
+                "stage": PRETRAIN, "fold": self.fold, "run": PRETRAIN, "data": data,
+                "model": to_dict(self.model), "train": to_dict(self.train), "pretrain": to_dict(self.pretrain),
+            }  # fmt: skip
+        config = {
+            "stage": "finetune", "fold": self.fold, "run": spec.name, "variant": spec.variant, "loss": spec.loss,
+            "data": data, "model": to_dict(self.model), "train": to_dict(self.train),
+            "finetune": to_dict(self.finetune), "schedule": {"iterations": self.finetune.iterations[spec.name]},
+        }  # fmt: skip
+        if spec.adversarial:
+            config["pretrain"] = {k: to_dict(self.pretrain)[k] for k in ("n_critic", "gp_lambda", "lr", "betas")}
+        return config
+
+
+def fingerprint(dataset: PairDataset) -> str:
+    """A hash of the bytes of every table the run trains on (frames and points).
+
+    Part of a run's identity: a checkpoint of the same config but other data (a re-rendered or
+    re-preprocessed sequence) must not be resumed. Reads each file once (~0.5 GB/s).
+    """
+    digest = hashlib.sha256()
+    paths = [t.path for t in dataset.tables] + [t.path for t in dataset.point_tables or ()]
+    for path in paths:
+        digest.update(Path(path).name.encode())
+        with open(path, "rb") as f:
+            for chunk in iter(lambda: f.read(1 << 22), b""):
+                digest.update(chunk)
+    return digest.hexdigest()[:16]

@@ -1,0 +1,190 @@
+"""The one run scaffold: every pretrain and finetune run is `train(job)`.
+
+    check the job, join the process group (torchrun), open the fold's training pairs
+    seed train.seed; build the variant's modules and optimisers (variants.py)
+    resume from the newest compatible checkpoint (resume.py), or start fresh and seed
+        train.seed + 1 + rank for the training randomness (noise, interpolation weights,
+        dropout, reversed pairs)
+    open the MLflow run (rank 0; a resumed run continues its own)
+    run the loop (loop.py) over the variant's iteration
+    export the model, log it, write mlflow_run.json; end the MLflow run FINISHED (or FAILED/KILLED)
+
+Seeds: `train.seed` initialises the weights (the same on every rank) and the batch sampler; the
+training randomness comes from torch's generator seeded with seed + 1 + rank. Everything random
+is restored on resume. Works unchanged under torchrun (DDP): only rank 0 logs and writes.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+import torch
+
+from wganvo import tracking
+from wganvo.config import TrainConfig, config_hash, flatten
+from wganvo.data.pairs import BatchSampler
+from wganvo.errors import ConfigError
+from wganvo.progress import ProgressFn
+from wganvo.training.device import maybe_compile
+from wganvo.training.distributed import DistContext, init_distributed, wrap
+from wganvo.training.feed import Feed
+from wganvo.training.job import TrainJob
+from wganvo.training.loop import NullLogger, TrainState, run_loop
+from wganvo.training.resume import Notice, identity, resume
+from wganvo.training.samples import generated_grid, real_grid
+from wganvo.training.steps import StepModules
+from wganvo.training.variants import Variant, variant_for
+
+
+@dataclass(frozen=True)
+class RunResult:
+    step: int  # the final step
+    resumed_from: int  # 0 when trained from scratch
+    seconds: float
+    metrics: dict[str, float]  # the last logged window
+    run_id: str | None  # the MLflow run (None off rank 0)
+    modules: dict[str, torch.nn.Module] = field(default_factory=dict, repr=False)  # the trained models
+
+
+def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | None = None) -> RunResult:
+    """Run `job` to its last step (resuming where it stopped) and export its model."""
+    notice = notice or (lambda _: None)
+    variant_cls = variant_for(job)  # refuses a job without the inputs its run needs
+    spec = job.spec
+    ctx = _join(job.train)
+    dataset = job.dataset(with_points=spec is not None and spec.needs_points)
+    _check_batch(job.train, len(dataset), job.fold, ctx)
+    torch.manual_seed(job.train.seed)
+    variant = variant_cls(job, ctx)
+    sampler = BatchSampler(len(dataset), job.train.batch, job.train.seed, ctx.rank, ctx.world_size)
+    feed = Feed(dataset, sampler, ctx.device, job.train.channels_last, job.train.prefetch)
+    config = {**job.config(dataset), **variant.config()}
+    state = TrainState(variant.modules, variant.optimizers, feed, config, identity(config))
+    start = resume(state, job.out.checkpoints, job.resume, job.fresh, ctx, notice)
+    if not start:
+        variant.start_fresh(dataset)
+        torch.manual_seed(job.train.seed + 1 + ctx.rank)
+    params_hash = config_hash(config)
+    run = _open_run(job, config, params_hash, variant, state.extra.get("mlflow_run_id"), ctx)
+    state.extra["mlflow_run_id"] = getattr(run, "run_id", None)
+    logger = LastMetrics(run)
+    try:
+        m = _step_modules(variant, ctx, job.train, job.model.z_dim)
+        schedule = variant.schedule()
+        sample = None
+        if variant.generator is not None:
+            sample = generated_grid(variant.generator, job.pretrain.samples, job.train.seed, ctx.device)
+            if ctx.is_main and not start and schedule.sample_every:
+                run.log_image(real_grid(dataset, job.pretrain.samples, job.train.seed), "samples/real.png")
+        t0 = time.perf_counter()
+        run_loop(lambda step: variant.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
+                 logger, job.stage if spec is None else f"finetune {spec.name}", progress, sample)  # fmt: skip
+        seconds = time.perf_counter() - t0
+        if ctx.is_main:
+            variant.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset.names))
+            run.log_artifact(job.out.model, "model")
+            run.log_metrics({"train_seconds": seconds}, state.step)
+            if job.out.run_info is not None:
+                tracking.write_run_info(job.out.run_info, run)
+    except BaseException as e:
+        _end(run, "KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
+        raise
+    finally:
+        feed.close()
+    _end(run, "FINISHED")
+    return RunResult(state.step, start, seconds, logger.last, state.extra.get("mlflow_run_id"), state.modules)
+
+
+def _join(train: TrainConfig) -> DistContext:
+    if train.threads > 0:
+        torch.set_num_threads(train.threads)
+    return init_distributed(train.device)
+
+
+def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> None:
+    if train.batch < 1:
+        raise ConfigError(f"train.batch: expected a positive batch size, got {train.batch}")
+    if train.batch > n:
+        raise ConfigError(f"train.batch = {train.batch} is larger than the training set of fold {fold} ({n} pairs)")
+    if train.batch % ctx.world_size:
+        raise ConfigError(
+            f"train.batch = {train.batch} does not split evenly over {ctx.world_size} processes (torchrun)"
+        )
+
+
+def _step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
+    """The modules as the steps run them: DDP-wrapped and compiled where asked, the plain critic beside."""
+    critic, generator = variant.modules["critic"], variant.generator
+    return StepModules(
+        critic=maybe_compile(wrap(critic, ctx, find_unused=True), train),  # a step uses one head only
+        critic_plain=critic,
+        generator=None if generator is None else maybe_compile(wrap(generator, ctx), train),
+        opt_critic=variant.optimizers.get("critic"),
+        opt_generator=variant.optimizers.get("generator"),
+        opt_pose=variant.optimizers.get("pose"),
+        z_dim=z_dim,
+        device=ctx.device,
+        bf16=train.bf16,
+        channels_last=train.channels_last,
+    )
+
+
+def _open_run(
+    job: TrainJob, config: Mapping[str, Any], params_hash: str, variant: Variant, resume_id: str | None,
+    ctx: DistContext,
+):  # fmt: skip
+    """The run's MLflow run (rank 0), created or continued; a logger that drops everything elsewhere."""
+    if not ctx.is_main:
+        return NullLogger()
+    spec = job.spec
+    variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)
+    tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, run=job.run,
+                             params_hash=params_hash, root=tracking.project_root())  # fmt: skip
+    pretrain_run = getattr(variant, "pretrained", {}).get("mlflow_run_id")
+    if pretrain_run:
+        tags["pretrain_run_id"] = str(pretrain_run)
+    uri = tracking.tracking_uri(configured=job.tracking.uri)
+    experiment_id = tracking.init_store(uri, job.tracking.experiment)
+    run = tracking.start_run(uri, experiment_id, f"{job.run}-{job.fold}", tags, resume_run_id=resume_id)
+    run.log_params(flatten(config))
+    return run
+
+
+def _meta(job: TrainJob, step: int, params_hash: str, run_id: str | None, tables: list[str]) -> dict[str, Any]:
+    """What an exported model says about the run that trained it."""
+    meta: dict[str, Any] = {"stage": job.stage, "fold": job.fold, "run": job.run}
+    if job.spec is not None:
+        meta.update(variant=job.spec.variant, loss=job.spec.loss)
+    meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=tables)
+    return meta
+
+
+def _end(run, status: str) -> None:
+    if hasattr(run, "end"):
+        try:
+            run.end(status)
+        except Exception:  # never hide the training error behind a tracking one
+            pass
+
+
+class LastMetrics:
+    """A logger wrapper remembering the last logged window (for the stage's summary line)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.last: dict[str, float] = {}
+
+    def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
+        self.last = dict(metrics)
+        self.inner.log_metrics(metrics, step)
+
+    def log_image(self, image: np.ndarray, artifact_file: str) -> None:
+        self.inner.log_image(image, artifact_file)
+
+    def flush(self) -> None:
+        self.inner.flush()
+
