@@ -26,23 +26,14 @@ def main(
     import time
 
     from wganvo.config import config_hash, flatten, load_section, replace, to_dict
-    from wganvo.data.frames import open_frames
-    from wganvo.errors import DataError
-    from wganvo.evaluation.evaluate import evaluate_model, write_outputs
-    from wganvo.models import load_pose_model
+    from wganvo.evaluation.evaluate import evaluate_model, open_evaluation, write_outputs
     from wganvo.training.device import resolve_device
 
     cfg = load_section("evaluate", params)
     train = replace(load_section("train", params), device=device)
     tracking_cfg = load_section("tracking", params)
-    table = open_frames(frames)
-    if table.sequence != fold:
-        raise DataError(f"{frames}: holds sequence {table.sequence}, but --fold is {fold}")
     torch_device = resolve_device(train.device)
-    critic, meta = load_pose_model(model, map_location=torch_device)
-    held_out = meta.get("fold", meta.get("held_out"))
-    if held_out is not None and str(held_out) != fold:
-        raise DataError(f"{model}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
+    critic, _, table = open_evaluation(model, frames, fold, torch_device)
     start = time.perf_counter()
     with progress_bar(f"evaluate {fold} {run}", len(table) - 1, "pairs") as advance:
         ev = evaluate_model(critic, table.images, table.poses, fold, run, cfg, torch_device, progress=advance)

@@ -29,7 +29,8 @@ def main(
     if (images is None) == (video is None):
         raise fail("give exactly one of --images DIR or --video FILE")
     from wganvo.data.kitti import write_poses
-    from wganvo.evaluation.infer import infer, iter_folder, iter_video, list_images, plot_trajectory, video_frame_count
+    from wganvo.evaluation.infer import infer, iter_folder, iter_video, list_images, video_frame_count
+    from wganvo.evaluation.plots import plot_trajectories_topdown
     from wganvo.models import load_pose_model
     from wganvo.training.device import resolve_device
 
@@ -45,7 +46,8 @@ def main(
     write_poses(out, result.poses)
     trained = f"fold {meta['fold']}, {meta.get('run', '?')}" if "fold" in meta else "?"
     if plot is not None:
-        plot_trajectory(plot, result.poses, title=f"{Path(source).name}: {len(result.poses)} frames")
+        title = f"{Path(source).name}: {len(result.poses)} frames"
+        plot_trajectories_topdown(plot, None, {"estimate": result.poses}, title=title)
     x0, y0, w, h = result.crop_box
     echo(
         f"{out}: {len(result.poses)} poses from {source} ({result.native_size[0]}x{result.native_size[1]}, "

@@ -21,29 +21,20 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to a summary MLflow run")] = True,
 ) -> None:
-    from wganvo.config import load_section
+    from wganvo.config import load_params
+    from wganvo.evaluation import record
     from wganvo.evaluation.collect import collect
+    from wganvo.evaluation.history import pipeline_curves, sample_grids
     from wganvo.evaluation.report import ReportInputs, build_report
 
-    folds = load_section("train", params).folds
-    runs = load_section("finetune", params).runs
-    data = load_section("data", params)
-    report_cfg = load_section("report", params)
-    tracking_cfg = load_section("tracking", params)
-    results = collect(eval_dir, folds, runs)
-
-    samples, curves = {}, {}
+    p = load_params(params)
+    results = collect(eval_dir, p.folds, p.runs)
     uri = experiment_id = None
     if track:
-        from wganvo.evaluation import record
-
-        uri, experiment_id = record.store(tracking_cfg.uri, tracking_cfg.experiment)
-    if models is not None:
-        samples = {f: models / "pretrain" / f / "samples.png" for f in folds}
-        samples = {f: p for f, p in samples.items() if p.is_file()}
-        if uri is not None:
-            curves = _curves(uri, models, folds, runs)
-    inputs = ReportInputs(results, gt, report_cfg.title, data.source, samples, curves)
+        uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
+    samples = sample_grids(models, p.folds) if models is not None else {}
+    curves = pipeline_curves(uri, models, p.folds, p.runs) if models is not None and uri is not None else {}
+    inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves)
     report = build_report(inputs, out)
     for check in report.learning:
         echo(
@@ -53,37 +44,8 @@ def main(
     echo(f"{report.paths['report_html']}, {report.paths['report_md']}, {report.paths['summary']}")
     if uri is None:
         return
-    from wganvo import tracking
-    from wganvo.config import config_hash
-    from wganvo.evaluation.record import numeric_metrics
-
-    tags = tracking.run_tags(
-        stage="report", fold="all", variant="report", loss="none", run="report",
-        params_hash=config_hash({"folds": list(folds), "runs": list(runs), "source": data.source}),
+    handle = record.log_report(
+        uri, experiment_id, report.summary, list(report.paths.values()), list(report.figures.values()),
+        folds=p.folds, runs=p.runs, source=p.data.source,
     )  # fmt: skip
-    handle = tracking.start_run(uri, experiment_id, "report", tags)
-    handle.log_params({"folds": list(folds), "runs": list(runs), "data.source": data.source})
-    handle.log_metrics(numeric_metrics(report.summary), step=0)
-    for path in report.paths.values():
-        handle.log_artifact(path, "report")
-    for path in report.figures.values():
-        handle.log_artifact(path, "report/figures")
-    handle.end()
     echo(f"logged to MLflow run {handle.run_id} ({uri})")
-
-
-def _curves(uri: str, models: Path, folds, runs) -> dict:
-    from wganvo import tracking
-    from wganvo.evaluation.history import fold_curves, pretrain_run_id
-
-    out = {}
-    for fold in folds:
-        ids = {"pretrain": pretrain_run_id(models / "pretrain" / fold / "gan.pt")}
-        for run in runs:
-            info = models / "finetune" / fold / run / "mlflow_run.json"
-            if info.is_file():
-                ids[run] = tracking.read_run_info(info)["run_id"]
-        curves = fold_curves(uri, ids)
-        if curves:
-            out[fold] = curves
-    return out

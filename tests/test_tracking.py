@@ -131,7 +131,7 @@ def test_a_run_logs_params_metrics_images_and_can_be_reopened(tmp_path, monkeypa
     tracking.write_run_info(tmp_path / "m" / "mlflow_run.json", run)
     info = tracking.read_run_info(tmp_path / "m" / "mlflow_run.json")
     assert info == {"run_id": run.run_id, "experiment_id": exp, "tracking_uri": uri}
-    again = tracking.open_run(tmp_path / "m" / "mlflow_run.json")
+    again = tracking.TrackedRun(info["tracking_uri"], info["run_id"], info["experiment_id"])
     again.log_metrics({"t_rel": 4.2}, 0)
     again.end()
     assert client.get_run(run.run_id).data.metrics["t_rel"] == 4.2

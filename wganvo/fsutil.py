@@ -1,18 +1,24 @@
 """Atomic outputs: everything is written under a temporary name and renamed into place.
 
 An interrupted stage therefore leaves either the old output or the complete new one, never a
-half-written file under the final name.
+half-written file under the final name. The JSON and PNG writers every stage uses live here too.
 """
 
 from __future__ import annotations
 
 import contextlib
+import json
+import math
 import os
 import shutil
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
+
+import numpy as np
+
+from wganvo.errors import DataError
 
 
 def _tmp_sibling(path: Path, suffix: str = "") -> Path:
@@ -77,3 +83,50 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
             shutil.rmtree(old, ignore_errors=True)
         else:
             old.unlink(missing_ok=True)
+
+
+# --------------------------------------------------------------------------------------------
+# JSON and PNG
+
+
+def finite_or_none(value: Any) -> Any:
+    """JSON has no NaN: nan and inf become null, recursively; numpy scalars become Python numbers."""
+    if isinstance(value, dict):
+        return {k: finite_or_none(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [finite_or_none(v) for v in value]
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    return value
+
+
+def write_json(path: str | os.PathLike[str], data: Any) -> None:
+    """Write JSON atomically, keys in the order given, NaN and inf as null."""
+    with atomic_open(path, "w") as f:
+        json.dump(finite_or_none(data), f, indent=2, allow_nan=False)
+        f.write("\n")
+
+
+def read_json(path: str | os.PathLike[str]) -> Any:
+    """Parsed JSON; a one-line `DataError` naming the file (and line) when missing or malformed."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise DataError(f"{path}: no such file") from None
+    except json.JSONDecodeError as e:
+        raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
+
+
+def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:
+    """Write an (H, W) or (H, W, 3) uint8 image as PNG, atomically."""
+    import cv2  # not at import time: most users of this module never write an image
+
+    path = Path(path)
+    ok, buf = cv2.imencode(".png", np.ascontiguousarray(image))
+    if not ok:
+        raise ValueError(f"{path}: PNG encoding failed for an image of shape {image.shape}")
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(buf.tobytes())

@@ -10,7 +10,3 @@ from __future__ import annotations
 from collections.abc import Callable
 
 ProgressFn = Callable[[int], None]
-
-
-def noop(_: int) -> None:
-    """A progress callback that ignores its argument."""

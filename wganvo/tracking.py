@@ -17,7 +17,7 @@ few times when the database is busy).
 
 Runs. `start_run` creates a run (or reopens one by id, to resume), `TrackedRun` logs params,
 buffered metrics, images and files, and `write_run_info` leaves `mlflow_run.json` beside a model
-so later stages (evaluate) log into the same run through `open_run`.
+so later stages (evaluate) find the run (`read_run_info`).
 """
 
 from __future__ import annotations
@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from wganvo.errors import ConfigError, DataError
-from wganvo.fsutil import atomic_open
+from wganvo.fsutil import write_json, write_png
 
 DB_NAME = "mlflow.db"
 ARTIFACTS_DIR = "mlartifacts"
@@ -145,7 +145,8 @@ def git_commit(root: Path | None = None) -> str:
 def run_tags(
     *, stage: str, fold: str, variant: str, loss: str, run: str, params_hash: str, root: Path | None = None
 ) -> dict[str, str]:
-    """The tags every run carries (INTERFACES.md), plus DVC's stage address and experiment name."""
+    """The tags every run carries (stage, fold, variant, loss, run, git commit, params hash), plus DVC's stage
+    address and experiment name."""
     tags = {
         "stage": stage,
         "fold": fold,
@@ -232,8 +233,6 @@ class TrackedRun:
 
     def log_image(self, image: np.ndarray, artifact_file: str) -> None:
         """An (H, W) or (H, W, 3) uint8 image as a PNG artifact at `artifact_file` ('samples/x.png')."""
-        from wganvo.training.samples import write_png
-
         folder, name = os.path.split(artifact_file)
         with tempfile.TemporaryDirectory() as tmp:
             path = Path(tmp) / name
@@ -276,11 +275,22 @@ def start_run(
     return TrackedRun(uri, created.info.run_id, experiment_id)
 
 
+def metric_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """{metric: (steps, values)} of every metric of the run logged at two or more steps, by step."""
+    client = _client(uri)
+    out = {}
+    for key in sorted(client.get_run(run_id).data.metrics):
+        history = client.get_metric_history(run_id, key)
+        if len(history) < 2:
+            continue
+        history = sorted(history, key=lambda m: (m.step, m.timestamp))
+        out[key] = (np.array([m.step for m in history], np.int64), np.array([m.value for m in history], np.float64))
+    return out
+
+
 def write_run_info(path: str | os.PathLike[str], run: TrackedRun) -> None:
     """`mlflow_run.json`: {"run_id", "experiment_id", "tracking_uri"} (atomically)."""
-    with atomic_open(path, "w") as f:
-        json.dump(run.info, f, indent=2)
-        f.write("\n")
+    write_json(path, run.info)
 
 
 def read_run_info(path: str | os.PathLike[str]) -> dict[str, str]:
@@ -296,12 +306,3 @@ def read_run_info(path: str | os.PathLike[str]) -> dict[str, str]:
     if missing:
         raise DataError(f"{path}: expected string keys {', '.join(RUN_INFO_KEYS)}; missing {', '.join(missing)}")
     return info
-
-
-def open_run(info_path: str | os.PathLike[str], uri: str | None = None) -> TrackedRun:
-    """Reopen the run an `mlflow_run.json` names, to log more into it (the evaluate stage).
-
-    `uri` overrides the store recorded in the file (default: the recorded one).
-    """
-    info = read_run_info(info_path)
-    return TrackedRun(uri or info["tracking_uri"], info["run_id"], info["experiment_id"])

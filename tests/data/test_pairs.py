@@ -103,17 +103,6 @@ def test_split_never_lets_the_held_out_sequence_or_its_mirror_into_a_batch(tmp_p
     assert seen == set(range(8)) - banned  # every other table (and mirror) did reach a batch
 
 
-def test_dataset_pickles_as_paths(tmp_path, rng):
-    make_tables(tmp_path, rng)
-    ds = training_split(tmp_path / "frames", tmp_path / "points", TABLES, "01")
-    blob = pickle.dumps(ds)
-    assert len(blob) < 4000  # the maps are reopened, not copied
-    again = pickle.loads(blob)
-    a, b = ds.batch(np.arange(10)), again.batch(np.arange(10))
-    np.testing.assert_array_equal(a.images, b.images)
-    np.testing.assert_array_equal(a.points, b.points)
-
-
 def test_sampler_same_seed_same_batches_and_full_epochs():
     a = [next(s) for s in [BatchSampler(20, 4, seed=1)] for _ in range(10)]
     b = [next(s) for s in [BatchSampler(20, 4, seed=1)] for _ in range(10)]

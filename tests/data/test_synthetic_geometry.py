@@ -1,4 +1,4 @@
-"""The synthetic world's geometry, tested the way one would test a camera rig (issue 3).
+"""The synthetic world's geometry, tested the way one would test a camera rig.
 
 SIFT stereo matches of frame i (ratio test, same row), triangulated with P0 and P1 of the
 sequence's calib.txt, moved by the ground-truth motion T_(i+1)_i = inv(T_w_(i+1)) T_w_i into

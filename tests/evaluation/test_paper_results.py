@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from wganvo.evaluation.paper_results import ORB_MONO, ORB_STEREO, TABLE2, TABLE3, TABLE4, paper_score
+from wganvo.evaluation.paper_results import LOSSES, ORB_MONO, ORB_SLAM2, ORB_STEREO, TRAINING_TYPES, paper_score
 
 PAPER = Path(__file__).resolve().parents[2].parent / "shared" / "paper.tex"
 
@@ -38,9 +38,9 @@ def _pairs(values: list[float | None]) -> list[tuple[float, float] | None]:
 def test_tables_match_the_paper_source():
     tex = PAPER.read_text()
     checks = [
-        ("tab:semi-sup-results", TABLE2, ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta")),
-        ("tab:orb-slam", TABLE4, ("wganvo_L_beta", ORB_MONO, ORB_STEREO)),
-        ("tab:cost_func", TABLE3, ("wganvo_L_beta", "wganvo_L_p")),
+        ("tab:semi-sup-results", TRAINING_TYPES, ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta")),
+        ("tab:orb-slam", ORB_SLAM2, ("wganvo_L_beta", ORB_MONO, ORB_STEREO)),
+        ("tab:cost_func", LOSSES, ("wganvo_L_beta", "wganvo_L_p")),
     ]
     for label, table, methods in checks:
         rows = _rows(tex, label)

@@ -16,7 +16,8 @@ from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
 from wganvo.evaluation.baselines.sequence import REPORTED_ALIGNMENT
 from wganvo.evaluation.collect import collect
 from wganvo.evaluation.report import ReportInputs, build_report
-from wganvo.evaluation.scoring import metrics_dict, score_method, write_json
+from wganvo.evaluation.scoring import metrics_dict, score_method
+from wganvo.fsutil import write_json
 from wganvo.geometry.se3 import accumulate, make_pose, relative_poses
 
 RUNS = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
@@ -102,7 +103,7 @@ def test_tables_bold_the_best_and_skip_the_reference(built):
     root, report = built
     t = {f: {m: f"{v['t_rel']:.2f}" for m, v in d.items()} for f, d in report.summary["folds"].items()}
     md = (root / "reports" / "report.md").read_text()
-    table2 = md[md.index("### Table 2") : md.index("### Table 3")]
+    table2 = md[md.index("### Types of training") : md.index("### WGANVO against classical")]
     row03 = next(line for line in table2.splitlines() if line.startswith("| 03 "))
     cells = [c.strip() for c in row03.strip("|").split("|")]
     # Sequence | WGANVO t r | Only-VO t r | Simult t r | Constant motion t r
@@ -110,10 +111,10 @@ def test_tables_bold_the_best_and_skip_the_reference(built):
     assert cells[3] == t["03"]["only_vo_L_beta"] and cells[5] == t["03"]["simultaneous_L_beta"]
     assert not cells[7].startswith("**")  # constant motion: a reference, never bold
     assert "| **mean** |" in table2
-    table3 = md[md.index("### Table 3") : md.index("### Table 4")]
+    table3 = md[md.index("### Loss functions") : md.index("### Every metric")]
     row07 = next(line for line in table3.splitlines() if line.startswith("| 07 "))
     assert [c.strip() for c in row07.strip("|").split("|")][3] == f"**{t['07']['wganvo_L_p']}**"  # L_p wins
-    table4 = md[md.index("### Table 4") : md.index("### Every metric")]
+    table4 = md[md.index("### WGANVO against classical") : md.index("### Loss functions")]
     assert "Classical mono (Sim(3))" in table4 and "Classical stereo" in table4
     assert not re.search(r"\d\.\d\d \(", md)  # synthetic data: no published figures beside ours
 
@@ -121,7 +122,7 @@ def test_tables_bold_the_best_and_skip_the_reference(built):
 def test_html_is_self_contained(built):
     root, report = built
     text = (root / "reports" / "report.html").read_text()
-    assert "<table>" in text and "Table 2" in text
+    assert "<table>" in text and "the paper&#x27;s Table 1" in text
     sources = re.findall(r'src="([^"]+)"', text)
     assert sources and all(s.startswith("data:image/png;base64,") for s in sources)
     assert not re.search(r"(href|src)=\"(https?:)?//", text)
@@ -143,9 +144,9 @@ def test_paper_figures_appear_on_kitti_data(tmp_path):
     results = collect(root / "eval", ("03",), RUNS)
     report = build_report(ReportInputs(results, root / "poses", data_source="kitti"), root / "reports")
     md = (root / "reports" / "report.md").read_text()
-    assert "(8.96)" in md and "(5.70)" in md  # Table 2, WGANVO on 03, as published
-    assert "(1.12)" in md and "(0.73)" in md  # Table 4, ORB-SLAM2 mono and stereo on 03
-    assert "(9.68)" in md  # Table 3, L_p on 03
+    assert "(8.96)" in md and "(5.70)" in md  # the paper's Table 1, WGANVO on 03, as published
+    assert "(1.12)" in md and "(0.73)" in md  # its Table 2, ORB-SLAM2 mono and stereo on 03
+    assert "(9.68)" in md  # its Table 3, L_p on 03
     synthetic = build_report(ReportInputs(results, root / "poses"), root / "synthetic")
     assert "(8.96)" not in (root / "synthetic" / "report.md").read_text()
     assert report.tables and synthetic.tables

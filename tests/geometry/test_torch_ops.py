@@ -5,15 +5,13 @@ import torch
 
 from wganvo.geometry import torch_ops
 from wganvo.geometry.projection import project
-from wganvo.geometry.quaternion import matrix_to_quaternion, quaternion_to_matrix
+from wganvo.geometry.quaternion import quaternion_to_matrix
 
 
 def test_agrees_with_numpy(rng):
     q = rng.normal(size=(100, 4))
     R = quaternion_to_matrix(q)
     np.testing.assert_allclose(torch_ops.quaternion_to_matrix(torch.tensor(q)).numpy(), R, atol=1e-12)
-    np.testing.assert_allclose(torch_ops.matrix_to_quaternion(torch.tensor(R)).numpy(),
-                               matrix_to_quaternion(R), atol=1e-12)
     K = np.array([[50.0, 0, 64], [0, 50, 48], [0, 0, 1]])
     X = rng.uniform([-2, -2, 5], [2, 2, 10], size=(7, 3))
     np.testing.assert_allclose(torch_ops.project(torch.tensor(K), torch.tensor(X)).numpy(), project(K, X))

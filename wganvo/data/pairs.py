@@ -63,7 +63,6 @@ class PairDataset:
         frame_paths = [Path(p) for p in frames]
         point_paths = None if points is None else [Path(p) for p in points]
         strides = tuple(int(k) for k in strides)
-        self._args = (frame_paths, point_paths, strides, pad_points)
         if not frame_paths:
             raise DataError("a pair dataset needs at least one frames table")
         if not strides or any(k < 1 for k in strides):
@@ -117,13 +116,6 @@ class PairDataset:
                     f"{pts.path}: points of {pts.name} ({len(pts)} frames) do not match the frames table "
                     f"{table.path} ({table.name}, {len(table)} frames)"
                 )
-
-    # Pickled as its arguments: a DataLoader worker reopens the memory maps instead of copying them.
-    def __getstate__(self) -> Mapping[str, Any]:
-        return {"args": self._args}
-
-    def __setstate__(self, state: Mapping[str, Any]) -> None:
-        self.__init__(*state["args"])
 
     def __len__(self) -> int:
         return int(self.pair_table.shape[0])
@@ -194,6 +186,18 @@ class PairDataset:
         return points, mask
 
 
+def training_tables(sequences: Sequence[str], held_out: str | None, mirrored: bool = True) -> list[str]:
+    """The names of a leave-one-sequence-out fold's training tables, in order: every sequence but
+    `held_out` ('08', then '08m' when `mirrored`). Neither the held-out sequence nor its mirror is
+    ever among them; the pair datasets and the constant-motion baseline both train on these."""
+    names = [n for s in sequences if s != held_out for n in ((s, s + "m") if mirrored else (s,))]
+    if held_out is not None:
+        assert held_out not in names and held_out + "m" not in names  # internal invariant
+    if not names:
+        raise DataError(f"fold {held_out}: no training sequence left ({list(sequences)} holds only the held-out one)")
+    return names
+
+
 def training_split(
     frames_dir: str | os.PathLike[str],
     points_dir: str | os.PathLike[str] | None,
@@ -203,22 +207,11 @@ def training_split(
     strides: Sequence[int] = (1,),
     pad_points: int | None = None,
 ) -> PairDataset:
-    """Pairs of every sequence except `held_out` (and its mirror), with their mirrors when `mirrored`.
+    """Pairs of the fold's `training_tables` (`frames_dir`/XX.arrow, points likewise in `points_dir`).
 
-    Tables are `frames_dir`/XX.arrow and XXm.arrow (points likewise in `points_dir`). Neither the
-    held-out sequence nor its mirror is ever opened.
+    Neither the held-out sequence nor its mirror is ever opened.
     """
-    names = []
-    for s in sequences:
-        if s == held_out:
-            continue
-        names.append(s)
-        if mirrored:
-            names.append(s + "m")
-    if held_out is not None:
-        assert held_out not in names and held_out + "m" not in names  # internal invariant
-    if not names:
-        raise DataError(f"no training sequences: {list(sequences)} without {held_out}")
+    names = training_tables(sequences, held_out, mirrored)
     frames = [Path(frames_dir) / f"{n}.arrow" for n in names]
     points = None if points_dir is None else [Path(points_dir) / f"{n}.arrow" for n in names]
     return PairDataset(frames, points, strides=strides, pad_points=pad_points)

@@ -1,6 +1,6 @@
 """Gather what the evaluate and baselines stages wrote, for the report.
 
-Layout read (INTERFACES.md):
+Layout read (as dvc.yaml writes it):
 
     eval/XX/<run>/{metrics.json, trajectory.txt, timings.json}                       evaluate
     eval/XX/baselines/{metrics.json, timings.json, trajectories/<method>.txt}        baselines
@@ -23,7 +23,7 @@ import numpy as np
 from wganvo.data.kitti import read_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
-from wganvo.evaluation.scoring import read_json
+from wganvo.fsutil import read_json
 
 
 @dataclass(frozen=True)

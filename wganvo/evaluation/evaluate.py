@@ -23,13 +23,15 @@ import numpy as np
 import torch
 
 from wganvo.config import EvaluateConfig
+from wganvo.data.frames import FrameTable, open_frames
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
-from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary, write_json
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary
+from wganvo.fsutil import write_json
 from wganvo.geometry.quaternion import label_to_pose
 from wganvo.geometry.se3 import accumulate
-from wganvo.models.critic import images_to_input
+from wganvo.models import images_to_input, load_pose_model
 from wganvo.progress import ProgressFn
 
 
@@ -113,6 +115,24 @@ def throughput(model: torch.nn.Module, images: np.ndarray, device: torch.device,
         torch.cat([t, q], dim=1).cpu()
     _sync(device)
     return batch * repeats / (time.perf_counter() - t0)
+
+
+def open_evaluation(
+    model_path: Path, frames_path: Path, fold: str, device: torch.device
+) -> tuple[torch.nn.Module, dict[str, Any], FrameTable]:
+    """The pose model and the held-out frames table it is to be scored on, checked against leakage.
+
+    The table must hold the sequence `fold`, and the model must have been trained for that fold
+    (a model of another fold has seen this sequence in training).
+    """
+    table = open_frames(frames_path)
+    if table.sequence != fold:
+        raise DataError(f"{frames_path}: holds sequence {table.sequence}, but --fold is {fold}")
+    critic, meta = load_pose_model(model_path, map_location=device)
+    held_out = meta.get("fold")
+    if held_out is not None and str(held_out) != fold:
+        raise DataError(f"{model_path}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
+    return critic, meta, table
 
 
 @dataclass(frozen=True)

@@ -2,13 +2,13 @@
 
 Read-only: the runs are found by id (the finetune runs' `mlflow_run.json`, the pretrain run's id in
 `gan.pt`'s meta), and every metric logged at more than one step becomes a curve. Evaluation
-metrics (one value, step 0) and bookkeeping (`train_seconds`) are left out. This is the one place
-outside `wganvo.tracking` that reads MLflow, and only through `tracking`'s client.
+metrics (one value, step 0) and bookkeeping (`train_seconds`) are left out. MLflow is read
+through `wganvo.tracking` only.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -19,21 +19,8 @@ SKIP = ("train_seconds", "iterations_per_s")  # bookkeeping, not learning
 
 
 def run_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
-    """{metric: (steps, values)} of every metric of the run logged at two or more steps."""
-    client = tracking._client(uri)
-    run = client.get_run(run_id)
-    out = {}
-    for key in sorted(run.data.metrics):
-        if key in SKIP or "." in key:
-            continue
-        history = client.get_metric_history(run_id, key)
-        if len(history) < 2:
-            continue
-        history = sorted(history, key=lambda m: (m.step, m.timestamp))
-        steps = np.array([m.step for m in history], np.int64)
-        values = np.array([m.value for m in history], np.float64)
-        out[key] = (steps, values)
-    return out
+    """{metric: (steps, values)} of the run's learning curves (bookkeeping and evaluation left out)."""
+    return {k: v for k, v in tracking.metric_curves(uri, run_id).items() if k not in SKIP and "." not in k}
 
 
 def fold_curves(uri: str, run_ids: Mapping[str, str | None]) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
@@ -60,3 +47,25 @@ def pretrain_run_id(gan_path: Path) -> str | None:
     *_, meta = load_gan(gan_path)
     run_id = meta.get("mlflow_run_id")
     return str(run_id) if run_id else None
+
+
+def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence[str]) -> dict[str, dict]:
+    """{fold: {run: curves}} of the pipeline's `models/` folder: the pretrain run of
+    `models/pretrain/XX/gan.pt` and each finetune run of `models/finetune/XX/<run>/mlflow_run.json`."""
+    out = {}
+    for fold in folds:
+        ids = {"pretrain": pretrain_run_id(models / "pretrain" / fold / "gan.pt")}
+        for run in runs:
+            info = models / "finetune" / fold / run / "mlflow_run.json"
+            if info.is_file():
+                ids[run] = tracking.read_run_info(info)["run_id"]
+        curves = fold_curves(uri, ids)
+        if curves:
+            out[fold] = curves
+    return out
+
+
+def sample_grids(models: Path, folds: Sequence[str]) -> dict[str, Path]:
+    """{fold: models/pretrain/XX/samples.png} for the folds whose pretraining wrote one."""
+    grids = {f: models / "pretrain" / f / "samples.png" for f in folds}
+    return {f: p for f, p in grids.items() if p.is_file()}

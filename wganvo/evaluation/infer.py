@@ -21,7 +21,6 @@ import torch
 from wganvo.data.preprocess import central_crop_box, crop_and_resize
 from wganvo.errors import DataError
 from wganvo.evaluation.evaluate import predict_trajectory
-from wganvo.fsutil import atomic_path
 from wganvo.models.critic import IMAGE_SIZE
 from wganvo.progress import ProgressFn
 
@@ -141,28 +140,3 @@ def infer(
         torch.cuda.synchronize(device)
     end = time.perf_counter()
     return InferResult(poses, native, box, end - start, end - t_net)
-
-
-def plot_trajectory(path: Path, poses: np.ndarray, title: str = "") -> Path:
-    """Top-down (x-z) view of one estimated trajectory, equal axes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.0, 6.0), dpi=110)
-    ax.plot(poses[:, 0, 3], poses[:, 2, 3], color="tab:blue", lw=1.5, label="estimate")
-    ax.plot(poses[0, 0, 3], poses[0, 2, 3], "ko", ms=6, label="start")
-    ax.plot(poses[-1, 0, 3], poses[-1, 2, 3], "ks", ms=5, mfc="none", label="end")
-    ax.set_xlabel("x [m]")
-    ax.set_ylabel("z [m]")
-    ax.set_aspect("equal", adjustable="datalim")
-    ax.grid(True, alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
-    if title:
-        ax.set_title(title)
-    fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
-    return Path(path)

@@ -1,4 +1,4 @@
-"""The paper's published KITTI results (Tables 2, 3 and 4 of paper.tex), transcribed.
+"""The paper's published KITTI results (its Tables 1, 2 and 3), transcribed.
 
 Values are (t_rel %, r_rel deg/100m) per KITTI sequence, leave-one-sequence-out; `None` where the
 paper reports none (monocular ORB-SLAM2 lost track on 01 and 09). The report shows them beside our
@@ -11,8 +11,8 @@ from __future__ import annotations
 
 Score = tuple[float, float] | None
 
-# Table 2: types of training (WGANVO | Only-VO | Simult. GAN+VO), all with L_beta.
-TABLE2: dict[str, dict[str, Score]] = {
+# The paper's Table 1: types of training (WGANVO | Only-VO | Simult. GAN+VO), all with L_beta.
+TRAINING_TYPES: dict[str, dict[str, Score]] = {
     "00": {"wganvo_L_beta": (10.54, 3.22), "only_vo_L_beta": (24.04, 4.84), "simultaneous_L_beta": (12.03, 3.03)},
     "01": {"wganvo_L_beta": (24.94, 3.54), "only_vo_L_beta": (26.34, 4.07), "simultaneous_L_beta": (45.29, 3.21)},
     "02": {"wganvo_L_beta": (18.28, 2.74), "only_vo_L_beta": (14.50, 3.89), "simultaneous_L_beta": (32.70, 4.45)},
@@ -26,8 +26,8 @@ TABLE2: dict[str, dict[str, Score]] = {
     "10": {"wganvo_L_beta": (10.89, 5.03), "only_vo_L_beta": (12.91, 5.54), "simultaneous_L_beta": (17.44, 6.64)},
 }
 
-# Table 3: the two losses (L_beta | L_p), WGANVO training.
-TABLE3: dict[str, dict[str, Score]] = {
+# The paper's Table 3: the two losses (L_beta | L_p), WGANVO training.
+LOSSES: dict[str, dict[str, Score]] = {
     "00": {"wganvo_L_beta": (10.54, 3.22), "wganvo_L_p": (11.01, 4.41)},
     "01": {"wganvo_L_beta": (24.94, 3.54), "wganvo_L_p": (23.31, 3.27)},
     "02": {"wganvo_L_beta": (18.28, 2.74), "wganvo_L_p": (16.11, 2.88)},
@@ -41,10 +41,10 @@ TABLE3: dict[str, dict[str, Score]] = {
     "10": {"wganvo_L_beta": (10.89, 5.03), "wganvo_L_p": (10.97, 5.41)},
 }
 
-# Table 4: WGANVO against ORB-SLAM2 (mono Sim(3)-aligned with Umeyama; stereo unaligned).
+# The paper's Table 2: WGANVO against ORB-SLAM2 (mono Sim(3)-aligned with Umeyama; stereo unaligned).
 ORB_MONO = "orb_slam2_mono"
 ORB_STEREO = "orb_slam2_stereo"
-TABLE4: dict[str, dict[str, Score]] = {
+ORB_SLAM2: dict[str, dict[str, Score]] = {
     "00": {"wganvo_L_beta": (10.54, 3.22), ORB_MONO: (23.01, 0.30), ORB_STEREO: (0.88, 0.30)},
     "01": {"wganvo_L_beta": (24.94, 3.54), ORB_MONO: None, ORB_STEREO: (1.39, 0.23)},
     "02": {"wganvo_L_beta": (18.28, 2.74), ORB_MONO: (6.63, 0.24), ORB_STEREO: (0.81, 0.28)},
@@ -67,7 +67,7 @@ PAPER_FPS = 50.0  # WGANVO's mean frame rate on a GeForce GTX 770 (paper, Sec. 4
 def paper_score(sequence: str, method: str) -> Score:
     """The paper's (t_rel, r_rel) of `method` (ours or ORB-SLAM2's name) on `sequence`, or None."""
     method = PAPER_COUNTERPART.get(method, method)
-    for table in (TABLE2, TABLE3, TABLE4):
+    for table in (TRAINING_TYPES, ORB_SLAM2, LOSSES):
         row = table.get(sequence, {})
         if method in row:
             return row[method]

@@ -1,4 +1,9 @@
-"""Plots of trajectories and their errors (PNG, matplotlib's Agg backend, no screen needed)."""
+"""Plots of trajectories and their errors (PNG, matplotlib's Agg backend, no screen needed).
+
+`pyplot()` and `save()` are what every figure of the project is drawn and written with
+(report_figures.py too): matplotlib is imported on first use only, and a figure appears under
+its name only once it is completely written.
+"""
 
 from __future__ import annotations
 
@@ -23,7 +28,8 @@ COLOURS = {
 }
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (imported here, not at start-up: most commands draw nothing)."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -32,18 +38,28 @@ def _pyplot():
     return plt
 
 
+def save(fig, path: str | Path) -> Path:
+    """Write `fig` to `path` atomically (the format from the suffix) and close it."""
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp)
+    pyplot().close(fig)
+    return Path(path)
+
+
 def plot_trajectories_topdown(
     path: str | Path,
-    gt: np.ndarray,
+    gt: np.ndarray | None,
     estimates: Mapping[str, np.ndarray],
     title: str = "",
 ) -> Path:
-    """Top-down (x-z) view of ground truth and estimates, (N, 4, 4) each, equal axes. Returns `path`."""
-    plt = _pyplot()
+    """Top-down (x-z) view of ground truth (None: none known) and estimates, (N, 4, 4) each, equal axes."""
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 6.0), dpi=110)
-    # Ground truth dashed and on top: an accurate estimate would otherwise hide it.
-    ax.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", lw=1.6, ls="--", zorder=4, label="ground truth")
-    ax.plot(gt[0, 0, 3], gt[0, 2, 3], "ko", ms=6, zorder=5, label="start")
+    if gt is not None:
+        # Ground truth dashed and on top: an accurate estimate would otherwise hide it.
+        ax.plot(gt[:, 0, 3], gt[:, 2, 3], color="black", lw=1.6, ls="--", zorder=4, label="ground truth")
+    first = gt if gt is not None else next(iter(estimates.values()))
+    ax.plot(first[0, 0, 3], first[0, 2, 3], "ko", ms=6, zorder=5, label="start")
     for k, (name, poses) in enumerate(estimates.items()):
         colour = COLOURS.get(name, f"C{k}")
         ax.plot(poses[:, 0, 3], poses[:, 2, 3], color=colour, lw=1.4, label=name)
@@ -55,15 +71,12 @@ def plot_trajectories_topdown(
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def plot_errors_by_length(path: str | Path, errors: SegmentErrors, title: str = "") -> Path:
     """t_rel (%) and r_rel (deg/100m) against segment length (100..800 m), as the devkit plots them."""
-    plt = _pyplot()
+    plt = pyplot()
     by_length = errors.by_length()
     lengths = [length for length in LENGTHS if length in by_length]
     fig, (ax_t, ax_r) = plt.subplots(1, 2, figsize=(9.0, 3.6), dpi=110)
@@ -93,7 +106,4 @@ def plot_errors_by_length(path: str | Path, errors: SegmentErrors, title: str = 
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

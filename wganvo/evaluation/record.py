@@ -13,19 +13,13 @@ the flattened rest (`unaligned.t_rel`, `sim3.ate`, `timing.ms_mean`, ...).
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from wganvo import tracking
-
-
-def split_run_name(run: str) -> tuple[str, str]:
-    """'only_vo_L_beta' -> ('only_vo', 'L_beta'): a finetune run's variant and loss."""
-    variant, sep, loss = run.rpartition("_L_")
-    if not sep or not variant:
-        return run, ""
-    return variant, "L_" + loss
+from wganvo.config import config_hash
+from wganvo.runs import parse_run
 
 
 def numeric_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
@@ -53,7 +47,8 @@ def open_training_run(
 ) -> tracking.TrackedRun:
     """The finetune run named by `run_info` (mlflow_run.json), or a new run linked to it by tags."""
     info = tracking.read_run_info(run_info)
-    variant, loss = split_run_name(run)
+    spec = parse_run(run, "--run")
+    variant, loss = spec.variant, spec.loss
     identity = {"fold": fold, "run": run, "variant": variant, "loss": loss, "evaluated": "true"}
     handle = tracking.start_run(uri, experiment_id, f"{run} fold {fold}", identity, resume_run_id=info["run_id"])
     if handle.run_id != info["run_id"]:
@@ -88,3 +83,23 @@ def log_evaluation(
         sub = artifact_dir if Path(path).parent.name != "plots" else f"{artifact_dir}/plots"
         handle.log_artifact(path, sub)
     handle.end()
+
+
+def log_report(
+    uri: str, experiment_id: str, summary: Mapping[str, Any], files: Sequence[Path], figures: Sequence[Path],
+    *, folds: Sequence[str], runs: Sequence[str], source: str,
+) -> tracking.TrackedRun:  # fmt: skip
+    """The report's own run: the headline metrics of summary.json, the report and its figures."""
+    tags = tracking.run_tags(
+        stage="report", fold="all", variant="report", loss="none", run="report",
+        params_hash=config_hash({"folds": list(folds), "runs": list(runs), "source": source}),
+    )  # fmt: skip
+    handle = tracking.start_run(uri, experiment_id, "report", tags)
+    handle.log_params({"folds": list(folds), "runs": list(runs), "data.source": source})
+    handle.log_metrics(numeric_metrics(summary), step=0)
+    for path in files:
+        handle.log_artifact(path, "report")
+    for path in figures:
+        handle.log_artifact(path, "report/figures")
+    handle.end()
+    return handle

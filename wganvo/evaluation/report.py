@@ -7,7 +7,8 @@ Writes under `out` (atomically, file by file):
     summary.json    {"folds": {fold: {method: {"t_rel", "r_rel"}}}, "mean": {method: {...}}}  (DVC metric)
     figures/        trajectories_<fold>.png, timing.png, samples_<fold>.png, curves_<fold>.png
 
-Contents: Table 2 (types of training), Table 3 (losses), Table 4 (classical baselines), each with
+Contents: the tables of types of training, of the classical baselines and of the losses (the
+paper's Tables 1, 2 and 3), each with
 the constant-motion reference and the mean over folds, the paper's published figures beside ours
 on real KITTI data; every metric of every method (unaligned and Sim(3)); the learning check
 (WGANVO at most half the error of constant motion on every held-out sequence); figures.
@@ -30,13 +31,12 @@ import numpy as np
 from wganvo.data.kitti import read_poses
 from wganvo.evaluation.collect import FoldResults, summary
 from wganvo.evaluation.report_figures import fold_trajectories, timing_boxplot, training_curves
-from wganvo.evaluation.scoring import write_json
 from wganvo.evaluation.tables import PAPER_TABLES, Table, build_table, plain_table, to_html, to_markdown
-from wganvo.fsutil import atomic_dir, atomic_open, atomic_path
+from wganvo.fsutil import atomic_dir, atomic_open, atomic_path, write_json
 
 WGANVO = "wganvo_L_beta"
 CONSTANT = "constant_motion"
-LEARNING_FACTOR = 0.5  # WGANVO's errors must be at most half of constant motion's (issue 6)
+LEARNING_FACTOR = 0.5  # the learning check: WGANVO's errors at most half of constant motion's
 METHOD_ORDER = (
     "wganvo_L_beta",
     "only_vo_L_beta",

@@ -13,19 +13,10 @@ from pathlib import Path
 
 import numpy as np
 
+from wganvo.errors import DataError
 from wganvo.evaluation.collect import FoldResults
 from wganvo.evaluation.kitti_metric import score_trajectory
-from wganvo.evaluation.plots import COLOURS, plot_trajectories_topdown
-from wganvo.fsutil import atomic_path
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
+from wganvo.evaluation.plots import COLOURS, plot_trajectories_topdown, pyplot, save
 
 
 def fold_trajectories(path: Path, gt: np.ndarray, fold: FoldResults, order: Sequence[str]) -> Path:
@@ -38,8 +29,6 @@ def fold_trajectories(path: Path, gt: np.ndarray, fold: FoldResults, order: Sequ
         result = fold.methods[name]
         poses = result.poses()
         if len(poses) != len(gt):
-            from wganvo.errors import DataError
-
             raise DataError(f"{result.trajectory_path}: {len(poses)} poses, ground truth has {len(gt)}")
         if result.reported == "sim3":
             poses = score_trajectory(gt, poses, align="sim3").est_aligned
@@ -49,7 +38,7 @@ def fold_trajectories(path: Path, gt: np.ndarray, fold: FoldResults, order: Sequ
 
 def timing_boxplot(path: Path, times_ms: Mapping[str, np.ndarray], title: str = "") -> Path:
     """One box per method of its per-frame times (ms), log scale."""
-    plt = _pyplot()
+    plt = pyplot()
     names = [n for n, v in times_ms.items() if len(v)]
     fig, ax = plt.subplots(figsize=(1.6 + 1.3 * max(len(names), 1), 4.2), dpi=110)
     if names:
@@ -70,17 +59,14 @@ def timing_boxplot(path: Path, times_ms: Mapping[str, np.ndarray], title: str = 
     if title:
         ax.set_title(title)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)
 
 
 def training_curves(
     path: Path, curves: Mapping[str, Mapping[str, tuple[np.ndarray, np.ndarray]]], title: str = ""
 ) -> Path:
     """One panel per metric key, one line per run: curves[run][key] = (steps, values)."""
-    plt = _pyplot()
+    plt = pyplot()
     keys: list[str] = []
     for per_run in curves.values():
         keys.extend(k for k in per_run if k not in keys)
@@ -108,7 +94,4 @@ def training_curves(
     if title:
         fig.suptitle(title)
     fig.tight_layout()
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp)
-    plt.close(fig)
-    return Path(path)
+    return save(fig, path)

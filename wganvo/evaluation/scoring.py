@@ -17,16 +17,13 @@ trajectory shorter than 100 m):
 
 from __future__ import annotations
 
-import json
-import math
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from wganvo.evaluation.kitti_metric import TrajectoryScore, score_trajectory
-from wganvo.fsutil import atomic_open
+from wganvo.fsutil import finite_or_none
 
 ALIGNED_KEYS = {"none": "unaligned", "sim3": "sim3"}
 
@@ -61,19 +58,6 @@ def score_method(gt: np.ndarray, est: np.ndarray, method: str, reported: str = "
     )
 
 
-def finite_or_none(value: Any) -> Any:
-    """JSON has no NaN: nan and inf become null, recursively; numpy scalars become Python numbers."""
-    if isinstance(value, dict):
-        return {k: finite_or_none(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [finite_or_none(v) for v in value]
-    if isinstance(value, np.generic):
-        value = value.item()
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
-    return value
-
-
 def metrics_dict(score: MethodScore, sequence: str, extra: dict[str, Any] | None = None) -> dict[str, Any]:
     """The metrics JSON content of one method (see the module docstring)."""
     head = score.headline
@@ -90,25 +74,6 @@ def metrics_dict(score: MethodScore, sequence: str, extra: dict[str, Any] | None
     if extra:
         out.update(extra)
     return finite_or_none(out)
-
-
-def write_json(path: str | Path, data: Any) -> None:
-    """Write JSON atomically, sorted keys left as given, NaN as null."""
-    with atomic_open(path, "w") as f:
-        json.dump(finite_or_none(data), f, indent=2, allow_nan=False)
-        f.write("\n")
-
-
-def read_json(path: str | Path) -> Any:
-    from wganvo.errors import DataError
-
-    path = Path(path)
-    try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
-    except json.JSONDecodeError as e:
-        raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
 
 
 def timing_summary(seconds: np.ndarray) -> dict[str, float]:

@@ -1,9 +1,10 @@
 """The report's tables in the paper's layout, rendered as Markdown and as HTML.
 
-Tables 2, 3 and 4 of the paper: one row per held-out sequence and a mean row; per method a t_rel
-(%) and an r_rel (deg/100m) column; the smallest error of each row and metric in bold (among the
-table's methods; the constant-motion reference column is never bold). On real KITTI data each
-cell also shows the paper's published figure in parentheses, `ours (paper)`.
+The paper's Tables 1-3 (types of training, against ORB-SLAM2, losses): one row per held-out
+sequence and a mean row; per method a t_rel (%) and an r_rel (deg/100m) column; the smallest
+error of each row and metric in bold (among the table's methods; the constant-motion reference
+column is never bold). On real KITTI data each cell also shows the paper's published figure in
+parentheses, `ours (paper)`.
 """
 
 from __future__ import annotations
@@ -30,22 +31,16 @@ class TableSpec:
 
 PAPER_TABLES: tuple[TableSpec, ...] = (
     TableSpec(
-        "table2",
-        "Table 2: types of training",
+        "training_types",
+        "Types of training (the paper's Table 1)",
         "WGANVO (GAN pretraining, then pose regression), Only-VO (no adversarial training) and "
         "Simult. GAN+VO (both losses in the same step), all with L_beta. Unaligned: the methods "
         "claim metric scale.",
         (("wganvo_L_beta", "WGANVO"), ("only_vo_L_beta", "Only-VO"), ("simultaneous_L_beta", "Simult. GAN+VO")),
     ),
     TableSpec(
-        "table3",
-        "Table 3: loss functions",
-        "WGANVO trained with L_beta (eq. 3) and with the reprojection loss L_p (eq. 7). Unaligned.",
-        (("wganvo_L_beta", "L_beta"), ("wganvo_L_p", "L_p")),
-    ),
-    TableSpec(
-        "table4",
-        "Table 4: WGANVO against classical feature VO",
+        "classical",
+        "WGANVO against classical feature VO (the paper's Table 2, against ORB-SLAM2)",
         "Classical monocular VO (OpenCV SIFT + essential matrix) after Sim(3) Umeyama alignment, as the "
         "paper aligns monocular ORB-SLAM2; classical stereo VO (OpenCV SIFT + PnP) and WGANVO unaligned. "
         "The paper's figures in parentheses are ORB-SLAM2's (mono, stereo), not these baselines'.",
@@ -54,6 +49,12 @@ PAPER_TABLES: tuple[TableSpec, ...] = (
             ("classical_mono", "Classical mono (Sim(3))"),
             ("classical_stereo", "Classical stereo"),
         ),
+    ),
+    TableSpec(
+        "losses",
+        "Loss functions (the paper's Table 3)",
+        "WGANVO trained with L_beta (eq. 3) and with the reprojection loss L_p (eq. 7). Unaligned.",
+        (("wganvo_L_beta", "L_beta"), ("wganvo_L_p", "L_p")),
     ),
 )
 

@@ -35,29 +35,6 @@ def quaternion_to_matrix(q: torch.Tensor) -> torch.Tensor:
     return R.reshape(q.shape[:-1] + (3, 3))
 
 
-def matrix_to_quaternion(R: torch.Tensor) -> torch.Tensor:
-    """(..., 3, 3) rotations -> (..., 4) unit quaternions with w >= 0 (Shepperd's method)."""
-    m = R[..., :3, :3]
-    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    cands = torch.stack(
-        [
-            torch.stack([1 + m00 + m11 + m22, m21 - m12, m02 - m20, m10 - m01], -1),
-            torch.stack([m21 - m12, 1 + m00 - m11 - m22, m01 + m10, m02 + m20], -1),
-            torch.stack([m02 - m20, m01 + m10, 1 - m00 + m11 - m22, m12 + m21], -1),
-            torch.stack([m10 - m01, m02 + m20, m12 + m21, 1 - m00 - m11 + m22], -1),
-        ],
-        -2,
-    )  # (..., 4 candidates, 4)
-    diag = torch.stack([cands[..., 0, 0], cands[..., 1, 1], cands[..., 2, 2], cands[..., 3, 3]], -1)
-    best = diag.argmax(-1)
-    idx = best[..., None, None].expand(best.shape + (1, 4))
-    q = torch.gather(cands, -2, idx).squeeze(-2)
-    q = normalize_quaternion(q)
-    return torch.where(q[..., :1] < 0, -q, q)
-
-
 def transform_points(R: torch.Tensor, t: torch.Tensor, points: torch.Tensor) -> torch.Tensor:
     """R x + t: (..., 3, 3), (..., 3), (..., N, 3) -> (..., N, 3)."""
     return torch.einsum("...ij,...nj->...ni", R, points) + t[..., None, :]

@@ -24,13 +24,15 @@ import numpy as np
 from wganvo.config import BaselinesConfig
 from wganvo.data.frames import open_frames
 from wganvo.data.kitti import read_sequence, write_poses
+from wganvo.data.pairs import training_tables
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
 from wganvo.evaluation.baselines.mono import MonoOptions
 from wganvo.evaluation.baselines.sequence import METHODS, REPORTED_ALIGNMENT, BaselineResult, run_baselines
 from wganvo.evaluation.baselines.stereo import StereoOptions
 from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
-from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary, write_json
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary
+from wganvo.fsutil import write_json
 from wganvo.progress import ProgressFn
 
 
@@ -57,17 +59,6 @@ class FoldBaselines:
         return out
 
 
-def training_tables(frames_dir: Path, sequences: Sequence[str], held_out: str, mirrored: bool) -> list[Path]:
-    """The frames tables of every sequence but `held_out` (and their mirrors when asked)."""
-    names = [s for s in sequences if s != held_out]
-    if mirrored:
-        names = [n for s in names for n in (s, s + "m")]
-    paths = [Path(frames_dir) / f"{n}.arrow" for n in names]
-    if not paths:
-        raise DataError(f"fold {held_out}: no training sequence left (data.sequences holds only the held-out one)")
-    return paths
-
-
 def training_motion(tables: Sequence[Path]) -> np.ndarray:
     """Mean relative motion (4, 4) of the ground-truth poses in the given frames tables."""
     trajectories = []
@@ -88,7 +79,7 @@ def run_fold_baselines(
     progress: ProgressFn | None = None,
 ) -> FoldBaselines:
     """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout)."""
-    tables = training_tables(frames_dir, sequences, held_out, cfg.mirrored)
+    tables = [Path(frames_dir) / f"{n}.arrow" for n in training_tables(sequences, held_out, cfg.mirrored)]
     motion = training_motion(tables)
     seq = read_sequence(raw, held_out, cameras=("image_0", "image_1"), require_poses=True)
     gt = seq.poses()
