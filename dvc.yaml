@@ -6,15 +6,29 @@ stages:
     # data/.download-cache keeps partial and verified KITTI members across interruptions.
     cmd: wganvo download --params params.yaml --out data/raw --cache data/.download-cache
     deps:
+      - stages/__init__.py
+      - stages/_common.py
       - stages/download.py
-      - wganvo/data/sources.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/cores.py
+      - wganvo/data/__init__.py
       - wganvo/data/download.py
-      - wganvo/data/zipremote.py
       - wganvo/data/http_range.py
-      - wganvo/data/local.py
       - wganvo/data/kitti.py
+      - wganvo/data/local.py
+      - wganvo/data/sources.py
       - wganvo/data/synthetic
+      - wganvo/data/zipremote.py
+      - wganvo/errors.py
+      - wganvo/fsutil.py
+      - wganvo/geometry/__init__.py
+      - wganvo/geometry/mirror.py
+      - wganvo/geometry/projection.py
+      - wganvo/geometry/quaternion.py
       - wganvo/geometry/se3.py
+      - wganvo/progress.py
+      - wganvo/runs.py
     params:
       - data.source
       - data.sequences
@@ -32,13 +46,26 @@ stages:
       cmd: >-
         wganvo preprocess --raw data/raw --sequence ${item} --out data/frames/${item}.arrow
       deps:
+        - stages/__init__.py
+        - stages/_common.py
         - stages/preprocess.py
-        - wganvo/data/preprocess.py
-        - wganvo/data/images.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/cores.py
+        - wganvo/data/__init__.py
         - wganvo/data/frames.py
+        - wganvo/data/images.py
         - wganvo/data/kitti.py
+        - wganvo/data/preprocess.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
         - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/calib.txt
         - data/raw/poses
@@ -56,11 +83,22 @@ stages:
       cmd: >-
         wganvo mirror --frames data/frames/${item}.arrow --out data/frames/${item}m.arrow
       deps:
+        - stages/__init__.py
+        - stages/_common.py
         - stages/mirror.py
-        - wganvo/data/mirror.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
         - wganvo/data/frames.py
+        - wganvo/data/mirror.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
         - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
+        - wganvo/runs.py
         - data/frames/${item}.arrow
       params:
         - mirror.paper_translation
@@ -74,13 +112,27 @@ stages:
         wganvo triangulate --raw data/raw --sequence ${item} --frames data/frames/${item}.arrow
         --out data/points/${item}.arrow --out-mirrored data/points/${item}m.arrow
       deps:
+        - stages/__init__.py
+        - stages/_common.py
         - stages/triangulate.py
-        - wganvo/data/triangulate.py
-        - wganvo/data/points.py
-        - wganvo/data/images.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/cores.py
+        - wganvo/data/__init__.py
         - wganvo/data/frames.py
+        - wganvo/data/images.py
         - wganvo/data/kitti.py
+        - wganvo/data/points.py
+        - wganvo/data/triangulate.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
         - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
@@ -103,36 +155,37 @@ stages:
     # data/frames as a whole is a dependency (a foreach cannot list "all but ${item}"); the stage
     # never opens the held-out table. Checkpoints persist across runs, so a killed `dvc repro`
     # resumes where it stopped; a second `dvc repro` trains nothing.
-    foreach: ${train.folds}
+    foreach: ${folds}
     do:
       cmd: >-
         wganvo pretrain --params params.yaml --fold ${item} --frames data/frames
         --model models/pretrain/${item}/gan.pt --checkpoints models/pretrain/${item}/checkpoints
         --samples models/pretrain/${item}/samples.png
       deps:
-        - stages/pretrain.py
+        - stages/__init__.py
+        - stages/_common.py
         - stages/_training.py
-        - wganvo/training
-        - wganvo/models
-        - wganvo/tracking.py
-        - wganvo/data/pairs.py
+        - stages/pretrain.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
         - wganvo/data/frames.py
+        - wganvo/data/pairs.py
+        - wganvo/data/points.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
         - wganvo/geometry
+        - wganvo/models
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/tracking.py
+        - wganvo/training
         - data/frames
       params:
         - data.sequences
         - pairs.strides
         - model
-        - train.seed
-        - train.device
-        - train.batch
-        - train.mirrored
-        - train.channels_last
-        - train.bf16
-        - train.compile
-        - train.prefetch
-        - train.threads
-        - train.keep_checkpoints
+        - train
         - pretrain
         - tracking
       outs:
@@ -146,8 +199,8 @@ stages:
     # only_vo and simultaneous runs also list the fold's gan.pt (they do not read it) and the
     # points (only L_p runs read them).
     matrix:
-      fold: ${train.folds}
-      run: ${finetune.runs}
+      fold: ${folds}
+      run: ${runs}
     cmd: >-
       wganvo finetune --params params.yaml --fold ${item.fold} --run ${item.run}
       --frames data/frames --points data/points --pretrained models/pretrain/${item.fold}/gan.pt
@@ -155,15 +208,24 @@ stages:
       --run-info models/finetune/${item.fold}/${item.run}/mlflow_run.json
       --checkpoints models/finetune/${item.fold}/${item.run}/checkpoints
     deps:
-      - stages/finetune.py
+      - stages/__init__.py
+      - stages/_common.py
       - stages/_training.py
-      - wganvo/training
-      - wganvo/models
-      - wganvo/tracking.py
-      - wganvo/data/pairs.py
+      - stages/finetune.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
       - wganvo/data/frames.py
+      - wganvo/data/pairs.py
       - wganvo/data/points.py
+      - wganvo/errors.py
+      - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/models
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/tracking.py
+      - wganvo/training
       - data/frames
       - data/points
       - models/pretrain/${item.fold}/gan.pt
@@ -171,16 +233,7 @@ stages:
       - data.sequences
       - pairs.strides
       - model
-      - train.seed
-      - train.device
-      - train.batch
-      - train.mirrored
-      - train.channels_last
-      - train.bf16
-      - train.compile
-      - train.prefetch
-      - train.threads
-      - train.keep_checkpoints
+      - train
       - pretrain.n_critic
       - pretrain.gp_lambda
       - pretrain.lr
@@ -209,39 +262,45 @@ stages:
     # sequence, its KITTI scores (unaligned and Sim(3)), per-frame timings and plots, also logged
     # into the run's MLflow run (named by mlflow_run.json).
     matrix:
-      fold: ${train.folds}
-      run: ${finetune.runs}
+      fold: ${folds}
+      run: ${runs}
     cmd: >-
       wganvo evaluate --model models/finetune/${item.fold}/${item.run}/model.pt
       --mlflow-run models/finetune/${item.fold}/${item.run}/mlflow_run.json
       --frames data/frames/${item.fold}.arrow --fold ${item.fold} --run ${item.run}
       --out eval/${item.fold}/${item.run}
     deps:
+      - stages/__init__.py
+      - stages/_common.py
       - stages/evaluate.py
-      - wganvo/evaluation/evaluate.py
-      - wganvo/evaluation/scoring.py
-      - wganvo/evaluation/record.py
-      - wganvo/evaluation/kitti_metric.py
-      - wganvo/evaluation/alignment.py
-      - wganvo/evaluation/plots.py
-      - wganvo/tracking.py
-      - wganvo/models
-      - wganvo/training/checkpoint.py
-      - wganvo/training/device.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
       - wganvo/data/frames.py
       - wganvo/data/kitti.py
+      - wganvo/errors.py
+      - wganvo/evaluation/__init__.py
+      - wganvo/evaluation/alignment.py
+      - wganvo/evaluation/evaluate.py
+      - wganvo/evaluation/kitti_metric.py
+      - wganvo/evaluation/plots.py
+      - wganvo/evaluation/record.py
+      - wganvo/evaluation/scoring.py
+      - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/models
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/tracking.py
+      - wganvo/training/__init__.py
+      - wganvo/training/device.py
       - models/finetune/${item.fold}/${item.run}/model.pt
       - models/finetune/${item.fold}/${item.run}/mlflow_run.json
       - data/frames/${item.fold}.arrow
     params:
-      - evaluate.batch
-      - evaluate.timing_frames
-      - evaluate.warmup
-      - evaluate.throughput_batch
+      - evaluate
       - train.device
-      - tracking.uri
-      - tracking.experiment
+      - tracking
     outs:
       - eval/${item.fold}/${item.run}/trajectory.txt
       - eval/${item.fold}/${item.run}/timings.json
@@ -255,22 +314,38 @@ stages:
   baselines:
     # Constant motion (mean motion of the fold's training tables), classical monocular VO (reported
     # Sim(3)-aligned) and classical stereo VO on the held-out sequence at native resolution.
-    foreach: ${train.folds}
+    foreach: ${folds}
     do:
       cmd: >-
         wganvo baselines --raw data/raw --frames data/frames --fold ${item} --out eval/${item}/baselines
       deps:
+        - stages/__init__.py
+        - stages/_common.py
         - stages/baselines.py
-        - wganvo/evaluation/baselines
-        - wganvo/evaluation/scoring.py
-        - wganvo/evaluation/record.py
-        - wganvo/evaluation/kitti_metric.py
-        - wganvo/evaluation/alignment.py
-        - wganvo/evaluation/plots.py
-        - wganvo/tracking.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/kitti.py
-        - wganvo/geometry
+        - wganvo/data/pairs.py
+        - wganvo/data/points.py
+        - wganvo/errors.py
+        - wganvo/evaluation/__init__.py
+        - wganvo/evaluation/alignment.py
+        - wganvo/evaluation/baselines
+        - wganvo/evaluation/kitti_metric.py
+        - wganvo/evaluation/plots.py
+        - wganvo/evaluation/record.py
+        - wganvo/evaluation/scoring.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/tracking.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
@@ -278,15 +353,8 @@ stages:
         - data/frames
       params:
         - data.sequences
-        - baselines.features
-        - baselines.ratio
-        - baselines.ransac_threshold
-        - baselines.max_dy
-        - baselines.min_depth
-        - baselines.max_depth
-        - baselines.mirrored
-        - tracking.uri
-        - tracking.experiment
+        - baselines
+        - tracking
       outs:
         - eval/${item}/baselines/trajectories
         - eval/${item}/baselines/timings.json
@@ -301,33 +369,47 @@ stages:
     # The paper's Tables 2-4 and figures from every evaluation; summary.json is the headline metric.
     cmd: wganvo report --eval eval --gt data/raw/poses --models models --out reports
     deps:
+      - stages/__init__.py
+      - stages/_common.py
       - stages/report.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
+      - wganvo/data/kitti.py
+      - wganvo/errors.py
+      - wganvo/evaluation/__init__.py
+      - wganvo/evaluation/alignment.py
+      - wganvo/evaluation/baselines/__init__.py
+      - wganvo/evaluation/baselines/constant_motion.py
+      - wganvo/evaluation/baselines/features.py
+      - wganvo/evaluation/baselines/mono.py
+      - wganvo/evaluation/baselines/sequence.py
+      - wganvo/evaluation/baselines/stereo.py
+      - wganvo/evaluation/collect.py
+      - wganvo/evaluation/history.py
+      - wganvo/evaluation/kitti_metric.py
+      - wganvo/evaluation/paper_results.py
+      - wganvo/evaluation/plots.py
+      - wganvo/evaluation/record.py
       - wganvo/evaluation/report.py
       - wganvo/evaluation/report_figures.py
       - wganvo/evaluation/tables.py
-      - wganvo/evaluation/collect.py
-      - wganvo/evaluation/history.py
-      - wganvo/evaluation/paper_results.py
-      - wganvo/evaluation/baselines/sequence.py
-      - wganvo/evaluation/scoring.py
-      - wganvo/evaluation/record.py
-      - wganvo/evaluation/kitti_metric.py
-      - wganvo/evaluation/alignment.py
-      - wganvo/evaluation/plots.py
-      - wganvo/tracking.py
+      - wganvo/fsutil.py
+      - wganvo/geometry
       - wganvo/models
-      - wganvo/data/kitti.py
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/tracking.py
       - eval
       - data/raw/poses
       - models/pretrain
       - models/finetune
     params:
-      - train.folds
-      - finetune.runs
+      - folds
+      - runs
       - data.source
-      - report.title
-      - tracking.uri
-      - tracking.experiment
+      - report
+      - tracking
     outs:
       - reports/report.md
       - reports/report.html

@@ -1,6 +1,9 @@
 # WGANVO pipeline parameters: the CPU profile (runs the whole pipeline on the embedded synthetic
 # world in about 16 minutes on 2 cores). Sequence ids are strings: always quote them ('08', not 08).
 
+folds: ['03', '07']          # held-out sequences, one fold each (leave-one-out); paper: all of 00-10
+runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]  # <variant>_<loss> per fold
+
 data:
   source: synthetic          # synthetic | kitti | local (README: data sources)
   sequences: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']  # KITTI: 00-21, poses for 00-10
@@ -47,9 +50,10 @@ model:
   z_dim: 128                 # generator input (paper, Sec. 3.1)
   dropout: 0.0               # pose-head dropout; paper: 0.5 (too much for the narrow CPU head)
   init_std: 0.02             # weight initialisation std (DCGAN / WGAN-GP)
+  layer_norm: element        # critic LayerNorm gain/bias per element (14.63 M params at width 1);
+                             # channel: per channel, as the authors' code (14.28 M; the paper profile)
 
 train:
-  folds: ['03', '07']        # held-out sequences, one fold each; paper: all of 00-10
   seed: 0
   device: auto               # auto | cpu | cuda
   batch: 32                  # global batch, split over torchrun processes; paper: 100
@@ -73,14 +77,14 @@ pretrain:
   samples: 16                # pairs in the grid
 
 finetune:
-  runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]
   iterations:                # steps of each run (its own key: changing one reruns only that run)
     wganvo_L_beta: 1600      # pose steps after pretraining; paper: 40k
     only_vo_L_beta: 1600     # pose steps from scratch; paper: 50k
     simultaneous_L_beta: 200 # critic + pose steps, a generator step every n_critic; paper: 50k
     wganvo_L_p: 1600         # paper: 40k
   lr: 1.0e-3                 # Adam, pose regression; paper: 1e-4
-  betas: [0.9, 0.999]        # Adam betas of the pose optimiser (the paper names none)
+  betas: [0.9, 0.999]        # Adam betas of the pose optimiser: the paper names none, the authors'
+                             # code uses (0, 0.9) as for the GAN (the paper profile does)
   beta: 100.0                # L_beta's rotation weight (paper, eq. 3)
   init_bias: true            # start t's output bias at the mean training translation
   warmup: 300                # pose steps of linear lr warm-up (at most a quarter of the run)

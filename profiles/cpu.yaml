@@ -2,11 +2,12 @@
 # network and a short schedule, sized so that the whole default pipeline (2 folds, every
 # variant, the synthetic world) runs in about 16 minutes on 2 cores. Apply with
 #   wganvo profile cpu          (after `wganvo profile paper`, to switch back)
+folds: ['03', '07']
 model:
   width: 0.125
   dropout: 0.0
+  layer_norm: element
 train:
-  folds: ['03', '07']
   batch: 32
   channels_last: false
   prefetch: 0

@@ -3,11 +3,12 @@
 # Simult. GAN+VO, leave-one-out over all of KITTI 00-10. Meant for a GPU; apply with
 #   wganvo profile paper        (and `wganvo profile cpu` to switch back)
 # Only these keys change in params.yaml; the data source is a separate switch (data.source).
+folds: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']
 model:
   width: 1.0                 # 64-128-256-512-512 convolutions, 512-unit pose head
   dropout: 0.5               # pose head (paper, Fig. 2)
+  layer_norm: channel        # the authors' layer norm: a gain and bias per channel (14.28 M params)
 train:
-  folds: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']
   batch: 100
   channels_last: true        # faster convolutions on CUDA tensor cores; numerically the same network
   prefetch: 2                # gather the next batches while the GPU trains
@@ -26,7 +27,7 @@ finetune:
     simultaneous_L_beta: 50000
     wganvo_L_p: 40000
   lr: 1.0e-4
-  betas: [0.9, 0.999]
+  betas: [0.0, 0.9]          # the authors' code (the paper names none): the GAN's Adam betas
   init_bias: false           # the paper's initialisation: every bias zero
   checkpoint_every: 2000
   log_every: 100

@@ -30,7 +30,7 @@ def test_repository_params_load_and_sequence_ids_are_strings():
     params = load_params(ROOT / "params.yaml")
     assert isinstance(params, Params)
     assert all(isinstance(s, str) and len(s) == 2 for s in params.data.sequences)
-    assert all(isinstance(s, str) for s in params.train.folds)
+    assert all(isinstance(s, str) for s in params.folds)
 
 
 def test_the_dataclass_defaults_are_the_shipped_params():
@@ -52,7 +52,7 @@ def test_wrong_type_names_the_key(tmp_path):
 def test_unknown_key_names_the_key(tmp_path):
     with pytest.raises(ConfigError, match=r"finetune\.lrr: unknown key"):
         load_params(write(tmp_path, "finetune:\n  lrr: 0.1\n"))
-    with pytest.raises(ConfigError, match=r"fintune: unknown key"):
+    with pytest.raises(ConfigError, match=r"fintune: unknown key \(did you mean 'finetune'\?"):
         load_params(write(tmp_path, "fintune:\n  lr: 0.1\n"))
 
 
@@ -66,8 +66,8 @@ def test_a_key_that_lives_elsewhere_says_where(tmp_path):
 def test_unquoted_sequence_id_is_rejected_with_advice(tmp_path):
     with pytest.raises(ConfigError, match=r"data\.sequences\[1\]: .*'08'.*number 8"):
         load_params(write(tmp_path, "data:\n  sequences: ['07', 08]\n"))
-    with pytest.raises(ConfigError, match=r"train\.folds\[0\]: expected a two-digit sequence id"):
-        load_params(write(tmp_path, "train:\n  folds: ['3']\n"))
+    with pytest.raises(ConfigError, match=r"folds\[0\]: expected a two-digit sequence id"):
+        load_params(write(tmp_path, "folds: ['3']\n"))
 
 
 def test_yaml_1_2_reads_exponents_as_floats(tmp_path):
@@ -83,9 +83,14 @@ def test_yaml_1_2_reads_exponents_as_floats(tmp_path):
         ("finetune:\n  iterations: 2000\n", r"finetune\.iterations: expected a mapping, got 2000"),
         ("finetune:\n  iterations: {wganvo_L_beta: 1.5}\n", r"finetune\.iterations\.wganvo_L_beta: expected int"),
         (
-            "finetune:\n  runs: [wganvo_L_beta]\n  iterations: {only_vo_L_beta: 5}\n",
-            r"finetune\.iterations: no entry for run 'wganvo_L_beta' of finetune\.runs",
+            "runs: [wganvo_L_beta]\nfinetune:\n  iterations: {only_vo_L_beta: 5}\n",
+            r"finetune\.iterations: no entry for run 'wganvo_L_beta' of runs",
         ),
+        ("runs: [wganvo_L_huber]\n", r"runs: unknown loss in run 'wganvo_L_huber'"),
+        ("runs: [only_vo_L_beta, only_vo_L_beta]\n", r"runs: 'only_vo_L_beta' is listed twice"),
+        ("runs: []\n", r"runs: empty"),
+        ("folds: ['11']\n", r"folds: '11' is not one of data\.sequences"),
+        ("train:\n  folds: ['03']\n", r"train\.folds: unknown key \(use the top-level folds\)"),
         ("mirror:\n  paper_translation: 1\n", r"mirror\.paper_translation: expected bool"),
         ("data:\n  source: kitty\n", r"data\.source: expected one of 'synthetic', 'kitti', 'local'"),
         ("preprocess:\n  crop: [500]\n", r"preprocess\.crop: expected a list of 2 values, got 1"),
@@ -105,11 +110,13 @@ def test_error_message_names_the_file(tmp_path):
         load_params(p)
 
 
-def test_load_section_validates_only_that_section(tmp_path):
+def test_load_section_validates_the_whole_file(tmp_path):
+    # A stage refuses a params file that any stage would refuse, not only its own section.
     p = write(tmp_path, "finetune:\n  lr: 0.5\npretrain:\n  lr: abc\n")
-    assert load_section("finetune", p).lr == 0.5
     with pytest.raises(ConfigError, match=r"pretrain\.lr"):
-        load_section("pretrain", p)
+        load_section("finetune", p)
+    assert load_section("finetune", write(tmp_path, "finetune:\n  lr: 0.5\n")).lr == 0.5
+    assert load_section("folds", write(tmp_path, "folds: ['01']\n")) == ("01",)
 
 
 def test_frozen_and_replace_validates():

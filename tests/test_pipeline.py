@@ -39,7 +39,7 @@ OVERRIDES = {
     "triangulate.features": 400,
     "triangulate.max_points": 64,
     "model.width": 0.125,
-    "train.folds": list(FOLDS),
+    "folds": list(FOLDS),
     "train.batch": 8,
     "train.device": "cpu",
     "pretrain.iterations": 4,
@@ -166,7 +166,7 @@ def test_outputs_and_no_lost_metric(project):
         for run in RUNS:
             assert (project / f"eval/{fold}/{run}/trajectory.txt").is_file()
     html = (project / "reports/report.html").read_text()
-    assert "data:image/png;base64," in html and "Table 2" in html
+    assert "data:image/png;base64," in html and "Types of training" in html
     lock = (project / "dvc.lock").read_text()
     for fold in FOLDS:
         for run in RUNS:
@@ -258,12 +258,12 @@ def test_an_evaluate_param_reruns_only_evaluations(project):
     assert changed == sorted(f"finetune@{f}-simultaneous_L_beta" for f in FOLDS), changed
     set_params(project / "params.yaml", {"finetune.iterations.simultaneous_L_beta": 4})
     # and adding a fold touches nothing of the existing folds
-    set_params(project / "params.yaml", {"evaluate.warmup": 1, "train.folds": ["03", "07", "00"]})
+    set_params(project / "params.yaml", {"evaluate.warmup": 1, "folds": ["03", "07", "00"]})
     status = dvc(project, "status").stdout
     changed = _changed(status)
     assert changed, status
     assert all("@00" in s or s == "report" for s in changed), status
-    set_params(project / "params.yaml", {"train.folds": list(FOLDS)})
+    set_params(project / "params.yaml", {"folds": list(FOLDS)})
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
 
 

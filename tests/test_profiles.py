@@ -49,13 +49,16 @@ def test_paper_then_cpu_round_trip_keeps_comments_quotes_and_other_keys(project)
     assert {
         "model.width",
         "train.batch",
-        "train.folds",
+        "folds",
+        "model.layer_norm",
+        "finetune.betas",
         "pretrain.iterations",
         "finetune.iterations.wganvo_L_beta",
     } <= keys
     paper = load_params(params)
     assert paper.model.width == 1.0 and paper.train.batch == 100
-    assert paper.train.folds == tuple(f"{i:02d}" for i in range(11))
+    assert paper.folds == tuple(f"{i:02d}" for i in range(11))
+    assert paper.model.layer_norm == "channel" and paper.finetune.betas == (0.0, 0.9)  # the authors' code
     assert paper.pretrain.iterations == 10000
     assert paper.finetune.iterations == {
         "wganvo_L_beta": 40000, "only_vo_L_beta": 50000, "simultaneous_L_beta": 50000, "wganvo_L_p": 40000,
@@ -79,7 +82,7 @@ def test_bad_profiles_change_nothing(project):
     bad.write_text("model:\n  widht: 2.0\n")
     with pytest.raises(ConfigError, match=r"bad.yaml: model.widht: unknown key"):
         apply_profile(params, read_profile(bad))
-    bad.write_text("train:\n  folds: [3]\n")
+    bad.write_text("folds: [3]\n")
     with pytest.raises(ConfigError, match="quoted sequence id"):
         read_profile(bad)
     assert params.read_text() == text

@@ -37,4 +37,4 @@ def test_readme_names_the_default_frames_and_folds():
     params = load_params(ROOT / "params.yaml")
     text = (ROOT / "README.md").read_text()
     assert f"per sequence ({params.data.synthetic.frames})" in text
-    assert f"default `{list(params.train.folds)}`" in text
+    assert f"default `{list(params.folds)}`" in text

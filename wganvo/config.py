@@ -12,6 +12,7 @@ ids must be quoted strings, and the loader says so when they are not.
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import hashlib
 import json
 import re
@@ -23,6 +24,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 from wganvo.errors import ConfigError
+from wganvo.runs import parse_run
 
 # Marks a string field as a KITTI-style sequence id ('00', '08', '21').
 SEQUENCE_ID = "sequence_id"
@@ -106,11 +108,14 @@ class ModelConfig:
     z_dim: int = 128  # generator input (paper, Sec. 3.1)
     dropout: float = 0.0  # pose head dropout; paper: 0.5 (CPU profile: 0, the narrow head cannot spare it)
     init_std: float = 0.02  # weight initialisation std (DCGAN / WGAN-GP)
+    # The critic's LayerNorm: 'element' learns a gain and bias per activation (C, H, W; 14.63 M
+    # parameters at width 1.0), 'channel' one per channel, as the authors' TensorFlow layer norm
+    # does (14.28 M). Both normalise over (C, H, W) per sample.
+    layer_norm: Literal["element", "channel"] = "element"
 
 
 @dataclass(frozen=True)
 class TrainConfig:
-    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each; paper: all 11
     seed: int = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch: int = 32  # global batch, split over DDP ranks (paper: 100; CPU profile: 32)
@@ -138,7 +143,6 @@ class PretrainConfig:
 
 @dataclass(frozen=True)
 class FinetuneConfig:
-    runs: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
     # Steps of each run, by name: its own key, so that DVC reruns only that run when it changes.
     # wganvo: pose steps after pretraining (paper: 40k); only_vo: pose steps from scratch (paper:
     # 50k); simultaneous: critic+pose steps, a generator step every n_critic (paper: 50k).
@@ -162,9 +166,6 @@ class FinetuneConfig:
     sample_every: int = 100  # simultaneous runs: generated pairs as an image grid
 
     def __post_init__(self) -> None:
-        missing = [run for run in self.runs if run not in self.iterations]
-        if missing:
-            raise ConfigError(f"finetune.iterations: no entry for run {missing[0]!r} of finetune.runs")
         for run, n in self.iterations.items():
             if n < 1:
                 raise ConfigError(f"finetune.iterations.{run}: expected at least 1 step, got {n}")
@@ -200,8 +201,15 @@ class TrackingConfig:
     uri: str = ""  # empty: sqlite:///<project root>/mlflow.db; MLFLOW_TRACKING_URI overrides
 
 
+RUNS: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p")
+
+
 @dataclass(frozen=True)
 class Params:
+    # Top-level, so that the training sections can be declared whole in dvc.yaml: changing the
+    # list of folds or runs adds or removes stages, it retrains nothing that exists.
+    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each; paper: all 11
+    runs: tuple[str, ...] = RUNS  # <variant>_<loss> (runs.py), each a finetune stage per fold
     data: DataConfig = field(default_factory=DataConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     mirror: MirrorConfig = field(default_factory=MirrorConfig)
@@ -215,6 +223,29 @@ class Params:
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
+
+    def __post_init__(self) -> None:
+        _unique(self.folds, "folds")
+        if not self.folds:
+            raise ConfigError("folds: empty (list at least one held-out sequence, quoted: ['03'])")
+        for fold in self.folds:
+            if fold not in self.data.sequences:
+                raise ConfigError(f"folds: {fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
+        _unique(self.runs, "runs")
+        if not self.runs:
+            raise ConfigError("runs: empty (list at least one run, e.g. [wganvo_L_beta])")
+        for run in self.runs:
+            parse_run(run, "runs")
+            if run not in self.finetune.iterations:
+                raise ConfigError(f"finetune.iterations: no entry for run {run!r} of runs")
+
+
+def _unique(values: tuple[str, ...], key: str) -> None:
+    seen: set[str] = set()
+    for v in values:
+        if v in seen:
+            raise ConfigError(f"{key}: {v!r} is listed twice")
+        seen.add(v)
 
 
 # --------------------------------------------------------------------------------------------
@@ -233,6 +264,8 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
         out = _convert_sequence_id(value, path) if SEQUENCE_ID in marks else None
         return out if out is not None else _convert(value, base, path)
     if dataclasses.is_dataclass(tp):
+        if value is None:  # a section whose keys are all commented out
+            value = {}
         if not isinstance(value, Mapping):
             raise ConfigError(f"{path}: expected a mapping of {tp.__name__} keys, got {_describe(value)}")
         return _build(tp, value, path)
@@ -304,6 +337,8 @@ MOVED_KEYS = {
     "data.kitti_root": "data.local.root, with data.source: local",
     "finetune.iterations_only_vo": "finetune.iterations.only_vo_L_beta",
     "finetune.iterations_simultaneous": "finetune.iterations.simultaneous_L_beta",
+    "train.folds": "the top-level folds",
+    "finetune.runs": "the top-level runs",
 }
 
 
@@ -315,8 +350,10 @@ def _build(cls: type, data: Mapping[str, Any], path: str) -> Any:
             where = f"{path}.{key}" if path else str(key)
             if where in MOVED_KEYS:
                 raise ConfigError(f"{where}: unknown key (use {MOVED_KEYS[where]})")
+            close = difflib.get_close_matches(str(key), sorted(names), n=1)
+            hint = f"did you mean {close[0]!r}? " if close else ""
             known = ", ".join(sorted(names))
-            raise ConfigError(f"{where}: unknown key (known keys here: {known})")
+            raise ConfigError(f"{where}: unknown key ({hint}known keys here: {known})")
     kwargs = {key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()}
     return cls(**kwargs)
 
@@ -358,24 +395,13 @@ def load_params(path: str | Path = "params.yaml") -> Params:
 
 
 def load_section(name: str, path: str | Path = "params.yaml") -> Any:
-    """One section of the params file, e.g. `load_section('finetune')`.
+    """One section (or top-level key) of the params file, e.g. `load_section('finetune')`.
 
-    Only that section is validated, so a stage reads exactly the keys it declares in dvc.yaml.
+    The whole file is validated first: a stage refuses a params file that any stage would refuse.
     """
-    fields = {f.name: f for f in dataclasses.fields(Params)}
-    if name not in fields:
+    if name not in {f.name for f in dataclasses.fields(Params)}:
         raise ConfigError(f"{path}: no section {name!r} in the schema")
-    data = read_yaml(path) or {}
-    if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: expected a mapping of sections, got {_describe(data)}")
-    hints = typing.get_type_hints(Params, include_extras=True)
-    section = data.get(name, {})
-    if section is None:
-        section = {}
-    try:
-        return _convert(section, hints[name], name)
-    except ConfigError as e:
-        raise ConfigError(f"{path}: {e}") from None
+    return getattr(load_params(path), name)
 
 
 def to_dict(cfg: Any) -> Any:

@@ -14,6 +14,9 @@ from wganvo.data.kitti import poses_path, write_calib
 from wganvo.data.points import open_points
 
 PARAMS = """\
+folds: ['00']
+data:
+  sequences: ['00']
 preprocess:
   crop: [500, 375]
   size: [128, 96]

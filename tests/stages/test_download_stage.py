@@ -5,6 +5,7 @@ changed user image shows up in `dvc status`)."""
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -33,7 +34,10 @@ def kitti(tmp_path) -> Path:
 
 
 def _params(path: Path, data: str) -> Path:
-    path.write_text("data:\n" + "".join(f"  {line}\n" for line in data.strip().splitlines()))
+    """A params file of this `data` section; its fold is the first sequence (folds must be sequences)."""
+    first = re.search(r"sequences: \[\s*'?(\d+)", data)
+    folds = f"folds: ['{int(first.group(1)):02d}']\n" if first else ""
+    path.write_text(folds + "data:\n" + "".join(f"  {line}\n" for line in data.strip().splitlines()))
     return path
 
 
@@ -201,7 +205,7 @@ def test_dvc_notices_changes_in_a_linked_local_folder(tmp_path, kitti):
     data = params["data"]
     data["source"], data["sequences"], data["local"]["root"] = "local", ["00", "12"], str(kitti)
     with open(repo / "params.yaml", "w") as f:
-        yaml.dump({"data": data}, f)
+        yaml.dump({"folds": ["00"], "data": data}, f)
     # The project's download stage, run from this interpreter (the repo holds no copy of the code).
     stage = dict(stage)
     stage["cmd"] = f"{sys.executable} -m stages.download --params params.yaml --out data/raw"

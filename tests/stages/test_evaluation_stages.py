@@ -22,15 +22,15 @@ from wganvo.models import Critic, save_pose_model
 SIZE = (480, 160)
 CROP = (400, 150)
 PARAMS = f"""\
+folds: ['03']
 data:
   sequences: ['00', '03']
 preprocess:
   crop: [{CROP[0]}, {CROP[1]}]
 train:
-  folds: ['03']
   device: cpu
+runs: [wganvo_L_beta]
 finetune:
-  runs: [wganvo_L_beta]
 evaluate:
   batch: 8
   timing_frames: 4
@@ -186,8 +186,11 @@ def test_infer_bad_input(project, tmp_path):
 def test_infer_on_real_kitti_frames_with_the_default_crop(project, shared_kitti, tmp_path):
     root, _ = project
     model = root / "models/finetune/03/wganvo_L_beta/model.pt"
-    frames = str(shared_kitti / "sequences/00/image_0")
-    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", frames,
+    frames = tmp_path / "frames"  # the first 5 real frames of 00
+    frames.mkdir()
+    for src in sorted((shared_kitti / "sequences/00/image_0").glob("*.png"))[:5]:
+        (frames / src.name).symlink_to(src)
+    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(frames),
                                    "--out", str(tmp_path / "k.txt")])  # fmt: skip
     assert res.exit_code == 0, res.output
     assert read_poses(tmp_path / "k.txt").shape == (5, 4, 4)

@@ -16,13 +16,13 @@ from tests.training.tiny_world import make_world
 from wganvo.models import load_gan, load_pose_model
 
 PARAMS = """\
+folds: ['03']
 data:
   sequences: ['00', '01', '02', '03']
 model:
   width: 0.125
   dropout: 0.0
 train:
-  folds: ['03']
   batch: 8
   device: cpu
 pretrain:
