@@ -160,7 +160,7 @@ stages:
       cmd: >-
         wganvo pretrain --params params.yaml --fold ${item} --frames data/frames
         --model models/pretrain/${item}/gan.pt --checkpoints models/pretrain/${item}/checkpoints
-        --samples models/pretrain/${item}/samples.png
+        --samples models/pretrain/${item}/samples.png --curves models/pretrain/${item}/curves
       deps:
         - stages/__init__.py
         - stages/_common.py
@@ -170,6 +170,7 @@ stages:
         - wganvo/config.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
+        - wganvo/data/identity.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
         - wganvo/errors.py
@@ -193,6 +194,11 @@ stages:
         - models/pretrain/${item}/samples.png
         - models/pretrain/${item}/checkpoints:
             persist: true
+      plots:
+        - models/pretrain/${item}/curves:
+            cache: false
+            x: step
+            y: value
 
   finetune:
     # One pose run per fold x run (<variant>_<loss>). A matrix gives every run the same deps, so the
@@ -207,6 +213,7 @@ stages:
       --model models/finetune/${item.fold}/${item.run}/model.pt
       --run-info models/finetune/${item.fold}/${item.run}/mlflow_run.json
       --checkpoints models/finetune/${item.fold}/${item.run}/checkpoints
+      --curves models/finetune/${item.fold}/${item.run}/curves
     deps:
       - stages/__init__.py
       - stages/_common.py
@@ -216,6 +223,7 @@ stages:
       - wganvo/config.py
       - wganvo/data/__init__.py
       - wganvo/data/frames.py
+      - wganvo/data/identity.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
       - wganvo/errors.py
@@ -256,6 +264,11 @@ stages:
       - models/finetune/${item.fold}/${item.run}/mlflow_run.json
       - models/finetune/${item.fold}/${item.run}/checkpoints:
           persist: true
+    plots:
+      - models/finetune/${item.fold}/${item.run}/curves:
+          cache: false
+          x: step
+          y: value
 
   evaluate:
     # One evaluation per held-out fold and finetune run: the trajectory of the whole held-out
@@ -277,7 +290,9 @@ stages:
       - wganvo/config.py
       - wganvo/data/__init__.py
       - wganvo/data/frames.py
+      - wganvo/data/identity.py
       - wganvo/data/kitti.py
+      - wganvo/data/points.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -288,7 +303,11 @@ stages:
       - wganvo/evaluation/scoring.py
       - wganvo/fsutil.py
       - wganvo/geometry
-      - wganvo/models
+      - wganvo/models/__init__.py
+      - wganvo/models/critic.py
+      - wganvo/models/export.py
+      - wganvo/models/generator.py
+      - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
       - wganvo/tracking.py
@@ -304,12 +323,29 @@ stages:
     outs:
       - eval/${item.fold}/${item.run}/trajectory.txt
       - eval/${item.fold}/${item.run}/timings.json
+      - eval/${item.fold}/${item.run}/info.json
     metrics:
       - eval/${item.fold}/${item.run}/metrics.json:
           cache: false
     plots:
       - eval/${item.fold}/${item.run}/plots:
           cache: false
+      - eval/${item.fold}/${item.run}/series/trajectory.csv:
+          cache: false
+          template: scatter
+          x: x
+          y: z
+          title: ${item.fold} ${item.run}, top-down trajectory (m)
+      - eval/${item.fold}/${item.run}/series/t_rel_by_length.csv:
+          cache: false
+          x: length
+          y: t_rel
+          title: ${item.fold} ${item.run}, translation error (%) by segment length (m)
+      - eval/${item.fold}/${item.run}/series/r_rel_by_length.csv:
+          cache: false
+          x: length
+          y: r_rel
+          title: ${item.fold} ${item.run}, rotation error (deg/100m) by segment length (m)
 
   baselines:
     # Constant motion (mean motion of the fold's training tables), classical monocular VO (reported
@@ -358,12 +394,18 @@ stages:
       outs:
         - eval/${item}/baselines/trajectories
         - eval/${item}/baselines/timings.json
+        - eval/${item}/baselines/info.json
       metrics:
         - eval/${item}/baselines/metrics.json:
             cache: false
       plots:
         - eval/${item}/baselines/plots:
             cache: false
+        - eval/${item}/baselines/series:
+            cache: false
+            template: scatter
+            x: x
+            y: z
 
   report:
     # The paper's Tables 2-4 and figures from every evaluation; summary.json is the headline metric.
@@ -396,7 +438,11 @@ stages:
       - wganvo/evaluation/tables.py
       - wganvo/fsutil.py
       - wganvo/geometry
-      - wganvo/models
+      - wganvo/models/__init__.py
+      - wganvo/models/critic.py
+      - wganvo/models/export.py
+      - wganvo/models/generator.py
+      - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
       - wganvo/tracking.py

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -21,35 +22,38 @@ def main(
 ) -> None:
     import time
 
-    from wganvo.config import config_hash, flatten, load_section, to_dict
+    from wganvo.config import config_hash, flatten, load_params, to_dict
     from wganvo.data.kitti import list_frames, sequence_dir
+    from wganvo.evaluation import record
     from wganvo.evaluation.baselines.fold import run_fold_baselines, write_fold_outputs
 
-    cfg = load_section("baselines", params)
-    data = load_section("data", params)
-    tracking_cfg = load_section("tracking", params)
+    p = load_params(params)
+    cfg = p.baselines
     camera = sequence_dir(raw, fold) / "image_0"
     n = len(list_frames(camera)) if camera.is_dir() else None
-    start = time.perf_counter()
-    with progress_bar(f"baselines {fold}", None if n is None else 4 * n - 2, "steps") as advance:
-        result = run_fold_baselines(raw, frames, data.sequences, fold, cfg, progress=advance)
-    paths = write_fold_outputs(out, result)
-    metrics = result.metrics()
-    for name, m in metrics.items():
-        counts = m["counts"]
-        fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
-        echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m{fails}")
-    echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
-    if not track:
-        return
-    from wganvo.evaluation import record
-
-    uri, experiment_id = record.store(tracking_cfg.uri, tracking_cfg.experiment)
-    params_hash = config_hash({"sequences": list(data.sequences), "baselines": to_dict(cfg)})
-    for name, m in metrics.items():
-        handle = record.start_baseline_run(uri, experiment_id, fold=fold, method=name, params_hash=params_hash)
-        files = {k: p for k, p in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
-        record.log_evaluation(handle, m, files, params=flatten(cfg, "baselines"))
+    handle = None
+    params_hash = config_hash({"sequences": list(p.data.sequences), "baselines": to_dict(cfg)})
+    if track:
+        uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
+        handle = record.start_baselines_run(uri, experiment_id, fold=fold, params_hash=params_hash)
+    start, start_ms = time.perf_counter(), record.now_ms()
+    with record.tracked(handle) if handle is not None else contextlib.nullcontext():
+        with progress_bar(f"baselines {fold}", None if n is None else 4 * n - 2, "steps") as advance:
+            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance)
+        paths = write_fold_outputs(out, result)
+        metrics = result.metrics()
+        for name, m in metrics.items():
+            counts = m["counts"]
+            fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
+            echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
+                 f"{fails}")  # fmt: skip
+        echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
+        if handle is not None:
+            handle.log_params(flatten(cfg, "baselines"))
+            for name, m in metrics.items():
+                files = {k: f for k, f in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
+                record.log_baseline(handle, fold=fold, method=name, params_hash=params_hash, metrics=m, files=files,
+                                    params=flatten(cfg, "baselines"), start_ms=start_ms)  # fmt: skip
 
 
 def _fmt(value: float | None) -> str:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -18,43 +19,45 @@ def main(
     fold: Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")],
     run: Annotated[str, typer.Option("--run", help="finetune run name, e.g. wganvo_L_beta")],
     mlflow_run: Annotated[
-        Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the finetune run to log into")
+        Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the finetune run (the evaluation's parent)")
     ] = None,
     params: ParamsOption = Path("params.yaml"),
     device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
 ) -> None:
     import time
 
-    from wganvo.config import config_hash, flatten, load_section, replace, to_dict
+    from wganvo.config import config_hash, flatten, load_params, replace, to_dict
+    from wganvo.data.identity import table_identity
+    from wganvo.evaluation import record
     from wganvo.evaluation.evaluate import evaluate_model, open_evaluation, write_outputs
     from wganvo.training.device import resolve_device
 
-    cfg = load_section("evaluate", params)
-    train = replace(load_section("train", params), device=device)
-    tracking_cfg = load_section("tracking", params)
-    torch_device = resolve_device(train.device)
+    p = load_params(params)
+    cfg = p.evaluate
+    torch_device = resolve_device(replace(p.train, device=device).device)
     critic, _, table = open_evaluation(model, frames, fold, torch_device)
+    handle = None
+    if mlflow_run is not None:
+        uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
+        handle = record.start_evaluation_run(mlflow_run, uri, experiment_id, fold=fold, run=run,
+                                             params_hash=config_hash(to_dict(cfg)))  # fmt: skip
+        handle.log_datasets([table_identity(table)], "evaluation")
     start = time.perf_counter()
-    with progress_bar(f"evaluate {fold} {run}", len(table) - 1, "pairs") as advance:
-        ev = evaluate_model(critic, table.images, table.poses, fold, run, cfg, torch_device, progress=advance)
-    paths = write_outputs(out, ev, extra={"fold": fold, "run": run, "model": str(model)})
-    m = ev.metrics()
-    echo(
-        f"{fold} {run}: t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m (unaligned); "
-        f"Sim(3): t_rel {_fmt(m['sim3']['t_rel'])} %, r_rel {_fmt(m['sim3']['r_rel'])} deg/100m; "
-        f"{m['timing']['ms_mean']:.2f} ms/frame, {m['timing']['throughput_fps']:.0f} pairs/s at batch "
-        f"{cfg.throughput_batch} on {ev.device} ({time.perf_counter() - start:.0f} s)"
-    )
-    if mlflow_run is None:
-        return
-    from wganvo.evaluation import record
-
-    uri, experiment_id = record.store(tracking_cfg.uri, tracking_cfg.experiment)
-    handle = record.open_training_run(
-        mlflow_run, uri, experiment_id, fold=fold, run=run, params_hash=config_hash(to_dict(cfg))
-    )
-    record.log_evaluation(handle, ev.metrics({"fold": fold}), paths, params=flatten(cfg, "evaluate"))
-    echo(f"logged to MLflow run {handle.run_id} ({uri})")
+    with record.tracked(handle) if handle is not None else contextlib.nullcontext():
+        with progress_bar(f"evaluate {fold} {run}", len(table) - 1, "pairs") as advance:
+            ev = evaluate_model(critic, table.images, table.poses, fold, run, cfg, torch_device, progress=advance)
+        paths = write_outputs(out, ev, extra={"fold": fold, "run": run, "model": str(model)})
+        m = ev.metrics()
+        echo(
+            f"{fold} {run}: t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m (unaligned); "
+            f"Sim(3): t_rel {_fmt(m['sim3']['t_rel'])} %, r_rel {_fmt(m['sim3']['r_rel'])} deg/100m; "
+            f"{m['timing']['ms_mean']:.2f} ms/frame, {m['timing']['throughput_fps']:.0f} pairs/s at batch "
+            f"{cfg.throughput_batch} on {ev.device} ({time.perf_counter() - start:.0f} s)"
+        )
+        if handle is not None:
+            record.log_evaluation(handle, ev.metrics({"fold": fold}), paths, params=flatten(cfg, "evaluate"))
+    if handle is not None:
+        echo(f"logged to MLflow run {handle.run_id} ({handle.uri})")
 
 
 def _fmt(value: float | None) -> str:

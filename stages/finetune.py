@@ -31,6 +31,9 @@ def main(
     pretrained: Annotated[
         Path | None, typer.Option("--pretrained", help="the pretrain stage's gan.pt (needed by wganvo runs)")
     ] = None,
+    curves: Annotated[
+        Path | None, typer.Option("--curves", help="output: folder of training curves, <metric>.csv (DVC plots)")
+    ] = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
@@ -44,7 +47,7 @@ def main(
 
     job = TrainJob.from_params(
         params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
-        out=Outputs(model, checkpoints, run_info=run_info), iterations=iterations, device=device, resume=resume,
+        out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, device=device, resume=resume,
         fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()

@@ -25,6 +25,9 @@ def main(
     samples: Annotated[
         Path | None, typer.Option("--samples", help="output: PNG grid of generated pairs")
     ] = None,
+    curves: Annotated[
+        Path | None, typer.Option("--curves", help="output: folder of training curves, <metric>.csv (DVC plots)")
+    ] = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
@@ -37,7 +40,7 @@ def main(
     from wganvo.training.scaffold import train
 
     job = TrainJob.from_params(
-        params, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples),
+        params, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples, curves=curves),
         iterations=iterations, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 from pathlib import Path
 from typing import Annotated
 
@@ -28,24 +29,23 @@ def main(
     from wganvo.evaluation.report import ReportInputs, build_report
 
     p = load_params(params)
-    results = collect(eval_dir, p.folds, p.runs)
-    uri = experiment_id = None
+    handle = None
     if track:
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
-    samples = sample_grids(models, p.folds) if models is not None else {}
-    curves = pipeline_curves(uri, models, p.folds, p.runs) if models is not None and uri is not None else {}
-    inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves)
-    report = build_report(inputs, out)
-    for check in report.learning:
-        echo(
-            f"learning check {check.fold}: wganvo_L_beta / constant_motion = {check.t_ratio:.2f} (t_rel), "
-            f"{check.r_ratio:.2f} (r_rel): {check.verdict}"
-        )
-    echo(f"{report.paths['report_html']}, {report.paths['report_md']}, {report.paths['summary']}")
-    if uri is None:
-        return
-    handle = record.log_report(
-        uri, experiment_id, report.summary, list(report.paths.values()), list(report.figures.values()),
-        folds=p.folds, runs=p.runs, source=p.data.source,
-    )  # fmt: skip
-    echo(f"logged to MLflow run {handle.run_id} ({uri})")
+        handle = record.start_report_run(uri, experiment_id, folds=p.folds, runs=p.runs, source=p.data.source)
+    with record.tracked(handle) if handle is not None else contextlib.nullcontext():
+        results = collect(eval_dir, p.folds, p.runs)
+        samples = sample_grids(models, p.folds) if models is not None else {}
+        curves = pipeline_curves(handle.uri, models, p.folds, p.runs) if models is not None and handle else {}
+        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves)
+        report = build_report(inputs, out)
+        for check in report.learning:
+            echo(
+                f"learning check {check.fold}: wganvo_L_beta / constant_motion = {check.t_ratio:.2f} (t_rel), "
+                f"{check.r_ratio:.2f} (r_rel): {check.verdict}"
+            )
+        echo(f"{report.paths['report_html']}, {report.paths['report_md']}, {report.paths['summary']}")
+        if handle is not None:
+            record.log_report(handle, report.summary, list(report.paths.values()), list(report.figures.values()))
+    if handle is not None:
+        echo(f"logged to MLflow run {handle.run_id} ({handle.uri})")

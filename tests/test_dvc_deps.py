@@ -106,7 +106,8 @@ STAGES = _stages()
 @pytest.mark.parametrize("name", sorted(STAGES))
 def test_code_deps_are_what_the_command_imports(name):
     stage = STAGES[name]
-    assert dep_errors(stage["cmd"], _code_deps(stage)) == []
+    errors = dep_errors(stage["cmd"], _code_deps(stage))
+    assert not errors, "\n".join(errors)
 
 
 @pytest.mark.parametrize("name", sorted(STAGES))

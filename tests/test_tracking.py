@@ -106,7 +106,7 @@ def test_a_run_logs_params_metrics_images_and_can_be_reopened(tmp_path, monkeypa
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     exp = tracking.init_store(uri, "wganvo")
-    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", run="wganvo_L_beta",
+    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta",
                              params_hash="abc", root=tmp_path)  # fmt: skip
     run = tracking.start_run(uri, exp, "wganvo_L_beta-03", tags)
     run.log_params({"model.width": 0.125, "data.train_tables": ["00", "00m"]})
@@ -120,7 +120,7 @@ def test_a_run_logs_params_metrics_images_and_can_be_reopened(tmp_path, monkeypa
     got = client.get_run(run.run_id)
     assert got.info.status == "FINISHED"
     assert got.data.params == {"model.width": "0.125", "data.train_tables": '["00", "00m"]', "train.batch": "8"}
-    assert got.data.tags["run"] == "wganvo_L_beta" and got.data.tags["fold"] == "03"
+    assert got.data.tags["method"] == "wganvo_L_beta" and got.data.tags["fold"] == "03"
     assert got.data.tags["git_commit"] == "unknown"  # tmp_path is no git repository
     assert [m.value for m in client.get_metric_history(run.run_id, "pose_loss")] == [1.0, 0.5, 1.0 / 3]
     local = client.download_artifacts(run.run_id, "samples/step_0000003.png", str(tmp_path / "dl"))

@@ -12,7 +12,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import IO, Any
 
@@ -118,6 +118,24 @@ def read_json(path: str | os.PathLike[str]) -> Any:
         raise DataError(f"{path}: no such file") from None
     except json.JSONDecodeError as e:
         raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
+
+
+def write_csv(path: str | os.PathLike[str], columns: Mapping[str, Any]) -> None:
+    """Columns of equal length as a CSV table with a header (DVC plots read it), atomically."""
+    names = list(columns)
+    data = [np.asarray(columns[n]).ravel() for n in names]
+    if len({len(d) for d in data}) > 1:
+        raise ValueError(f"{path}: columns of different lengths {[len(d) for d in data]}")
+    with atomic_open(path, "w", newline="") as f:
+        f.write(",".join(names) + "\n")
+        for row in zip(*data, strict=True):
+            f.write(",".join(_csv_cell(v) for v in row) + "\n")
+
+
+def _csv_cell(value: Any) -> str:
+    if isinstance(value, np.floating | float):
+        return "" if not math.isfinite(value) else repr(float(value))
+    return str(value.item() if isinstance(value, np.generic) else value)
 
 
 def write_png(path: str | os.PathLike[str], image: np.ndarray) -> None:

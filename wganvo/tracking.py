@@ -22,12 +22,15 @@ so later stages (evaluate) find the run (`read_run_info`).
 
 from __future__ import annotations
 
+import contextlib
 import json
+import logging
 import os
 import subprocess
 import tempfile
 import time
-from collections.abc import Mapping
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -37,6 +40,10 @@ from wganvo.errors import ConfigError, DataError
 from wganvo.fsutil import write_json, write_png
 
 DB_NAME = "mlflow.db"
+# MLflow 3 opens an experiment on its GenAI overview unless its kind says otherwise: ours holds
+# model-training runs, so the UI opens on the runs table.
+EXPERIMENT_KIND_TAG, EXPERIMENT_KIND = "mlflow.experimentKind", "custom_model_development"
+PARENT_TAG = "mlflow.parentRunId"
 ARTIFACTS_DIR = "mlartifacts"
 EXPS_TMP = (".dvc", "tmp", "exps")  # where DVC puts the working copies of queued experiments
 RUN_INFO_KEYS = ("run_id", "experiment_id", "tracking_uri")
@@ -105,8 +112,6 @@ def init_store(uri: str, experiment: str) -> str:
 
 
 def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None) -> str:
-    import logging
-
     # MLflow announces its migrations at INFO on every fresh store: keep the stage output clean.
     logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
     logging.getLogger("alembic").setLevel(logging.WARNING)
@@ -118,8 +123,11 @@ def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None
                 f"tracking store {uri}: experiment {name!r} is deleted; restore it "
                 f"(mlflow experiments restore) or set tracking.experiment to another name"
             )
+        if found.tags.get(EXPERIMENT_KIND_TAG) != EXPERIMENT_KIND:  # a store made by an older version
+            client.set_experiment_tag(found.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
         return found.experiment_id
-    return client.create_experiment(name, artifact_location=artifact_location)
+    return client.create_experiment(name, artifact_location=artifact_location,
+                                    tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND})  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -142,23 +150,35 @@ def git_commit(root: Path | None = None) -> str:
     return f"{head}-dirty" if dirty else head
 
 
+def run_name(fold: str, method: str, part: str | None = None) -> str:
+    """The one naming scheme of every run: '03/wganvo_L_beta', '03/wganvo_L_beta/evaluate', '03/pretrain'."""
+    return f"{fold}/{method}" + (f"/{part}" if part else "")
+
+
 def run_tags(
-    *, stage: str, fold: str, variant: str, loss: str, run: str, params_hash: str, root: Path | None = None
+    *, stage: str, fold: str, variant: str, loss: str, method: str, params_hash: str, root: Path | None = None
 ) -> dict[str, str]:
-    """The tags every run carries (stage, fold, variant, loss, run, git commit, params hash), plus DVC's stage
-    address and experiment name."""
+    """The tags every run carries, for the UI's filters and Group by: stage (pretrain, finetune,
+    evaluate, baselines, report), fold, variant, loss and method (the run's name within its fold);
+    the git commit and the DVC experiment that produced it ('workspace' for a plain `dvc repro`),
+    DVC's stage address, and MLflow's own source tags (the runs table's Source column)."""
+    commit = git_commit(root)
+    dvc_stage = os.environ.get("DVC_STAGE", stage)
     tags = {
         "stage": stage,
         "fold": fold,
         "variant": variant,
         "loss": loss,
-        "run": run,
-        "git_commit": git_commit(root),
+        "method": method,
+        "git_commit": commit,
         "params_hash": params_hash,
-        "dvc_stage": os.environ.get("DVC_STAGE", stage),
+        "dvc_stage": dvc_stage,
+        "dvc_exp": os.environ.get("DVC_EXP_NAME") or "workspace",
+        "mlflow.source.type": "LOCAL",
+        "mlflow.source.name": f"dvc.yaml:{dvc_stage}",
     }
-    if os.environ.get("DVC_EXP_NAME"):
-        tags["dvc_exp"] = os.environ["DVC_EXP_NAME"]
+    if commit != "unknown":
+        tags["mlflow.source.git.commit"] = commit.removesuffix("-dirty")
     return tags
 
 
@@ -239,6 +259,65 @@ class TrackedRun:
             write_png(path, image)
             self.log_artifact(path, folder or None)
 
+    def log_datasets(self, tables: Sequence[Mapping[str, Any]], context: str) -> None:
+        """The tables the run read, as MLflow dataset inputs (the runs table's Dataset column).
+
+        Each table is a `data.identity.table_identity` mapping: its name ('03m frames'), the
+        SHA-256 of its bytes (the digest; two runs on different data show different digests), the
+        DVC hash (the MD5 DVC records in dvc.lock) and what it holds, as the dataset's profile.
+        """
+        from mlflow.entities import Dataset, DatasetInput, InputTag
+
+        inputs = []
+        for t in tables:
+            profile = {k: v for k, v in t.items() if k not in ("name", "path", "sha256")}
+            dataset = Dataset(
+                name=t["name"], digest=t["sha256"][:16], source_type="local",
+                source=json.dumps({"uri": str(t["path"])}), profile=json.dumps(profile),
+            )  # fmt: skip
+            inputs.append(DatasetInput(dataset, [InputTag("mlflow.data.context", context)]))
+        for k in range(0, len(inputs), 50):
+            _retry(self._client.log_inputs, self.run_id, datasets=inputs[k : k + 50])
+
+    @contextlib.contextmanager
+    def system_metrics(self, interval: float = 5.0) -> Iterator[None]:
+        """Sample CPU, memory (and GPU) use into the run's `system/*` metrics while the block runs."""
+        from mlflow.system_metrics.system_metrics_monitor import SystemMetricsMonitor
+
+        logging.getLogger("mlflow.system_metrics").setLevel(logging.WARNING)  # no start/stop chatter
+        monitor = SystemMetricsMonitor(self.run_id, sampling_interval=interval, tracking_uri=self.uri)
+        monitor.start()
+        try:
+            yield
+        finally:
+            monitor.finish()
+
+    def log_pyfunc_model(
+        self, name: str, loader_module: str, data_path: str | os.PathLike[str], signature, requirements: list[str]
+    ) -> str:
+        """Log `data_path` as an MLflow pyfunc model loaded by `loader_module`; returns its URI.
+
+        Nothing is pickled (the loader module rebuilds the model from the file) and the
+        requirements are given, not inferred (inference would import and trace the model in a
+        subprocess): about a second.
+        """
+        import mlflow
+
+        mlflow.set_tracking_uri(self.uri)
+        with mlflow.start_run(run_id=self.run_id), warnings.catch_warnings():  # the fluent API logs into the active run
+            warnings.filterwarnings("ignore", message="An input example was not provided")  # the signature says it
+            info = mlflow.pyfunc.log_model(name=name, loader_module=loader_module, data_path=str(data_path),
+                                           signature=signature, pip_requirements=requirements)  # fmt: skip
+        _retry(self._client.update_run, self.run_id, status="RUNNING")  # the block ended it; end() decides
+        return info.model_uri
+
+    def log_model_input(self, model_uri: str) -> None:
+        """Link a logged model (`models:/<model id>`) as an input of this run (an evaluation of it)."""
+        from mlflow.entities import LoggedModelInput
+
+        if model_uri.startswith("models:/m-"):
+            _retry(self._client.log_inputs, self.run_id, models=[LoggedModelInput(model_uri.removeprefix("models:/"))])
+
     def end(self, status: str = "FINISHED") -> None:
         """Flush and mark the run FINISHED (or FAILED / KILLED)."""
         self.flush()
@@ -257,22 +336,50 @@ def start_run(
     run_name: str,
     tags: Mapping[str, str],
     resume_run_id: str | None = None,
+    parent_run_id: str | None = None,
+    start_time: int | None = None,
 ) -> TrackedRun:
-    """A new run named `run_name` with `tags`, or the run `resume_run_id` reopened (status RUNNING)
-    when it still exists in the store (a resumed training continues its own run)."""
+    """A new run named `run_name` with `tags` (a child of `parent_run_id` when given), or the run
+    `resume_run_id` reopened when it still exists unfinished: a training that was killed continues
+    its own run. A finished run is never reopened (a later experiment must not change what an
+    earlier one recorded): continuing it starts a new run tagged `continues_run_id`."""
     client = _client(uri)
+    tags = dict(tags)
     if resume_run_id:
         try:
             existing = client.get_run(resume_run_id)
         except Exception:  # deleted, or another store: start afresh
             existing = None
         if existing is not None and existing.info.experiment_id == experiment_id:
-            _retry(client.update_run, resume_run_id, status="RUNNING")
-            run = TrackedRun(uri, resume_run_id, experiment_id)
-            run.set_tags(tags)
-            return run
-    created = _retry(client.create_run, experiment_id, tags=dict(tags), run_name=run_name)
+            if existing.info.status != "FINISHED":
+                _retry(client.update_run, resume_run_id, status="RUNNING")
+                run = TrackedRun(uri, resume_run_id, experiment_id)
+                run.set_tags(tags)
+                return run
+            tags["continues_run_id"] = resume_run_id
+    if parent_run_id:
+        tags[PARENT_TAG] = parent_run_id
+    created = _retry(client.create_run, experiment_id, tags=tags, run_name=run_name, start_time=start_time)
     return TrackedRun(uri, created.info.run_id, experiment_id)
+
+
+def run_exists(uri: str, run_id: str) -> bool:
+    """Whether the store holds the run (a model pulled from a DVC remote may name a run of another store)."""
+    try:
+        _client(uri).get_run(run_id)
+    except Exception:
+        return False
+    return True
+
+
+def finish_stale_runs(uri: str, experiment_id: str, tags: Mapping[str, str], keep: str | None = None) -> list[str]:
+    """Mark FAILED the RUNNING runs with these tags (a stage whose process died left them so), but `keep`."""
+    client = _client(uri)
+    query = " and ".join(f"tags.{k} = '{v}'" for k, v in tags.items()) + " and attributes.status = 'RUNNING'"
+    stale = [r.info.run_id for r in client.search_runs([experiment_id], query) if r.info.run_id != keep]
+    for run_id in stale:
+        _retry(client.set_terminated, run_id, "FAILED")
+    return stale
 
 
 def metric_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
@@ -288,9 +395,9 @@ def metric_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarr
     return out
 
 
-def write_run_info(path: str | os.PathLike[str], run: TrackedRun) -> None:
-    """`mlflow_run.json`: {"run_id", "experiment_id", "tracking_uri"} (atomically)."""
-    write_json(path, run.info)
+def write_run_info(path: str | os.PathLike[str], run: TrackedRun, model_uri: str | None = None) -> None:
+    """`mlflow_run.json`: {"run_id", "experiment_id", "tracking_uri"} and the logged model's "model_uri"."""
+    write_json(path, {**run.info, **({"model_uri": model_uri} if model_uri else {})})
 
 
 def read_run_info(path: str | os.PathLike[str]) -> dict[str, str]:

@@ -93,11 +93,12 @@ def test_write_outputs_with_a_real_critic(tmp_path):
     assert poses.shape == (n, 4, 4)
     np.testing.assert_allclose(poses[0], np.eye(4), atol=1e-12)
     metrics = json.loads(paths["metrics"].read_text())
-    assert metrics["sequence"] == "07" and metrics["frames"] == n and metrics["reported"] == "none"
+    info = json.loads(paths["info"].read_text())
+    assert info["sequence"] == "07" and metrics["frames"] == n and info["reported"] == "none"
     # a 43 m path has no 100 m segment: t_rel is undefined and written as null, never NaN
     assert metrics["t_rel"] is None and metrics["unaligned"]["segments"] == 0
     assert metrics["timing"]["ms_mean"] > 0 and metrics["timing"]["throughput_fps"] > 0
-    assert metrics["run"] == "wganvo_L_beta"
+    assert info["run"] == "wganvo_L_beta" and info["timing"]["device"] == "cpu"
     timings = json.loads(paths["timings"].read_text())
     assert len(timings["ms_per_frame"]) == 3
     for key in ("trajectory_plot", "errors_plot"):

@@ -16,7 +16,7 @@ from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
 from wganvo.evaluation.baselines.sequence import REPORTED_ALIGNMENT
 from wganvo.evaluation.collect import collect
 from wganvo.evaluation.report import ReportInputs, build_report
-from wganvo.evaluation.scoring import metrics_dict, score_method
+from wganvo.evaluation.scoring import metrics_dict, score_method, split_numbers
 from wganvo.fsutil import write_json
 from wganvo.geometry.se3 import accumulate, make_pose, relative_poses
 
@@ -52,18 +52,21 @@ def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90) 
             est = _estimate(gt, run)
             write_poses(folder / "trajectory.txt", est)
             timing = {"ms_mean": 2.0, "fps": 500.0}
-            write_json(folder / "metrics.json", metrics_dict(score_method(gt, est, run), fold, {"timing": timing}))
+            numbers, info = split_numbers(metrics_dict(score_method(gt, est, run), fold, {"timing": timing}))
+            write_json(folder / "metrics.json", numbers)
+            write_json(folder / "info.json", info)
             write_json(folder / "timings.json", {"ms_per_frame": list(np.linspace(1.5, 2.5, 20))})
         folder = root / "eval" / fold / "baselines"
-        metrics, timings = {}, {}
+        metrics, infos, timings = {}, {}, {}
         for name in BASELINES:
             est = _estimate(gt, name)
             write_poses(folder / "trajectories" / f"{name}.txt", est)
             score = score_method(gt, est, name, REPORTED_ALIGNMENT[name])
-            metrics[name] = metrics_dict(score, fold, {"counts": {"pairs": 89, "failures": 1}})
+            metrics[name], infos[name] = split_numbers(metrics_dict(score, fold, {"counts": {"pairs": 89, "failures": 1}}))
             if name != "constant_motion":
                 timings[name] = {"ms_per_frame": list(np.linspace(40, 80, 89))}
         write_json(folder / "metrics.json", metrics)
+        write_json(folder / "info.json", infos)
         write_json(folder / "timings.json", timings)
     return root
 

@@ -59,7 +59,7 @@ def project(tmp_path_factory):
                     {"fold": "03", "run": "wganvo_L_beta"})  # fmt: skip
     uri = f"sqlite:///{root / 'mlflow.db'}"
     experiment = tracking.init_store(uri, "wganvo")
-    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", run="wganvo_L_beta",
+    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta",
                              params_hash="x", root=root)  # fmt: skip
     run = tracking.start_run(uri, experiment, "finetune wganvo_L_beta 03", tags)
     run.log_metrics({"pose_loss": 2.0}, 1)
@@ -94,16 +94,25 @@ def test_evaluate_baselines_report_and_mlflow(project):
     out = root / "eval/03/wganvo_L_beta"
     assert read_poses(out / "trajectory.txt").shape == (40, 4, 4)
     metrics = json.loads((out / "metrics.json").read_text())
-    assert metrics["fold"] == "03" and metrics["run"] == "wganvo_L_beta" and metrics["frames"] == 40
+    info = json.loads((out / "info.json").read_text())
+    assert info["fold"] == "03" and info["run"] == "wganvo_L_beta" and metrics["frames"] == 40
+    assert _numbers_only(metrics)  # a DVC metric: identifiers went to info.json
     assert (out / "plots/trajectory.png").is_file() and (out / "plots/errors.png").is_file()
+    trajectory = np.loadtxt(out / "series/trajectory.csv", delimiter=",", skiprows=1)
+    np.testing.assert_allclose(trajectory[:, 1:], read_poses(out / "trajectory.txt")[:, :3, 3])
+    assert (out / "series/t_rel_by_length.csv").read_text().startswith("length,t_rel\n100.0,")
 
     res = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
                  "--fold", "03", "--out", str(root / "eval/03/baselines"))  # fmt: skip
     assert res.exit_code == 0, res.output
     bl = json.loads((root / "eval/03/baselines/metrics.json").read_text())
-    assert bl["constant_motion"]["training_tables"] == ["00", "00m"]
+    bl_info = json.loads((root / "eval/03/baselines/info.json").read_text())
+    assert _numbers_only(bl)
+    assert bl_info["constant_motion"]["training_tables"] == ["00", "00m"]
     assert bl["classical_stereo"]["t_rel"] < 2.0  # metric scale, unaligned
-    assert bl["classical_mono"]["reported"] == "sim3"
+    assert bl_info["classical_mono"]["reported"] == "sim3"
+    assert {p.name for p in (root / "eval/03/baselines/series").iterdir()} == {
+        "ground_truth.csv", "constant_motion.csv", "classical_mono.csv", "classical_stereo.csv"}  # fmt: skip
 
     res = invoke(root, uri, "report", "--eval", str(root / "eval"), "--gt", str(root / "raw/poses"),
                  "--models", str(root / "models"), "--out", str(root / "reports"))  # fmt: skip
@@ -113,17 +122,28 @@ def test_evaluate_baselines_report_and_mlflow(project):
     assert (root / "reports/figures/curves_03.png").is_file()  # from the run's pose_loss history
 
     client = MlflowClient(tracking_uri=uri)
-    finetune = client.get_run(json.loads((model_dir / "mlflow_run.json").read_text())["run_id"])
-    assert finetune.data.tags["evaluated"] == "true" and finetune.data.tags["stage"] == "finetune"
-    assert {"t_rel", "r_rel", "sim3.t_rel", "unaligned.ate", "timing.ms_mean"} <= set(finetune.data.metrics)
-    assert finetune.data.metrics["t_rel"] == pytest.approx(metrics["t_rel"])
-    artifacts = {a.path for a in client.list_artifacts(finetune.info.run_id, "evaluation")}
-    assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
+    training_id = json.loads((model_dir / "mlflow_run.json").read_text())["run_id"]
+    finetune = client.get_run(training_id)
+    assert "t_rel" not in finetune.data.metrics  # the training run is not written by the evaluation
     experiment = finetune.info.experiment_id
-    baseline_runs = client.search_runs([experiment], "tags.variant = 'baseline' and tags.fold = '03'")
-    assert sorted(r.data.tags["run"] for r in baseline_runs) == ["classical_mono", "classical_stereo",
-                                                                 "constant_motion"]  # fmt: skip
-    assert all("t_rel" in r.data.metrics for r in baseline_runs if r.data.tags["run"] == "classical_stereo")
+    (evaluation,) = client.search_runs([experiment], "tags.stage = 'evaluate'")
+    assert evaluation.info.run_name == "03/wganvo_L_beta/evaluate"
+    assert evaluation.data.tags["mlflow.parentRunId"] == training_id  # a child of its training run
+    assert evaluation.data.tags["training_run_id"] == training_id
+    assert (evaluation.data.tags["fold"], evaluation.data.tags["method"]) == ("03", "wganvo_L_beta")
+    assert {"t_rel", "r_rel", "sim3.t_rel", "unaligned.ate", "timing.ms_mean"} <= set(evaluation.data.metrics)
+    assert evaluation.data.metrics["t_rel"] == pytest.approx(metrics["t_rel"])
+    assert evaluation.info.status == "FINISHED" and evaluation.info.end_time > evaluation.info.start_time
+    (dataset,) = evaluation.inputs.dataset_inputs  # the held-out frames table, by content
+    assert dataset.dataset.name == "03 frames" and len(dataset.dataset.digest) == 16
+    artifacts = {a.path for a in client.list_artifacts(evaluation.info.run_id, "evaluation")}
+    assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
+    (parent,) = client.search_runs([experiment], "tags.stage = 'baselines' and tags.method = 'baselines'")
+    assert parent.info.run_name == "03/baselines" and parent.info.status == "FINISHED"
+    baseline_runs = client.search_runs([experiment], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")
+    assert sorted(r.info.run_name for r in baseline_runs) == ["03/classical_mono", "03/classical_stereo",
+                                                              "03/constant_motion"]  # fmt: skip
+    assert all(r.data.tags["variant"] == "baseline" and "t_rel" in r.data.metrics for r in baseline_runs)
     (summary_run,) = client.search_runs([experiment], "tags.stage = 'report'")
     names = {a.path for a in client.list_artifacts(summary_run.info.run_id, "report")}
     assert {"report/report.html", "report/report.md", "report/summary.json"} <= names
@@ -195,3 +215,10 @@ def test_infer_on_real_kitti_frames_with_the_default_crop(project, shared_kitti,
     assert res.exit_code == 0, res.output
     assert read_poses(tmp_path / "k.txt").shape == (5, 4, 4)
     assert "1241x376, crop 500x375 at (370, 0)" in " ".join(res.stderr.split())
+
+
+def _numbers_only(data) -> bool:
+    """Every leaf of a metrics JSON is a number (or null, undefined)."""
+    if isinstance(data, dict):
+        return all(_numbers_only(v) for v in data.values())
+    return data is None or (isinstance(data, int | float) and not isinstance(data, bool))

@@ -78,6 +78,7 @@ def tiny_job(
         checkpoints=out / "checkpoints",
         samples=out / "samples.png" if run == PRETRAIN else None,
         run_info=None if run == PRETRAIN else out / "mlflow_run.json",
+        curves=out / "curves",
     )
     return TrainJob(
         fold=fold, run=run, data=TrainData(frames, pts if points else None, SEQUENCES), out=outputs,

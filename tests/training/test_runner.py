@@ -41,7 +41,7 @@ def test_pretrain_writes_the_gan_samples_and_a_tracked_run(world, tmp_path, stor
     client = MlflowClient(store)
     run = client.get_run(result.run_id)
     assert run.info.status == "FINISHED"
-    for tag, value in {"stage": "pretrain", "fold": "03", "variant": "wganvo", "run": "pretrain"}.items():
+    for tag, value in {"stage": "pretrain", "fold": "03", "variant": "wganvo", "method": "pretrain"}.items():
         assert run.data.tags[tag] == value
     assert {"git_commit", "params_hash", "loss", "dvc_stage"} <= set(run.data.tags)
     assert run.data.params["model.width"] == "0.125" and run.data.params["pretrain.n_critic"] == "5"
@@ -63,7 +63,20 @@ def test_only_vo_learns_the_pose(world, tmp_path, store):
     assert len(losses) == 10
     assert losses[-1] < 0.8 * losses[0]
     info = json.loads((out / "mlflow_run.json").read_text())
-    assert info == {"run_id": result.run_id, "experiment_id": info["experiment_id"], "tracking_uri": store}
+    assert info == {"run_id": result.run_id, "experiment_id": info["experiment_id"], "tracking_uri": store,
+                    "model_uri": info["model_uri"]}  # fmt: skip
+    # The pose model is an MLflow model: pairs in, poses out, through the project's own loader.
+    import mlflow
+
+    pairs = np.random.default_rng(0).integers(0, 256, (3, 2, 96, 128), dtype=np.uint8)
+    poses = mlflow.pyfunc.load_model(info["model_uri"]).predict(pairs)
+    assert poses.shape == (3, 7) and np.allclose(np.linalg.norm(poses[:, 3:], axis=1), 1, atol=1e-5)
+    run = MlflowClient(store).get_run(result.run_id)
+    assert run.info.run_name == "03/only_vo_L_beta"
+    assert {"system/cpu_utilization_percentage", "system/system_memory_usage_megabytes"} <= set(run.data.metrics)
+    names = sorted(d.dataset.name for d in run.inputs.dataset_inputs)
+    assert names == sorted(f"{t}{m} frames" for t in ("00", "01", "02") for m in ("", "m"))  # no 03, no 03m
+    assert (out / "curves" / "pose_loss.csv").read_text().startswith("step,value\n15,")
     critic, meta = load_pose_model(out / "model.pt")
     assert meta["run"] == "only_vo_L_beta" and meta["variant"] == "only_vo" and meta["step"] == 150
 
@@ -75,7 +88,7 @@ def test_every_variant_runs(world, tmp_path, store):
         _, meta = load_pose_model(out / "model.pt")
         assert meta["run"] == run
         tags = MlflowClient(store).get_run(result.run_id).data.tags
-        assert (tags["variant"], tags["loss"], tags["run"], tags["stage"]) == (*run.rsplit("_L_", 1)[:1],
+        assert (tags["variant"], tags["loss"], tags["method"], tags["stage"]) == (*run.rsplit("_L_", 1)[:1],
             "L_" + run.rsplit("_L_", 1)[1], run, "finetune")  # fmt: skip
     client = MlflowClient(store)
     assert client.get_metric_history(result.run_id, "generator_loss")  # adversarial in the same run

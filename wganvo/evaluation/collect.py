@@ -2,8 +2,8 @@
 
 Layout read (as dvc.yaml writes it):
 
-    eval/XX/<run>/{metrics.json, trajectory.txt, timings.json}                       evaluate
-    eval/XX/baselines/{metrics.json, timings.json, trajectories/<method>.txt}        baselines
+    eval/XX/<run>/{metrics.json, info.json, trajectory.txt, timings.json}                  evaluate
+    eval/XX/baselines/{metrics.json, info.json, timings.json, trajectories/<method>.txt}   baselines
 
 Every method of every fold becomes a `MethodResult`: its metrics JSON (scoring.py shape), its
 trajectory and its per-frame times. A missing file is a DataError naming it: the report never
@@ -29,9 +29,10 @@ from wganvo.fsutil import read_json
 @dataclass(frozen=True)
 class MethodResult:
     method: str
-    metrics: dict[str, Any]  # the metrics JSON of this method on this fold
+    metrics: dict[str, Any]  # the metrics JSON of this method on this fold (numbers)
     trajectory_path: Path
     ms_per_frame: np.ndarray  # (F,) per-frame times; empty where the method has none
+    info: dict[str, Any] = field(default_factory=dict)  # its info.json: sequence, reported alignment, ...
 
     @property
     def t_rel(self) -> float:
@@ -44,7 +45,7 @@ class MethodResult:
 
     @property
     def reported(self) -> str:
-        return str(self.metrics.get("reported", "none"))
+        return str(self.info.get("reported", "none"))
 
     def aligned(self, alignment: str) -> tuple[float, float]:
         """(t_rel, r_rel) of `unaligned` or `sim3`."""
@@ -74,16 +75,18 @@ def _ms(timings: dict[str, Any] | None) -> np.ndarray:
 def load_run(eval_dir: Path, fold: str, run: str) -> MethodResult:
     folder = Path(eval_dir) / fold / run
     metrics = read_json(folder / "metrics.json")
+    info = read_json(folder / "info.json")
     timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else None
     trajectory = folder / "trajectory.txt"
     if not trajectory.is_file():
         raise DataError(f"{trajectory}: no such trajectory (run the evaluate stage of fold {fold}, {run})")
-    return MethodResult(run, metrics, trajectory, _ms(timings))
+    return MethodResult(run, metrics, trajectory, _ms(timings), info)
 
 
 def load_baselines(eval_dir: Path, fold: str) -> dict[str, MethodResult]:
     folder = Path(eval_dir) / fold / "baselines"
     metrics = read_json(folder / "metrics.json")
+    info = read_json(folder / "info.json")
     timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else {}
     out = {}
     for name in BASELINES:
@@ -92,7 +95,7 @@ def load_baselines(eval_dir: Path, fold: str) -> dict[str, MethodResult]:
         trajectory = folder / "trajectories" / f"{name}.txt"
         if not trajectory.is_file():
             raise DataError(f"{trajectory}: no such trajectory (run the baselines stage of fold {fold})")
-        out[name] = MethodResult(name, metrics[name], trajectory, _ms(timings.get(name)))
+        out[name] = MethodResult(name, metrics[name], trajectory, _ms(timings.get(name)), info.get(name, {}))
     return out
 
 

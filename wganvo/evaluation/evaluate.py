@@ -26,9 +26,10 @@ from wganvo.config import EvaluateConfig
 from wganvo.data.frames import FrameTable, open_frames
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
-from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
-from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary
-from wganvo.fsutil import write_json
+from wganvo.evaluation.kitti_metric import SegmentErrors
+from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown, trajectory_columns
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, split_numbers, timing_summary
+from wganvo.fsutil import write_csv, write_json
 from wganvo.geometry.quaternion import label_to_pose
 from wganvo.geometry.se3 import accumulate
 from wganvo.models import images_to_input, load_pose_model
@@ -177,7 +178,8 @@ def evaluate_model(
 
 
 def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None) -> dict[str, Path]:
-    """Write trajectory.txt, metrics.json, timings.json and plots/{trajectory,errors}.png under `out`.
+    """Write trajectory.txt, metrics.json (numbers), info.json (identifiers), timings.json and
+    plots/{trajectory,errors}.png under `out`.
 
     Each file is written atomically; returns their paths by name.
     """
@@ -185,13 +187,18 @@ def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None
     paths = {
         "trajectory": out / "trajectory.txt",
         "metrics": out / "metrics.json",
+        "info": out / "info.json",
         "timings": out / "timings.json",
         "trajectory_plot": out / "plots" / "trajectory.png",
         "errors_plot": out / "plots" / "errors.png",
+        "trajectory_series": out / "series" / "trajectory.csv",
+        "t_rel_series": out / "series" / "t_rel_by_length.csv",
+        "r_rel_series": out / "series" / "r_rel_by_length.csv",
     }
     write_poses(paths["trajectory"], ev.poses)
-    metrics = ev.metrics(extra)
-    write_json(paths["metrics"], metrics)
+    numbers, identifiers = split_numbers(ev.metrics(extra))
+    write_json(paths["metrics"], numbers)
+    write_json(paths["info"], identifiers)
     timings = {"method": ev.method, "device": ev.device, "ms_per_frame": (ev.seconds * 1e3).tolist()}
     write_json(paths["timings"], timings)
     head = ev.score.headline
@@ -202,7 +209,18 @@ def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None
         title=f"sequence {ev.sequence}: {ev.method}  (t_rel {_fmt(head.t_rel)} %, r_rel {_fmt(head.r_rel)} deg/100m)",
     )
     plot_errors_by_length(paths["errors_plot"], head.errors, title=f"sequence {ev.sequence}: {ev.method}, unaligned")
+    write_series(paths, ev.poses, head.errors)
     return paths
+
+
+def write_series(paths: dict[str, Path], poses: np.ndarray, errors: SegmentErrors) -> None:
+    """The plots as data for `dvc plots` (overlaid across experiments by `dvc plots diff`): the
+    top-down trajectory (x, z per frame) and the devkit's errors against segment length."""
+    write_csv(paths["trajectory_series"], trajectory_columns(poses))
+    by_length = errors.by_length()
+    lengths = sorted(by_length)
+    write_csv(paths["t_rel_series"], {"length": lengths, "t_rel": [by_length[n][0] for n in lengths]})  # %
+    write_csv(paths["r_rel_series"], {"length": lengths, "r_rel": [by_length[n][1] for n in lengths]})  # deg/100m
 
 
 def _fmt(value: float) -> str:

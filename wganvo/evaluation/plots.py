@@ -107,3 +107,8 @@ def plot_errors_by_length(path: str | Path, errors: SegmentErrors, title: str = 
         fig.suptitle(title)
     fig.tight_layout()
     return save(fig, path)
+
+
+def trajectory_columns(poses: np.ndarray) -> dict[str, np.ndarray]:
+    """{frame, x, y, z} of (N, 4, 4) poses: the camera centres in metres (a trajectory plot as data)."""
+    return {"frame": np.arange(len(poses)), "x": poses[:, 0, 3], "y": poses[:, 1, 3], "z": poses[:, 2, 3]}

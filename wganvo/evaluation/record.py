@@ -1,19 +1,26 @@
-"""Evaluations into MLflow: metrics, plots and trajectories logged to the run of a fold and method.
+"""Evaluations into MLflow: each evaluation, baseline and report is a run of its own.
 
-Every call goes through `wganvo.tracking` (the one module that talks to MLflow).
-- A WGANVO variant's evaluation is logged into its finetune run (one run holds training and
-  evaluation), reopened by the id in `models/finetune/XX/<run>/mlflow_run.json`. Where that run
-  is not in the store (a model pulled from a DVC remote onto a machine with another store), a
-  new run is created with the same fold/variant/loss/run tags and `training_run_id`, so the MLflow
-  UI still filters and groups them together.
-- Each baseline of each fold gets a run of its own, tagged `variant=baseline`, `stage=baselines`.
+Every call goes through `wganvo.tracking` (the one module that talks to MLflow). Runs are named
+`<fold>/<method>` (tracking.run_name) and tagged stage, fold, variant, loss and method, so the
+UI's filters and Group by find them; each is opened when its stage starts and ended when it ends,
+so its duration is the stage's real wall time.
+
+- An evaluation (`03/wganvo_L_beta/evaluate`) is a child run of the finetune run that trained the
+  model (named by `models/finetune/XX/<run>/mlflow_run.json`), tagged `training_run_id`, with the
+  held-out frames table and the logged model as its inputs. A training run is never written by a
+  later stage: a DVC experiment that only changes evaluation adds evaluation runs of its own.
+- The baselines of a fold are a run `03/baselines` (the stage) with a child run per method
+  (`03/classical_mono`, ...), tagged `variant=baseline`.
+- The report is a run `report` with the headline metrics of summary.json.
 Metric keys: the headline `t_rel`, `r_rel` (% and deg/100m, the method's reported alignment) and
 the flattened rest (`unaligned.t_rel`, `sim3.ate`, `timing.ms_mean`, ...).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+import contextlib
+import time
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -42,30 +49,62 @@ def store(configured_uri: str, experiment: str) -> tuple[str, str]:
     return uri, tracking.init_store(uri, experiment)
 
 
-def open_training_run(
+@contextlib.contextmanager
+def tracked(handle: tracking.TrackedRun) -> Iterator[tracking.TrackedRun]:
+    """End the run FINISHED when the block completes, FAILED (KILLED on Ctrl-C) when it raises."""
+    try:
+        yield handle
+    except BaseException as e:
+        with contextlib.suppress(Exception):  # never hide the stage's error behind a tracking one
+            handle.end("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
+        raise
+    handle.end("FINISHED")
+
+
+def start_evaluation_run(
     run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str
 ) -> tracking.TrackedRun:
-    """The finetune run named by `run_info` (mlflow_run.json), or a new run linked to it by tags."""
+    """A new evaluation run, a child of the finetune run `run_info` (mlflow_run.json) names.
+
+    Where that run is not in the store (a model pulled from a DVC remote onto a machine with
+    another store), the evaluation stands alone, still tagged with its training run's id.
+    """
     info = tracking.read_run_info(run_info)
     spec = parse_run(run, "--run")
-    variant, loss = spec.variant, spec.loss
-    identity = {"fold": fold, "run": run, "variant": variant, "loss": loss, "evaluated": "true"}
-    handle = tracking.start_run(uri, experiment_id, f"{run} fold {fold}", identity, resume_run_id=info["run_id"])
-    if handle.run_id != info["run_id"]:
-        tags = tracking.run_tags(
-            stage="evaluate", fold=fold, variant=variant, loss=loss, run=run, params_hash=params_hash
-        )
-        handle.set_tags({**tags, "training_run_id": info["run_id"], "evaluated": "true"})
+    tags = tracking.run_tags(stage="evaluate", fold=fold, variant=spec.variant, loss=spec.loss, method=run,
+                             params_hash=params_hash)  # fmt: skip
+    tags["training_run_id"] = info["run_id"]
+    if info.get("model_uri"):
+        tags["model_uri"] = info["model_uri"]
+    parent = info["run_id"] if tracking.run_exists(uri, info["run_id"]) else None
+    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
+    handle = tracking.start_run(uri, experiment_id, tracking.run_name(fold, run, "evaluate"), tags,
+                                parent_run_id=parent)  # fmt: skip
+    if info.get("model_uri"):
+        handle.log_model_input(info["model_uri"])
     return handle
 
 
-def start_baseline_run(
-    uri: str, experiment_id: str, *, fold: str, method: str, params_hash: str
-) -> tracking.TrackedRun:
-    tags = tracking.run_tags(
-        stage="baselines", fold=fold, variant="baseline", loss="none", run=method, params_hash=params_hash
-    )
-    return tracking.start_run(uri, experiment_id, f"{method} fold {fold}", {**tags, "evaluated": "true"})
+def start_baselines_run(uri: str, experiment_id: str, *, fold: str, params_hash: str) -> tracking.TrackedRun:
+    """The run of one fold's baselines stage (its methods are child runs, `log_baseline`)."""
+    tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method="baselines",
+                             params_hash=params_hash)  # fmt: skip
+    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
+    return tracking.start_run(uri, experiment_id, tracking.run_name(fold, "baselines"), tags)
+
+
+def log_baseline(
+    parent: tracking.TrackedRun, *, fold: str, method: str, params_hash: str, metrics: Mapping[str, Any],
+    files: Mapping[str, Path], params: Mapping[str, Any], start_ms: int,
+) -> tracking.TrackedRun:  # fmt: skip
+    """A finished child run of `parent` for one baseline method (it ran from `start_ms` until now)."""
+    tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
+                             params_hash=params_hash)  # fmt: skip
+    handle = tracking.start_run(parent.uri, parent.experiment_id, tracking.run_name(fold, method), tags,
+                                parent_run_id=parent.run_id, start_time=start_ms)  # fmt: skip
+    with tracked(handle):
+        log_evaluation(handle, metrics, files, params=params)
+    return handle
 
 
 def log_evaluation(
@@ -75,31 +114,41 @@ def log_evaluation(
     artifact_dir: str = "evaluation",
     params: Mapping[str, Any] | None = None,
 ) -> None:
-    """Log `metrics` (step 0), `params` (dotted keys) and every file (under `artifact_dir/`); end the run."""
+    """Log `metrics` (step 0), `params` (dotted keys) and every file (under `artifact_dir/`)."""
     if params:
         handle.log_params(params)
     handle.log_metrics(numeric_metrics(metrics), step=0)
     for path in files.values():
         sub = artifact_dir if Path(path).parent.name != "plots" else f"{artifact_dir}/plots"
         handle.log_artifact(path, sub)
-    handle.end()
+    handle.flush()
+
+
+def start_report_run(
+    uri: str, experiment_id: str, *, folds: Sequence[str], runs: Sequence[str], source: str
+) -> tracking.TrackedRun:
+    """The report's own run, opened when the report stage starts."""
+    tags = tracking.run_tags(
+        stage="report", fold="all", variant="report", loss="none", method="report",
+        params_hash=config_hash({"folds": list(folds), "runs": list(runs), "source": source}),
+    )  # fmt: skip
+    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "dvc_exp")})
+    handle = tracking.start_run(uri, experiment_id, "report", tags)
+    handle.log_params({"folds": list(folds), "runs": list(runs), "data.source": source})
+    return handle
 
 
 def log_report(
-    uri: str, experiment_id: str, summary: Mapping[str, Any], files: Sequence[Path], figures: Sequence[Path],
-    *, folds: Sequence[str], runs: Sequence[str], source: str,
-) -> tracking.TrackedRun:  # fmt: skip
-    """The report's own run: the headline metrics of summary.json, the report and its figures."""
-    tags = tracking.run_tags(
-        stage="report", fold="all", variant="report", loss="none", run="report",
-        params_hash=config_hash({"folds": list(folds), "runs": list(runs), "source": source}),
-    )  # fmt: skip
-    handle = tracking.start_run(uri, experiment_id, "report", tags)
-    handle.log_params({"folds": list(folds), "runs": list(runs), "data.source": source})
+    handle: tracking.TrackedRun, summary: Mapping[str, Any], files: Sequence[Path], figures: Sequence[Path]
+) -> None:
+    """The headline metrics of summary.json, the report and its figures."""
     handle.log_metrics(numeric_metrics(summary), step=0)
     for path in files:
         handle.log_artifact(path, "report")
     for path in figures:
         handle.log_artifact(path, "report/figures")
-    handle.end()
-    return handle
+    handle.flush()
+
+
+def now_ms() -> int:
+    return int(time.time() * 1000)

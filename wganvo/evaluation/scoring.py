@@ -5,18 +5,19 @@ metric: unaligned (`none`, for methods that claim metric scale) and after Sim(3)
 (`sim3`, as the paper scores monocular ORB-SLAM2). Which of the two is the method's headline
 figure is its `reported` alignment: `none` for everything but the monocular baseline.
 
-The metrics JSON of one method (a DVC metric; `null` where a value is undefined, e.g. t_rel of a
-trajectory shorter than 100 m):
+The metrics of one method (`null` where a value is undefined, e.g. t_rel of a trajectory
+shorter than 100 m) are written as two files (`split_numbers`): metrics.json, the DVC metric,
+holds the numbers and info.json the identifiers:
 
-    {"sequence": "03", "method": "wganvo_L_beta", "frames": 150, "reported": "none",
-     "t_rel": 9.1, "r_rel": 3.2,                      # % and deg/100m, of the reported alignment
-     "unaligned": {"t_rel", "r_rel", "ate", "rpe_t", "rpe_r", "segments"},
-     "sim3": {...same keys...},
-     ...extra keys (timing, failure counts)}
+    metrics.json  {"frames": 150, "t_rel": 9.1, "r_rel": 3.2,   # % and deg/100m, reported alignment
+                   "unaligned": {"t_rel", "r_rel", "ate", "rpe_t", "rpe_r", "segments"},
+                   "sim3": {...same keys...}, ...numeric extras (timing, failure counts)}
+    info.json     {"sequence": "03", "method": "wganvo_L_beta", "reported": "none", ...}
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,6 +75,29 @@ def metrics_dict(score: MethodScore, sequence: str, extra: dict[str, Any] | None
     if extra:
         out.update(extra)
     return finite_or_none(out)
+
+
+def split_numbers(data: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(numbers, identifiers): a nested dict split into its numeric leaves and everything else.
+
+    DVC metrics files hold numbers only (`dvc exp show` makes a column of every key, and a string
+    column says nothing a diff could compare); the identifiers (sequence, method, alignment,
+    device, file names) go to an `info.json` beside them.
+    """
+    numbers: dict[str, Any] = {}
+    rest: dict[str, Any] = {}
+    for key, value in data.items():
+        if isinstance(value, Mapping):
+            n, r = split_numbers(value)
+            if n:
+                numbers[key] = n
+            if r:
+                rest[key] = r
+        elif value is None or (isinstance(value, int | float) and not isinstance(value, bool)):
+            numbers[key] = value  # None: a number that is undefined (no 100 m segment), JSON null
+        else:
+            rest[key] = value
+    return numbers, rest
 
 
 def timing_summary(seconds: np.ndarray) -> dict[str, float]:

@@ -7,8 +7,8 @@ resolved config every checkpoint, MLflow run and exported model records (`config
 
 from __future__ import annotations
 
-import hashlib
 import os
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -24,6 +24,7 @@ from wganvo.config import (
     replace,
     to_dict,
 )
+from wganvo.data.identity import fingerprint
 from wganvo.data.pairs import PairDataset, training_split
 from wganvo.errors import ConfigError
 from wganvo.runs import RunSpec, parse_run
@@ -49,6 +50,7 @@ class Outputs:
     checkpoints: Path  # the run's checkpoint folder
     samples: Path | None = None  # pretrain: a PNG grid of generated pairs
     run_info: Path | None = None  # finetune: mlflow_run.json, read by the evaluate stage
+    curves: Path | None = None  # a folder of training curves as data, <metric>.csv (step, value), for `dvc plots`
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,7 @@ class TrainJob:
             strides=self.data.strides,
         )
 
-    def config(self, dataset: PairDataset) -> dict[str, Any]:
+    def config(self, dataset: PairDataset, tables: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         """The resolved config of the run, as its checkpoints, MLflow run and exported model record it.
 
         A finetune run records its own length as `schedule.iterations` (resuming compares that, not
@@ -136,7 +138,7 @@ class TrainJob:
             "train_tables": dataset.names,
             "strides": list(self.data.strides),
             "pairs": len(dataset),
-            "fingerprint": fingerprint(dataset),
+            "fingerprint": fingerprint(tables),  # the tables' identities (data/identity.py)
         }
         spec = self.spec
         if spec is None:
@@ -152,19 +154,3 @@ class TrainJob:
         if spec.adversarial:
             config["pretrain"] = {k: to_dict(self.pretrain)[k] for k in ("n_critic", "gp_lambda", "lr", "betas")}
         return config
-
-
-def fingerprint(dataset: PairDataset) -> str:
-    """A hash of the bytes of every table the run trains on (frames and points).
-
-    Part of a run's identity: a checkpoint of the same config but other data (a re-rendered or
-    re-preprocessed sequence) must not be resumed. Reads each file once (~0.5 GB/s).
-    """
-    digest = hashlib.sha256()
-    paths = [t.path for t in dataset.tables] + [t.path for t in dataset.point_tables or ()]
-    for path in paths:
-        digest.update(Path(path).name.encode())
-        with open(path, "rb") as f:
-            for chunk in iter(lambda: f.read(1 << 22), b""):
-                digest.update(chunk)
-    return digest.hexdigest()[:16]

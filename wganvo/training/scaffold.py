@@ -16,9 +16,11 @@ is restored on resume. Works unchanged under torchrun (DDP): only rank 0 logs an
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -26,8 +28,11 @@ import torch
 
 from wganvo import tracking
 from wganvo.config import TrainConfig, config_hash, flatten
-from wganvo.data.pairs import BatchSampler
+from wganvo.data.identity import short, table_identity
+from wganvo.data.pairs import BatchSampler, PairDataset
 from wganvo.errors import ConfigError
+from wganvo.fsutil import atomic_dir, write_csv
+from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
 from wganvo.training.device import maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
@@ -62,7 +67,8 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     variant = variant_cls(job, ctx)
     sampler = BatchSampler(len(dataset), job.train.batch, job.train.seed, ctx.rank, ctx.world_size)
     feed = Feed(dataset, sampler, ctx.device, job.train.channels_last, job.train.prefetch)
-    config = {**job.config(dataset), **variant.config()}
+    tables = [table_identity(t) for t in [*dataset.tables, *(dataset.point_tables or [])]]
+    config = {**job.config(dataset, tables), **variant.config()}
     state = TrainState(variant.modules, variant.optimizers, feed, config, identity(config))
     start = resume(state, job.out.checkpoints, job.resume, job.fresh, ctx, notice)
     if not start:
@@ -70,8 +76,10 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
         torch.manual_seed(job.train.seed + 1 + ctx.rank)
     params_hash = config_hash(config)
     run = _open_run(job, config, params_hash, variant, state.extra.get("mlflow_run_id"), ctx)
+    if ctx.is_main and run.run_id != state.extra.get("mlflow_run_id"):
+        run.log_datasets(tables, "training")  # a new MLflow run (a resumed one has them)
     state.extra["mlflow_run_id"] = getattr(run, "run_id", None)
-    logger = LastMetrics(run)
+    logger = History(run, state.extra.setdefault("history", []))
     try:
         m = _step_modules(variant, ctx, job.train, job.model.z_dim)
         schedule = variant.schedule()
@@ -81,15 +89,22 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
             if ctx.is_main and not start and schedule.sample_every:
                 run.log_image(real_grid(dataset, job.pretrain.samples, job.train.seed), "samples/real.png")
         t0 = time.perf_counter()
-        run_loop(lambda step: variant.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
-                 logger, job.stage if spec is None else f"finetune {spec.name}", progress, sample)  # fmt: skip
+        with run.system_metrics() if ctx.is_main else contextlib.nullcontext():
+            run_loop(lambda step: variant.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
+                     logger, job.stage if spec is None else f"finetune {spec.name}", progress, sample)  # fmt: skip
         seconds = time.perf_counter() - t0
         if ctx.is_main:
-            variant.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset.names))
+            variant.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset, tables))
             run.log_artifact(job.out.model, "model")
             run.log_metrics({"train_seconds": seconds}, state.step)
+            if job.out.curves is not None:
+                write_curves(job.out.curves, logger.entries)
+            model_uri = None
+            if spec is not None:  # the pose model, loadable with mlflow.pyfunc.load_model (models/pyfunc.py)
+                model_uri = run.log_pyfunc_model("pose_model", pyfunc.__name__, job.out.model, pyfunc.signature(),
+                                                 pyfunc.requirements())  # fmt: skip
             if job.out.run_info is not None:
-                tracking.write_run_info(job.out.run_info, run)
+                tracking.write_run_info(job.out.run_info, run, model_uri)
     except BaseException as e:
         _end(run, "KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
         raise
@@ -142,24 +157,30 @@ def _open_run(
         return NullLogger()
     spec = job.spec
     variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)
-    tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, run=job.run,
+    tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, method=job.run,
                              params_hash=params_hash, root=tracking.project_root())  # fmt: skip
     pretrain_run = getattr(variant, "pretrained", {}).get("mlflow_run_id")
     if pretrain_run:
         tags["pretrain_run_id"] = str(pretrain_run)
     uri = tracking.tracking_uri(configured=job.tracking.uri)
     experiment_id = tracking.init_store(uri, job.tracking.experiment)
-    run = tracking.start_run(uri, experiment_id, f"{job.run}-{job.fold}", tags, resume_run_id=resume_id)
+    run = tracking.start_run(uri, experiment_id, tracking.run_name(job.fold, job.run), tags, resume_run_id=resume_id)
+    stale = {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")}
+    tracking.finish_stale_runs(uri, experiment_id, stale, keep=run.run_id)  # of a process killed before its checkpoint
     run.log_params(flatten(config))
     return run
 
 
-def _meta(job: TrainJob, step: int, params_hash: str, run_id: str | None, tables: list[str]) -> dict[str, Any]:
-    """What an exported model says about the run that trained it."""
+def _meta(
+    job: TrainJob, step: int, params_hash: str, run_id: str | None, dataset: PairDataset, tables: list[dict]
+) -> dict[str, Any]:
+    """What an exported model says about the run that trained it, and what it was trained on: the
+    content identity of every table (evaluate refuses a model that saw the sequence it scores)."""
     meta: dict[str, Any] = {"stage": job.stage, "fold": job.fold, "run": job.run}
     if job.spec is not None:
         meta.update(variant=job.spec.variant, loss=job.spec.loss)
-    meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=tables)
+    meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=dataset.names,
+                tables=[short(t) for t in tables])  # fmt: skip
     return meta
 
 
@@ -171,15 +192,18 @@ def _end(run, status: str) -> None:
             pass
 
 
-class LastMetrics:
-    """A logger wrapper remembering the last logged window (for the stage's summary line)."""
+class History:
+    """A logger wrapper keeping every logged window (`entries`, saved in the checkpoints with the
+    state's `extra`, so a resumed run still has its whole history) and the last one."""
 
-    def __init__(self, inner):
+    def __init__(self, inner, entries: list[dict[str, Any]]):
         self.inner = inner
-        self.last: dict[str, float] = {}
+        self.entries = entries  # [{"step": s, metric: value, ...}]
+        self.last: dict[str, float] = {k: v for k, v in entries[-1].items() if k != "step"} if entries else {}
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
-        self.last = dict(metrics)
+        self.last = {k: float(v) for k, v in metrics.items()}
+        self.entries.append({"step": int(step), **self.last})
         self.inner.log_metrics(metrics, step)
 
     def log_image(self, image: np.ndarray, artifact_file: str) -> None:
@@ -188,3 +212,11 @@ class LastMetrics:
     def flush(self) -> None:
         self.inner.flush()
 
+
+def write_curves(folder: Path, entries: list[dict[str, Any]]) -> None:
+    """One <metric>.csv (step, value) per logged metric, as one folder (atomically, stale ones gone)."""
+    keys = sorted({k for e in entries for k in e if k not in ("step", "iterations_per_s")})
+    with atomic_dir(folder) as tmp:
+        for key in keys:
+            rows = [(e["step"], e[key]) for e in entries if key in e]
+            write_csv(tmp / f"{key}.csv", {"step": [r[0] for r in rows], "value": [r[1] for r in rows]})

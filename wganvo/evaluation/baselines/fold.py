@@ -3,10 +3,12 @@
 Outputs under `out` (e.g. `eval/03/baselines/`), each written atomically:
 
     trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity
-    metrics.json                {<method>: metrics (scoring.py shape) + "counts"}   (DVC metric)
+    metrics.json                {<method>: numbers (scoring.py) + "counts"}   (DVC metric)
+    info.json                   {<method>: identifiers: "reported", the training tables, ...}
     timings.json                {<method>: {"ms_per_frame": [...]}}  (classical methods)
     plots/trajectory.png        ground truth and every baseline, top-down
     plots/errors_<method>.png   error by segment length, in the method's reported alignment
+    series/<method>.csv         the trajectories as data (frame, x, y, z; ground_truth.csv too), for `dvc plots`
 
 The constant-motion baseline's mean motion comes from the fold's training data: the frames tables
 of every sequence but the held-out one (and, with `mirrored`, their mirrors), exactly the tables
@@ -30,9 +32,9 @@ from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
 from wganvo.evaluation.baselines.mono import MonoOptions
 from wganvo.evaluation.baselines.sequence import METHODS, REPORTED_ALIGNMENT, BaselineResult, run_baselines
 from wganvo.evaluation.baselines.stereo import StereoOptions
-from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown
-from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, timing_summary
-from wganvo.fsutil import write_json
+from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown, trajectory_columns
+from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, split_numbers, timing_summary
+from wganvo.fsutil import write_csv, write_json
 from wganvo.progress import ProgressFn
 
 
@@ -103,8 +105,13 @@ def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
     for name, res in fold.results.items():
         paths[f"trajectory_{name}"] = out / "trajectories" / f"{name}.txt"
         write_poses(paths[f"trajectory_{name}"], res.poses)
+    numbers, identifiers = {}, {}
+    for name, m in fold.metrics().items():
+        numbers[name], identifiers[name] = split_numbers(m)
     paths["metrics"] = out / "metrics.json"
-    write_json(paths["metrics"], fold.metrics())
+    write_json(paths["metrics"], numbers)
+    paths["info"] = out / "info.json"
+    write_json(paths["info"], identifiers)
     paths["timings"] = out / "timings.json"
     write_json(
         paths["timings"],
@@ -123,6 +130,9 @@ def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
     anchored_gt = fold.scores[METHODS[0]].unaligned.gt_anchored
     title = f"sequence {fold.sequence}: baselines (classical_mono Sim(3)-aligned)"
     plot_trajectories_topdown(paths["trajectory_plot"], anchored_gt, shown, title=title)
+    for name, poses in {"ground_truth": anchored_gt, **shown}.items():  # the same as data, for `dvc plots`
+        paths[f"series_{name}"] = out / "series" / f"{name}.csv"
+        write_csv(paths[f"series_{name}"], trajectory_columns(poses))
     for name in METHODS:
         score = fold.scores[name]
         key = f"errors_plot_{name}"
