@@ -19,6 +19,7 @@ stages:
       - data.source
       - data.sequences
       - data.cameras
+      - data.max_frames
       - data.synthetic
       - data.kitti
       - data.local

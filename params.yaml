@@ -5,6 +5,7 @@ data:
   source: synthetic          # synthetic | kitti | local (README: data sources)
   sequences: ['00', '01', '02', '03', '04', '05', '06', '07', '08', '09', '10']  # KITTI: 00-21, poses for 00-10
   cameras: [image_0, image_1]  # left, right grey; image_2, image_3 colour (kitti, local)
+  max_frames: 0              # only the first N frames of every sequence (0 = all; README: data sources)
   synthetic:                 # the rendered KITTI-format world (data.source: synthetic)
     frames: 300              # per sequence, 10 Hz
     seed: 0

@@ -55,6 +55,9 @@ def main(
     ] = None,
     camera: Annotated[list[str] | None, typer.Option("--camera", help="image_0..image_3 (repeatable)")] = None,
     frames: Annotated[int | None, typer.Option("--frames", help="synthetic: frames per sequence")] = None,
+    max_frames: Annotated[
+        int | None, typer.Option("--max-frames", help="only the first N frames of every sequence (0: all)")
+    ] = None,
     seed: Annotated[int | None, typer.Option("--seed", help="synthetic: random seed")] = None,
     root: Annotated[str | None, typer.Option("--root", help="local: the KITTI odometry folder")] = None,
     base_url: Annotated[str | None, typer.Option("--base-url", help="kitti: archive host or mirror")] = None,
@@ -78,6 +81,7 @@ def main(
     cfg = _override(cfg, "--source", source=source)
     cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
     cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
+    cfg = _override(cfg, "--max-frames", max_frames=max_frames)
     cfg = dataclasses.replace(
         cfg,
         synthetic=_override(_override(cfg.synthetic, "--frames", frames=frames), "--seed", seed=seed),
@@ -92,27 +96,33 @@ def main(
     seqs = ", ".join(cfg.sequences)
 
     if cfg.source == "synthetic":
-        from wganvo.data.sources import build_synthetic
+        from wganvo.data.sources import build_synthetic, synthetic_frames
 
-        total = len(cfg.sequences) * cfg.synthetic.frames
-        with progress_bar("render", total=total, unit="frame") as advance:
+        n = synthetic_frames(cfg)
+        with progress_bar("render", total=len(cfg.sequences) * n, unit="frame") as advance:
             build_synthetic(cfg, out, advance)
-        echo(f"synthetic sequences {seqs} ({cfg.synthetic.frames} frames each, seed {cfg.synthetic.seed}) -> {out}")
+        echo(f"synthetic sequences {seqs} ({n} frames each, seed {cfg.synthetic.seed}) -> {out}")
     elif cfg.source == "kitti":
         from wganvo.data.download import fetch_kitti, plan_kitti
 
         cams = output_cameras(cfg)
         echo(f"reading the archive indexes at {cfg.kitti.base_url}")
-        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout)
+        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout,
+                          max_frames=cfg.max_frames)  # fmt: skip
         with _bytes_bar("download", total=plan.fetch_bytes) as advance:
-            fetch_kitti(plan, out, advance)
+            notes = fetch_kitti(plan, out, advance)
+        for note in notes:
+            echo(note)
         echo(f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})")
     else:
         from wganvo.data.local import count_files, link_local
 
-        total = count_files(cfg.local.root, cfg.sequences, cfg.cameras)
+        total = count_files(cfg.local.root, cfg.sequences, cfg.cameras, cfg.max_frames)
         with progress_bar("check", total=total, unit="frame") as advance:
-            link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), advance)
+            notes = link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), advance,
+                               cfg.max_frames)  # fmt: skip
+        for note in notes:
+            echo(note)
         echo(f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)")
 
 

@@ -64,6 +64,7 @@ class DataConfig:
     source: Literal["synthetic", "kitti", "local"] = "synthetic"
     sequences: tuple[SequenceId, ...] = KITTI_SEQUENCES
     cameras: tuple[str, ...] = ("image_0", "image_1")  # left and right grey cameras
+    max_frames: int = 0  # keep only the first N frames of every sequence (0: all); synthetic: render N
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
     kitti: KittiDownloadConfig = field(default_factory=KittiDownloadConfig)
     local: LocalConfig = field(default_factory=LocalConfig)

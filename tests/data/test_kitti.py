@@ -143,15 +143,45 @@ def test_read_sequence_errors(tmp_path, rng):
     make_sequence(tmp_path, "00", 5, poses=random_poses(rng, 4))
     with pytest.raises(DataError, match=r"poses/00\.txt: 4 poses but 5 frames"):
         read_sequence(tmp_path, "00")
-    make_sequence(tmp_path, "01", 3, cameras=("image_0",))
-    with pytest.raises(DataError, match=r"01/image_1: camera folder missing"):
+    make_sequence(tmp_path, "01", 3, cameras=("image_1",))
+    with pytest.raises(DataError, match=r"01/image_0: camera folder missing"):
         read_sequence(tmp_path, "01", cameras=("image_0", "image_1"))
-    make_sequence(tmp_path, "02", 3)
-    (tmp_path / "sequences/02/image_1/000002.png").unlink()
-    with pytest.raises(DataError, match=r"different frame counts \(image_0: 3, image_1: 2\)"):
-        read_sequence(tmp_path, "02", cameras=("image_0", "image_1"))
+    (tmp_path / "sequences/01/image_0").mkdir()
+    with pytest.raises(DataError, match=r"01/image_0: no NNNNNN.png frames"):
+        read_sequence(tmp_path, "01", cameras=("image_0", "image_1"))
     with pytest.raises(DataError, match="no such sequence folder"):
         read_sequence(tmp_path, "07")
+
+
+def test_partial_sequences(tmp_path, rng):
+    """Cameras with fewer frames than image_0, and poses and times running past the frames."""
+    T = random_poses(rng, 5)
+    make_sequence(tmp_path, "02", 5, poses=T)
+    for k in (3, 4):
+        (tmp_path / f"sequences/02/image_0/00000{k}.png").unlink()
+    for k in (1, 2, 3, 4):
+        (tmp_path / f"sequences/02/image_1/00000{k}.png").unlink()
+    seq = read_sequence(tmp_path, "02", cameras=("image_0", "image_1", "image_2"))
+    assert (len(seq), seq.frames("image_1"), seq.frames("image_2"), seq.stereo_frames) == (3, 1, 0, 1)
+    assert (seq.poses_lines, seq.times_lines) == (5, 5)
+    np.testing.assert_array_equal(seq.poses(), read_poses(tmp_path / "poses/02.txt")[:3])
+    assert seq.times().tolist() == [0.0, 0.1, 0.2]
+    assert seq.partial_note() == ("sequence 02: 3 frames (image_0); image_1 1, image_2 0 frames; cut to the frames "
+                                  "present: times.txt 5 -> 3 lines, 02.txt 5 -> 3 lines")  # fmt: skip
+    short = read_sequence(tmp_path, "02", cameras=("image_0", "image_1"), max_frames=1)
+    assert (len(short), short.stereo_frames) == (1, 1)
+    # the counter-example: a full sequence has nothing to say
+    make_sequence(tmp_path, "03", 2, poses=random_poses(rng, 2))
+    assert read_sequence(tmp_path, "03", cameras=("image_0", "image_1")).partial_note() is None
+
+
+def test_read_poses_limit_parses_only_the_lines_needed(tmp_path, rng):
+    path = tmp_path / "p.txt"
+    write_poses(path, random_poses(rng, 3))
+    path.write_text(path.read_text() + "not a pose\n")
+    assert read_poses(path, limit=3).shape == (3, 4, 4)
+    with pytest.raises(DataError, match=r"p.txt:4: expected 12 numbers"):
+        read_poses(path)
 
 
 def test_real_kitti_poses_read(shared_kitti):

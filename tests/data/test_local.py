@@ -9,7 +9,10 @@ from pathlib import Path
 
 import pytest
 
-from tests.data._kitti_archives import make_kitti_tree
+import numpy as np
+
+from tests.data._kitti_archives import make_kitti_tree, tiny_png
+from wganvo.data.kitti import read_poses
 from wganvo.data.local import count_files, link_local, png_size, validate_tree
 from wganvo.errors import ConfigError, DataError
 
@@ -85,8 +88,61 @@ def _expect(kitti: Path, tmp_path: Path, pattern: str, sequences=("00",), camera
     assert _snapshot(kitti) == before
 
 
-def test_missing_camera(kitti, tmp_path):
-    _expect(kitti, tmp_path, r"sequences/00/image_2: camera folder missing", cameras=("image_0", "image_2"))
+def test_missing_left_camera(kitti, tmp_path):
+    import shutil
+
+    shutil.rmtree(kitti / "sequences/00/image_0")
+    _expect(kitti, tmp_path, r"sequences/00/image_0: camera folder missing")
+
+
+def test_an_absent_or_shorter_camera_has_fewer_frames(kitti, tmp_path):
+    (kitti / "sequences/00/image_1/000002.png").unlink()  # the right camera holds frames 0-1 of 0-2
+    out = tmp_path / "raw"
+    notes = link_local(kitti, out, ["00"], ("image_0", "image_1", "image_2"), with_poses=["00"])
+    assert notes == ["sequence 00: 3 frames (image_0); image_1 2, image_2 0 frames"]
+    assert sorted(p.name for p in (out / "sequences/00/image_1").iterdir()) == ["000000.png", "000001.png"]
+    assert (out / "sequences/00/image_2").is_dir() and not any((out / "sequences/00/image_2").iterdir())
+    assert (out / "poses/00.txt").is_symlink()  # nothing to cut: still a link
+    seq = validate_tree(out, ["00"], ("image_0", "image_1", "image_2"), ["00"])[0]
+    assert (len(seq), seq.frames("image_1"), seq.frames("image_2"), seq.stereo_frames) == (3, 2, 0, 2)
+
+
+def test_a_camera_longer_than_the_left_one_is_cut(kitti, tmp_path):
+    (kitti / "sequences/00/image_0/000002.png").unlink()
+    notes = link_local(kitti, tmp_path / "raw", ["00"], CAMS, with_poses=["00"])
+    assert notes == ["sequence 00: 2 frames (image_0); image_1 3 -> 2 frames; cut to the frames present: "
+                     "times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines"]  # fmt: skip
+    assert sorted(p.name for p in (tmp_path / "raw/sequences/00/image_1").iterdir()) == ["000000.png", "000001.png"]
+
+
+def test_a_partial_folder_gets_poses_and_times_cut_to_its_frames(kitti, tmp_path):
+    """A prefix of a sequence (a partial download): times and poses run on past the frames."""
+    poses, times = kitti / "poses/00.txt", kitti / "sequences/00/times.txt"
+    for k in (2, 1):
+        (kitti / f"sequences/00/image_0/00000{k}.png").unlink()
+    (kitti / "sequences/00/image_1/000002.png").unlink()
+    before = _snapshot(kitti)
+    out = tmp_path / "raw"
+    notes = link_local(kitti, out, ["00", "13"], CAMS, with_poses=["00"])
+    assert notes == ["sequence 00: 1 frames (image_0); image_1 2 -> 1 frames; cut to the frames present: "
+                     "times.txt 3 -> 1 lines, 00.txt 3 -> 1 lines"]  # fmt: skip
+    for cut, full in ((out / "poses/00.txt", poses), (out / "sequences/00/times.txt", times)):
+        assert not cut.is_symlink() and cut.read_bytes() == full.read_bytes().splitlines(True)[0]
+    assert _snapshot(kitti) == before  # the cut files are copies: the user's files are untouched
+    np.testing.assert_array_equal(validate_tree(out, ["00"], CAMS, ["00"])[0].poses(), read_poses(poses)[:1])
+
+
+def test_max_frames_keeps_the_first_frames_and_ignores_what_follows(kitti, tmp_path):
+    (kitti / "sequences/00/image_1/000002.png").unlink()  # beyond max_frames: not a gap, not a short camera
+    out = tmp_path / "raw"
+    notes = link_local(kitti, out, ["00", "13"], CAMS, with_poses=["00"], max_frames=2)
+    assert notes == ["sequence 00: 2 frames (image_0); cut to the frames present: times.txt 3 -> 2 lines, "
+                     "00.txt 3 -> 2 lines"]  # fmt: skip
+    for cam in CAMS:
+        assert sorted(p.name for p in (out / "sequences/00" / cam).iterdir()) == ["000000.png", "000001.png"]
+    assert len((out / "poses/00.txt").read_text().splitlines()) == 2
+    assert (out / "sequences/13/times.txt").is_symlink()  # 13 has only 2 frames: nothing cut
+    assert count_files(kitti, ["00", "13"], CAMS, max_frames=2) == 8 and count_files(kitti, ["00"], CAMS) == 5
 
 
 def test_truncated_png(kitti, tmp_path):
@@ -101,10 +157,27 @@ def test_calib_without_p1(kitti, tmp_path):
     _expect(kitti, tmp_path, rf"{calib}: no P1 \(needed for camera image_1; it has P0, P2, P3, Tr\)")
 
 
-def test_pose_count_differs_from_image_count(kitti, tmp_path):
+def test_a_pose_file_shorter_than_the_frames(kitti, tmp_path):
     poses = kitti / "poses/00.txt"
-    poses.write_text(poses.read_text() + poses.read_text().splitlines()[0] + "\n")
-    _expect(kitti, tmp_path, rf"{poses}: 4 poses but 3 frames")
+    poses.write_text("".join(poses.read_text().splitlines(True)[:2]))
+    _expect(kitti, tmp_path, rf"{poses}: 2 poses but 3 frames in .*image_0 \(frame 000002.png has no pose")
+
+
+def test_times_shorter_than_the_frames(kitti, tmp_path):
+    times = kitti / "sequences/00/times.txt"
+    times.write_text("".join(times.read_text().splitlines(True)[:1]))
+    _expect(kitti, tmp_path, rf"{times}: 1 timestamps but 3 frames .*\(frame 000001.png has no timestamp\)")
+
+
+def test_p1_not_a_rectified_partner_of_p0(kitti, tmp_path):
+    calib = kitti / "sequences/00/calib.txt"
+    lines = calib.read_text().splitlines()
+    P1 = [float(v) for v in lines[1].split()[1:]]
+    P1[7] = 3.0  # a vertical offset: the right camera is not on the left camera's rows
+    calib.write_text("\n".join([lines[0], "P1: " + " ".join(map(str, P1)), *lines[2:]]) + "\n")
+    _expect(kitti, tmp_path, rf"{calib}:2: P1 is not a rectified stereo partner of P0: P\[1:, 3\] differ")
+    # without the right camera, P1 does not matter
+    link_local(kitti, tmp_path / "mono", ["00"], ["image_0"], with_poses=["00"])
 
 
 def test_missing_poses_for_a_sequence_with_ground_truth(kitti, tmp_path):
@@ -116,7 +189,11 @@ def test_missing_times_and_frame_gap_and_size_change(kitti, tmp_path):
     (kitti / "sequences/13/times.txt").unlink()
     _expect(kitti, tmp_path, r"sequences/13/times.txt: no such times file", sequences=("13",))
     (kitti / "sequences/00/image_0/000001.png").rename(kitti / "sequences/00/image_0/000007.png")
-    _expect(kitti, tmp_path, r"image_0: frames are not numbered 000000.png on without gaps")
+    _expect(kitti, tmp_path, r"sequences/00/image_0/000001.png: no such frame, but 000002.png exists")
+    (kitti / "sequences/00/image_0/000007.png").rename(kitti / "sequences/00/image_0/000001.png")
+    png = kitti / "sequences/00/image_1/000001.png"
+    png.write_bytes(tiny_png(np.random.default_rng(0), w=41))
+    _expect(kitti, tmp_path, rf"{png}: 41x12 but 000000.png is 40x12 \(one size per camera\)")
 
 
 def test_root_checks(kitti, tmp_path):

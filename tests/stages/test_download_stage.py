@@ -116,17 +116,44 @@ def _drop_p1(kitti: Path) -> str:
     return f"{calib}: no P1"
 
 
-def _extra_pose(kitti: Path) -> str:
+def _short_poses(kitti: Path) -> str:
     poses = kitti / "poses/00.txt"
-    poses.write_text(poses.read_text() + poses.read_text().splitlines()[0] + "\n")
-    return f"{poses}: 4 poses but 3 frames"
+    poses.write_text("".join(poses.read_text().splitlines(True)[:2]))
+    return f"{poses}: 2 poses but 3 frames in {kitti}/sequences/00/image_0 (frame 000002.png has no pose"
 
 
-def _remove_camera(kitti: Path) -> str:
+def _remove_left_camera(kitti: Path) -> str:
     import shutil
 
-    shutil.rmtree(kitti / "sequences/12/image_1")
-    return "sequences/12/image_1: camera folder missing"
+    shutil.rmtree(kitti / "sequences/12/image_0")
+    return "sequences/12/image_0: camera folder missing"
+
+
+def _frame_gap(kitti: Path) -> str:
+    (kitti / "sequences/00/image_0/000001.png").unlink()
+    return f"{kitti}/sequences/00/image_0/000001.png: no such frame, but 000002.png exists"
+
+
+def _mixed_sizes_in_a_camera(kitti: Path) -> str:
+    png = kitti / "sequences/00/image_0/000002.png"
+    png.write_bytes(tiny_png(np.random.default_rng(3), w=44))
+    return f"{png}: 44x12 but 000000.png is 40x12 (one size per camera)"
+
+
+def _right_of_another_size(kitti: Path) -> str:
+    rng = np.random.default_rng(4)
+    for k in range(2):
+        (kitti / f"sequences/12/image_1/{k:06d}.png").write_bytes(tiny_png(rng, h=13))
+    return f"{kitti}/sequences/12/image_1/000000.png: 40x13 but {kitti}/sequences/12/image_0/000000.png is 40x12"
+
+
+def _p1_not_rectified(kitti: Path) -> str:
+    calib = kitti / "sequences/12/calib.txt"
+    lines = calib.read_text().splitlines()
+    P1 = lines[1].split()
+    P1[1] = "700.0"  # another focal length than P0's: not a rectified partner
+    calib.write_text("\n".join([lines[0], " ".join(P1), *lines[2:]]) + "\n")
+    return f"{calib}:2: P1 is not a rectified stereo partner of P0: the 3x3 K parts differ"
 
 
 BAD_PARAMS = {
@@ -159,15 +186,59 @@ def test_bad_params_are_one_line_and_nothing_written(tmp_path, case):
     assert not out.exists()
 
 
-@pytest.mark.parametrize("breaker", [_truncate_png, _drop_p1, _extra_pose, _remove_camera])
+BREAKERS = [_truncate_png, _drop_p1, _short_poses, _remove_left_camera, _frame_gap, _mixed_sizes_in_a_camera,
+            _right_of_another_size, _p1_not_rectified]
+
+
+@pytest.mark.parametrize("breaker", BREAKERS, ids=[b.__name__.strip("_") for b in BREAKERS])
 def test_bad_local_folder_is_one_line_and_nothing_written(tmp_path, kitti, breaker):
     message = breaker(kitti)
     out = tmp_path / "raw"
+    out.mkdir()
+    (out / "previous").write_text("an earlier run's output")
     result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out))
     assert result.exit_code == 2
     _one_error_line(result.stderr, message)
-    assert not out.exists()
+    assert sorted(p.name for p in out.iterdir()) == ["previous"]  # the old output stays, nothing new under it
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".raw.")]  # no temporary left behind
 
+
+def test_a_partial_local_folder_is_accepted_with_one_line(tmp_path, kitti):
+    """00: three left frames, one right frame, poses and times of three; 12 cut by --max-frames."""
+    for k in (1, 2):
+        (kitti / f"sequences/00/image_1/{k:06d}.png").unlink()
+    out = tmp_path / "raw"
+    result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out), "--max-frames", "2")
+    assert result.exit_code == 0, result.output
+    said = " ".join(result.stderr.split())  # rich wraps long lines at the test console's 80 columns
+    assert said.count("sequence ") == 1 and ("sequence 00: 2 frames (image_0); image_1 1 frames; cut to the frames "
+                                             "present: times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines") in said, said
+    assert len(list((out / "sequences/00/image_0").iterdir())) == 2
+    assert len(list((out / "sequences/00/image_1").iterdir())) == 1
+    assert len((out / "poses/00.txt").read_text().splitlines()) == 2
+
+
+def test_kitti_source_with_max_frames_fetches_only_those_frames(tmp_path):
+    from tests.data._kitti_archives import member_ranges
+
+    tree = make_kitti_tree(tmp_path / "tree", {"04": 5}, cameras=("image_0", "image_1"))
+    files = build_archives(tree)
+    cfg = ServerConfig(files=files)
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsequences: ['04']\nmax_frames: 2")
+    out = tmp_path / "raw"
+    with serve(cfg) as url:
+        result = _run("--params", str(params), "--out", str(out), "--base-url", url, "--cache", str(tmp_path / "c"))
+    assert result.exit_code == 0, result.output
+    for cam in ("image_0", "image_1"):
+        assert sorted(p.name for p in (out / "sequences/04" / cam).iterdir()) == ["000000.png", "000001.png"]
+    assert len((out / "poses/04.txt").read_text().splitlines()) == 2
+    assert (out / "sequences/04/times.txt").read_text() == "".join((tree / "sequences/04/times.txt").read_text()
+                                                                   .splitlines(True)[:2])  # fmt: skip
+    spans = member_ranges(files["data_odometry_gray.zip"])
+    fetched = {name for s in cfg.log if s.path.endswith("gray.zip")
+               for name, (a, b) in spans.items() if a < s.end and s.start < b}  # fmt: skip
+    assert fetched == {f"dataset/sequences/04/{cam}/00000{k}.png" for cam in ("image_0", "image_1") for k in (0, 1)}
+    assert "sequence 04: 2 frames (image_0); cut to the frames present" in " ".join(result.stderr.split())
 
 def test_kitti_http_errors_are_one_line(tmp_path):
     cfg = ServerConfig(files={}, status={"data_odometry_calib.zip": 403})
@@ -227,3 +298,16 @@ def test_dvc_notices_changes_in_a_linked_local_folder(tmp_path, kitti):
     times = kitti / "sequences/12/times.txt"
     times.write_text(times.read_text().replace("1.000000e-01", "1.100000e-01"))
     assert "modified" in _dvc(repo, "status")
+
+
+def test_max_frames_for_the_synthetic_source_caps_the_rendered_frames(tmp_path):
+    from wganvo.config import DataConfig, SyntheticConfig
+    from wganvo.data.sources import synthetic_frames
+
+    assert synthetic_frames(DataConfig(max_frames=0, synthetic=SyntheticConfig(frames=30))) == 30
+    assert synthetic_frames(DataConfig(max_frames=50, synthetic=SyntheticConfig(frames=30))) == 30
+    assert synthetic_frames(DataConfig(max_frames=2, synthetic=SyntheticConfig(frames=30))) == 2
+    params = _params(tmp_path / "params.yaml", "source: synthetic\nmax_frames: -1")
+    result = _run("--params", str(params), "--out", str(tmp_path / "raw"))
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, "data.max_frames: expected >= 0 (0 = every frame), got -1")

@@ -7,7 +7,8 @@ Archives (under `data.kitti.base_url`; their `dataset/` prefix maps to the outpu
     data_odometry_calib.zip   dataset/sequences/XX/calib.txt, times.txt           about 1 MB
     data_odometry_poses.zip   dataset/poses/XX.txt (00-10 only)                   about 4 MB
 
-Only the members of the chosen sequences and cameras are fetched: each archive's central directory
+Only the members of the chosen sequences and cameras are fetched (with `max_frames`, only their
+first frames; times.txt and the pose files are then cut to those frames in the output): each archive's central directory
 is read with Range requests, then the spans of the chosen members, adjacent ones in one request.
 A server that ignores Range gets the whole archive downloaded instead (resumably too).
 
@@ -49,7 +50,7 @@ GRAY, COLOR, CALIB, POSES = (
 )
 ARCHIVE_CAMERAS = {GRAY: ("image_0", "image_1"), COLOR: ("image_2", "image_3")}
 PREFIX = "dataset/"  # every member's path starts with it; it maps to the output folder
-_FRAME = re.compile(r"^dataset/sequences/(\d{2})/(image_[0-3])/\d{6}\.png$")
+_FRAME = re.compile(r"^dataset/sequences/(\d{2})/(image_[0-3])/(\d{6})\.png$")
 
 
 @dataclass
@@ -73,6 +74,7 @@ class KittiPlan:
     cameras: tuple[str, ...]
     retries: int
     backoff: float
+    max_frames: int = 0  # > 0: only the first max_frames frames of every sequence
 
     @property
     def fetch_bytes(self) -> int:
@@ -94,10 +96,12 @@ def _archives_for(sequences: Sequence[str], cameras: Sequence[str]) -> list[str]
 
 
 def choose_members(
-    archive: str, members: Sequence[ZipMember], sequences: Sequence[str], cameras: Sequence[str]
+    archive: str, members: Sequence[ZipMember], sequences: Sequence[str], cameras: Sequence[str],
+    max_frames: int = 0,
 ) -> list[ZipMember]:
-    """The members of `archive` that the chosen sequences and cameras need; `DownloadError` when
-    one is missing or any member of the archive has an unsafe path."""
+    """The members of `archive` that the chosen sequences and cameras need (with `max_frames` > 0,
+    frames numbered below it only); `DownloadError` when one is missing or any member of the
+    archive has an unsafe path."""
     for m in members:
         safe_member_path(m.name, archive)
     by_name = {m.name: m for m in members}
@@ -111,7 +115,7 @@ def choose_members(
         found: set[tuple[str, str]] = set()
         for m in members:
             hit = _FRAME.match(m.name)
-            if hit and (hit.group(1), hit.group(2)) in wanted:
+            if hit and (hit.group(1), hit.group(2)) in wanted and (max_frames <= 0 or int(hit.group(3)) < max_frames):
                 chosen.append(m)
                 found.add((hit.group(1), hit.group(2)))
         missing = sorted(wanted - found)
@@ -155,6 +159,7 @@ def plan_kitti(
     retries: int = 5,
     timeout: float = 60.0,
     backoff: float = 1.0,
+    max_frames: int = 0,
 ) -> KittiPlan:
     """Probe the archives and read their central directories; nothing is written but the cache folder.
 
@@ -176,7 +181,7 @@ def plan_kitti(
                 box[:] = [read_central_directory(remote.read, remote.size, name)]
 
             retry(read_directory, url, retries, backoff)
-            plan.members = choose_members(name, box[0], sequences, cameras)
+            plan.members = choose_members(name, box[0], sequences, cameras, max_frames)
             plan.fetch_bytes = sum(_pending(cache, name, m) for m in plan.members)
         else:
             whole = cache / name
@@ -185,7 +190,7 @@ def plan_kitti(
                 have = part.stat().st_size if part.is_file() else 0
                 plan.fetch_bytes = max(0, (remote.size or 0) - have)
         archives.append(plan)
-    return KittiPlan(archives, cache, tuple(sequences), tuple(cameras), retries, backoff)
+    return KittiPlan(archives, cache, tuple(sequences), tuple(cameras), retries, backoff, max_frames)
 
 
 def _runs(members: Sequence[ZipMember], cache: Path, archive: str) -> list[list[ZipMember]]:
@@ -298,7 +303,7 @@ def _fetch_archive(plan: ArchivePlan, kitti: KittiPlan, progress: ProgressFn | N
             return f.read(end - start)
 
         members = read_central_directory(read, size, plan.name)
-        plan.members = choose_members(plan.name, members, kitti.sequences, kitti.cameras)
+        plan.members = choose_members(plan.name, members, kitti.sequences, kitti.cameras, kitti.max_frames)
         for m in plan.members:
             if _pending(cache, plan.name, m):
                 f.seek(m.header_offset)
@@ -314,21 +319,37 @@ def _place(src: Path, dest: Path) -> None:
         shutil.copyfile(src, dest)
 
 
-def fetch_kitti(plan: KittiPlan, out: str | os.PathLike[str], progress: ProgressFn | None = None) -> None:
+def fetch_kitti(plan: KittiPlan, out: str | os.PathLike[str], progress: ProgressFn | None = None) -> list[str]:
     """Fetch what `plan` lists (progress in bytes) and build `out` in KITTI layout, atomically.
 
     `out` gets `sequences/XX/<camera>/NNNNNN.png`, `sequences/XX/calib.txt`, `times.txt` and
-    `poses/XX.txt` (00-10), then is validated like a local folder before it appears.
+    `poses/XX.txt` (00-10), then is validated like a local folder before it appears. Where the
+    frames are a prefix (`max_frames`), times.txt and the pose file are cut copies of the cached
+    ones. Returns one line per sequence so cut (`KittiSequence.partial_note`).
     """
+    from wganvo.data.kitti import read_sequence, write_prefix
     from wganvo.data.local import renamed_errors, validate_tree
 
     out = Path(out)
     for archive in plan.archives:
         _fetch_archive(archive, plan, progress)
+    with_poses = [s for s in plan.sequences if s in KITTI_SEQUENCES]
+    notes: list[str] = []
     with atomic_dir(out) as tmp, renamed_errors(tmp, out):
         for archive in plan.archives:
             for m in archive.members:
                 rel = safe_member_path(m.name, archive.name).relative_to(PREFIX.rstrip("/"))
                 _place(_cached(plan.cache, archive.name, m), tmp / rel)
-        validate_tree(tmp, plan.sequences, plan.cameras, [s for s in plan.sequences if s in KITTI_SEQUENCES])
+        for s in plan.sequences:
+            seq = read_sequence(tmp, s, plan.cameras, require_poses=s in with_poses)
+            if (note := seq.partial_note()) is not None:
+                notes.append(note.replace(str(tmp), str(out)))
+            for path, lines in ((seq.times_path, seq.times_lines), (seq.poses_path, seq.poses_lines)):
+                if path is not None and lines > len(seq):
+                    placed = path.with_name(path.name + ".full")
+                    os.replace(path, placed)  # the output's own hard link or copy, never the cache's name
+                    write_prefix(placed, path, len(seq))
+                    placed.unlink()
+        validate_tree(tmp, plan.sequences, plan.cameras, with_poses)
+    return notes
 

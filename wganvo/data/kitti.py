@@ -18,7 +18,7 @@ import math
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -60,8 +60,9 @@ def _parse_number(token: str, path: Path, line: int, column: int) -> float:
     return value
 
 
-def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True) -> PoseFile:
-    """Read a KITTI pose file (12 numbers a line, or 13 with a leading frame index)."""
+def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True, limit: int = 0) -> PoseFile:
+    """Read a KITTI pose file (12 numbers a line, or 13 with a leading frame index); with `limit` > 0,
+    only its first `limit` poses (the lines after them are not parsed)."""
     path = Path(path)
     try:
         text = path.read_text()
@@ -77,6 +78,8 @@ def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True) ->
         tokens = raw.split()
         if not tokens:
             continue
+        if limit and len(rows) == limit:
+            break
         n = len(tokens)
         if n not in (12, 13):
             raise DataError(
@@ -117,9 +120,10 @@ def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True) ->
     return PoseFile(path=path, frames=np.asarray(frames, dtype=np.int64), poses=poses, indexed=width == 13)
 
 
-def read_poses(path: str | os.PathLike[str]) -> np.ndarray:
-    """(N, 4, 4) float64 poses T_w_c0 of a complete pose file (frame k on line k)."""
-    pf = read_pose_file(path)
+def read_poses(path: str | os.PathLike[str], limit: int = 0) -> np.ndarray:
+    """(N, 4, 4) float64 poses T_w_c0 of a complete pose file (frame k on line k); with `limit` > 0,
+    of its first `limit` frames only (a partial sequence)."""
+    pf = read_pose_file(path, limit=limit)
     if pf.indexed and not np.array_equal(pf.frames, np.arange(len(pf))):
         raise DataError(f"{path}: frames are not 0..{len(pf) - 1} in order; read it with read_pose_file")
     return pf.poses
@@ -151,9 +155,11 @@ def write_poses(path: str | os.PathLike[str], poses: np.ndarray, frames: Sequenc
 class Calibration(Mapping[str, np.ndarray]):
     """calib.txt by key: 3x4 float64 matrices. An absent key is absent (a clear error), never zero."""
 
-    def __init__(self, matrices: Mapping[str, np.ndarray], path: Path | None = None):
+    def __init__(self, matrices: Mapping[str, np.ndarray], path: Path | None = None,
+                 lines: Mapping[str, int] | None = None):  # fmt: skip
         self._m = dict(matrices)
         self.path = path
+        self.lines = dict(lines or {})  # key -> its 1-based line in the file
 
     def __getitem__(self, key: str) -> np.ndarray:
         try:
@@ -186,6 +192,41 @@ class Calibration(Mapping[str, np.ndarray]):
         P0, P1 = self[left], self[right]
         return float((P0[0, 3] - P1[0, 3]) / P1[0, 0])
 
+    def stereo_scale(self, left: str = "P0", right: str = "P1") -> float:
+        """f * b (px m) of the rectified pair `left`, `right` (see `stereo_scale`); the DataError names
+        this file and the line of `right`."""
+        try:
+            return stereo_scale(self[left], self[right])
+        except DataError as e:
+            place = where(self.path or "calib.txt", self.lines.get(right))
+            raise DataError(f"{place}: {right} is not a rectified stereo partner of {left}: {e}") from None
+
+
+RECTIFIED_TOLERANCE = 1e-6  # relative and absolute, on the shared K and the zero row offsets
+
+
+def stereo_scale(P0: np.ndarray, P1: np.ndarray) -> float:
+    """f * b (px m) of a rectified stereo pair, so that disparity = f b / z; DataError if not one.
+
+    Rectified partners share K and differ in P[0, 3] only (P = K [I | t] with t = (-b, 0, 0) for the
+    right camera), and the right camera lies to the right (P1[0, 3] < P0[0, 3]).
+    """
+    P0 = np.asarray(P0, dtype=np.float64)
+    P1 = np.asarray(P1, dtype=np.float64)
+    tol = dict(rtol=RECTIFIED_TOLERANCE, atol=RECTIFIED_TOLERANCE)
+    if not np.allclose(P0[:, :3], P1[:, :3], **tol):
+        return _not_rectified("the 3x3 K parts differ")
+    if not np.allclose(P0[1:, 3], P1[1:, 3], **tol):
+        return _not_rectified(f"P[1:, 3] differ ({P0[1, 3]:g}, {P0[2, 3]:g} vs {P1[1, 3]:g}, {P1[2, 3]:g})")
+    fb = float(P0[0, 3] - P1[0, 3])
+    if fb <= 0:
+        return _not_rectified(f"the right camera is not to the right (P0[0, 3] - P1[0, 3] = {fb:g}; expected > 0)")
+    return fb
+
+
+def _not_rectified(why: str) -> float:
+    raise DataError(f"{why}; rectified partners share K and differ in P[0, 3] only")
+
 
 def read_calib(path: str | os.PathLike[str]) -> Calibration:
     """Parse calib.txt: lines 'KEY: 12 numbers'. Keys other than P0..P3 and Tr are kept too."""
@@ -195,6 +236,7 @@ def read_calib(path: str | os.PathLike[str]) -> Calibration:
     except FileNotFoundError:
         raise DataError(f"{path}: no such calibration file") from None
     matrices: dict[str, np.ndarray] = {}
+    lines: dict[str, int] = {}
     for lineno, raw in enumerate(text.splitlines(), start=1):
         if not raw.strip():
             continue
@@ -209,9 +251,10 @@ def read_calib(path: str | os.PathLike[str]) -> Calibration:
             raise DataError(f"{where(path, lineno)}: {key} appears twice")
         values = [_parse_number(tok, path, lineno, col) for col, tok in enumerate(tokens, start=1)]
         matrices[key] = np.asarray(values, dtype=np.float64).reshape(3, 4)
+        lines[key] = lineno
     if not matrices:
         raise DataError(f"{path}: empty calibration file")
-    return Calibration(matrices, path)
+    return Calibration(matrices, path, lines)
 
 
 def write_calib(path: str | os.PathLike[str], calib: Mapping[str, np.ndarray]) -> None:
@@ -249,6 +292,21 @@ def read_times(path: str | os.PathLike[str]) -> np.ndarray:
     return np.asarray(values, dtype=np.float64)
 
 
+def write_prefix(src: str | os.PathLike[str], dest: str | os.PathLike[str], entries: int) -> None:
+    """Write the lines of `src` up to its `entries`-th non-empty one to `dest`, byte for byte
+    (times.txt or a pose file cut to the frames present). `dest` must not exist: a link there would
+    be followed and its target, the user's file, overwritten."""
+    out = []
+    with open(src, "rb") as f:
+        for line in f:
+            if entries == 0:
+                break
+            out.append(line)
+            entries -= line.strip() != b""
+    with open(dest, "xb") as f:
+        f.write(b"".join(out))
+
+
 def write_times(path: str | os.PathLike[str], times: Sequence[float]) -> None:
     with atomic_open(path, "w") as f:
         f.write("".join(f"{t:.6e}\n" for t in times))
@@ -277,14 +335,22 @@ def list_frames(folder: str | os.PathLike[str]) -> list[Path]:
 
 @dataclass(frozen=True)
 class KittiSequence:
-    """One sequence folder: frames per camera, calibration, times and (optionally) poses."""
+    """One sequence folder: frames per camera, calibration, times and (optionally) poses.
+
+    The first camera (image_0 in practice: the poses are of camera 0) is the reference: its frames are
+    the sequence's frames. Another camera may hold fewer (a prefix), or none. times.txt and the pose
+    file may hold more lines than frames (a partial download); they are read cut to the frames.
+    """
 
     id: str
     root: Path
-    images: Mapping[str, list[Path]]  # camera name -> frame files in order
+    images: Mapping[str, list[Path]]  # camera name -> frame files in order (the reference camera first)
     calib_path: Path
     times_path: Path | None
     poses_path: Path | None  # None where the sequence has no ground truth
+    times_lines: int = 0  # timestamps in times.txt (>= the frames)
+    poses_lines: int = 0  # poses in the pose file (>= the frames)
+    cut_cameras: Mapping[str, int] = field(default_factory=dict)  # camera -> frames it had beyond the reference
 
     @property
     def path(self) -> Path:
@@ -293,12 +359,67 @@ class KittiSequence:
     def __len__(self) -> int:
         return len(next(iter(self.images.values())))
 
+    def frames(self, camera: str) -> int:
+        """Frames present for `camera` (0 when it is absent): a prefix of the reference camera's."""
+        return len(self.images.get(camera, ()))
+
+    @property
+    def stereo_frames(self) -> int:
+        """Frames 0..n-1 that have both the left (image_0) and the right (image_1) grey image."""
+        return min(self.frames("image_0"), self.frames("image_1"))
+
     def calib(self) -> Calibration:
         return read_calib(self.calib_path)
 
     def poses(self) -> np.ndarray | None:
-        """(N, 4, 4) ground-truth T_w_c0, or None for sequences without ground truth."""
-        return None if self.poses_path is None else read_poses(self.poses_path)
+        """(N, 4, 4) ground-truth T_w_c0 of the N frames present, or None without ground truth."""
+        if self.poses_path is None:
+            return None
+        return read_poses(self.poses_path, limit=len(self))
+
+    def times(self) -> np.ndarray | None:
+        """(N,) timestamps of the N frames present, or None without times.txt."""
+        return None if self.times_path is None else read_times(self.times_path)[: len(self)]
+
+    def partial_note(self) -> str | None:
+        """One line saying what of the folder was cut to the frames present, or None if nothing was."""
+        parts = []
+        for name, path, lines in (("times.txt", self.times_path, self.times_lines),
+                                  ("poses", self.poses_path, self.poses_lines)):  # fmt: skip
+            if path is not None and lines > len(self):
+                parts.append(f"{path.name if name == 'poses' else name} {lines} -> {len(self)} lines")
+        cams = list(self.images)
+        short = [f"{c} {self.frames(c)}" for c in cams[1:] if self.frames(c) < len(self)]
+        short += [f"{c} {len(self) + n} -> {len(self)}" for c, n in self.cut_cameras.items()]
+        if not parts and not short:
+            return None
+        text = f"sequence {self.id}: {len(self)} frames ({cams[0]})"
+        if short:
+            text += "; " + ", ".join(short) + " frames"
+        if parts:
+            text += "; cut to the frames present: " + ", ".join(parts)
+        return text
+
+
+def _count_lines(path: Path) -> int:
+    """Non-empty lines of a text file (poses, times): one entry each."""
+    with open(path, "rb") as f:
+        return sum(1 for line in f if line.strip())
+
+
+def _camera_frames(cam_dir: Path, max_frames: int) -> list[Path]:
+    """The frames of one camera folder, numbered from 000000.png without gaps, at most `max_frames`
+    (0: all). DataError naming the first missing file at a gap; frames past `max_frames` are not looked at."""
+    files = list_frames(cam_dir)
+    if max_frames > 0:
+        files = [f for f in files if int(f.name[:6]) < max_frames]
+    for k, f in enumerate(files):
+        if int(f.name[:6]) != k:
+            raise DataError(
+                f"{cam_dir / f'{k:06d}.png'}: no such frame, but {f.name} exists "
+                "(the frames of a camera are numbered from 000000.png without gaps)"
+            )
+    return files
 
 
 def read_sequence(
@@ -306,30 +427,33 @@ def read_sequence(
     sequence: str,
     cameras: Sequence[str] = ("image_0",),
     require_poses: bool = False,
+    max_frames: int = 0,
 ) -> KittiSequence:
-    """List and check one sequence: every camera present with the same frame count, calib.txt
-    present, and as many poses as frames where a pose file exists."""
+    """List and check one sequence (see `KittiSequence`): the reference camera `cameras[0]` present
+    with frames numbered from 000000.png, the others absent or a prefix of them (a longer camera is
+    cut to the reference), calib.txt present, and at least as many timestamps and poses as frames.
+    `max_frames` > 0 keeps only the first `max_frames` frames of every camera."""
     root = Path(root)
     folder = sequence_dir(root, sequence)
     if not folder.is_dir():
         raise DataError(f"{folder}: no such sequence folder")
     images: dict[str, list[Path]] = {}
-    for cam in cameras:
+    cut: dict[str, int] = {}
+    for k, cam in enumerate(cameras):
         cam_dir = folder / cam
         if not cam_dir.is_dir():
-            raise DataError(f"{cam_dir}: camera folder missing (sequence {sequence} needs {', '.join(cameras)})")
-        files = list_frames(cam_dir)
-        if not files:
+            if k == 0:
+                raise DataError(f"{cam_dir}: camera folder missing (sequence {sequence} needs {cam})")
+            images[cam] = []  # an absent camera simply has no frames
+            continue
+        files = _camera_frames(cam_dir, max_frames)
+        if k == 0 and not files:
             raise DataError(f"{cam_dir}: no NNNNNN.png frames")
-        expected = [f"{i:06d}.png" for i in range(len(files))]
-        for f, name in zip(files, expected, strict=True):
-            if f.name != name:
-                raise DataError(f"{cam_dir}: frames are not numbered 000000.png on without gaps ({name} missing)")
+        if k > 0 and len(files) > len(images[cameras[0]]):
+            cut[cam] = len(files) - len(images[cameras[0]])
+            files = files[: len(images[cameras[0]])]
         images[cam] = files
-    counts = {cam: len(files) for cam, files in images.items()}
-    if len(set(counts.values())) > 1:
-        listed = ", ".join(f"{cam}: {n}" for cam, n in counts.items())
-        raise DataError(f"{folder}: cameras have different frame counts ({listed})")
+    n_images = len(images[cameras[0]])
     calib = folder / "calib.txt"
     if not calib.is_file():
         raise DataError(f"{calib}: no such calibration file")
@@ -339,17 +463,21 @@ def read_sequence(
         if require_poses:
             raise DataError(f"{pose_file}: no such pose file (sequence {sequence} needs ground truth)")
         pose_file = None
-    n_images = next(iter(counts.values()))
+    n_poses = n_times = 0
     if pose_file is not None:
-        n_poses = sum(1 for line in pose_file.read_text().splitlines() if line.strip())
-        if n_poses != n_images:
+        n_poses = _count_lines(pose_file)
+        if n_poses < n_images:
             raise DataError(
-                f"{pose_file}: {n_poses} poses but {n_images} frames in {folder / cameras[0]} (expected equal)"
+                f"{pose_file}: {n_poses} poses but {n_images} frames in {folder / cameras[0]} (frame "
+                f"{n_poses:06d}.png has no pose; a pose file may run past the frames present, never stop short)"
             )
     if times.is_file():
-        n_times = sum(1 for line in times.read_text().splitlines() if line.strip())
-        if n_times != n_images:
-            raise DataError(f"{times}: {n_times} timestamps but {n_images} frames (expected equal)")
+        n_times = _count_lines(times)
+        if n_times < n_images:
+            raise DataError(
+                f"{times}: {n_times} timestamps but {n_images} frames in {folder / cameras[0]} "
+                f"(frame {n_times:06d}.png has no timestamp)"
+            )
     return KittiSequence(
         id=sequence,
         root=root,
@@ -357,4 +485,7 @@ def read_sequence(
         calib_path=calib,
         times_path=times if times.is_file() else None,
         poses_path=pose_file,
+        times_lines=n_times,
+        poses_lines=n_poses,
+        cut_cameras=cut,
     )

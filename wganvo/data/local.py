@@ -1,9 +1,12 @@
 """An existing KITTI odometry folder: validate it, and expose it as the raw dataset without copying.
 
 Validation (`validate_tree`, used for every source's output, not only local folders): each sequence
-has its cameras with equally many frames numbered from 000000.png, calib.txt with P0 and the
-projection matrix of every chosen camera, times.txt and (where the sequence has ground truth)
-poses/XX.txt, as many timestamps and poses as frames, and every PNG is structurally whole.
+has its left camera (image_0) with frames numbered from 000000.png without gaps, its other chosen
+cameras absent or holding a prefix of those frames (a partial download; 00 of ../shared/kitti has
+300 left and 100 right frames), calib.txt with P0 and the projection matrix of every camera that has
+frames, P1 a rectified partner of P0 (same K, differing in P[0, 3] only), times.txt and (where the
+sequence has ground truth) poses/XX.txt with at least as many lines as frames, one image size per
+sequence, and every PNG structurally whole. `max_frames` > 0 keeps the first `max_frames` frames.
 
 The PNG check is structural, not a full decode: the signature, an IHDR chunk giving the size, and
 the IEND chunk as the file's last 12 bytes (a truncated file loses it), plus the same size for
@@ -12,12 +15,18 @@ Decoding every frame would read tens of gigabytes; two small reads a file take s
 
 Linking (`link_local`): the output is a real folder holding one symbolic link per file (frames of
 the chosen cameras, calib.txt, times.txt, poses), each to the absolute path of the user's file.
+A sequence whose times.txt or pose file runs past its frames (a partial folder, or `max_frames`)
+gets a copy of their first lines instead of a link (a few kB; `partial_note` says so in one line),
+so that every stage sees as many timestamps and poses as frames. Every chosen camera has a folder
+in the output, empty where the user's folder has none (DVC stages depend on it).
+
 DVC does not descend into a symlinked *directory* (its walk does not follow them), but it hashes a
 symlinked *file* by its content and keys its state cache on the target's inode and mtime, so with
 the output declared `cache: false`, `dvc status` reports the stage changed when a linked file's
 content changes, nothing is copied into DVC's cache, and the user's files are never written.
 Adding a frame to a sequence changes its times.txt and pose file, which are linked, so that too is
-noticed. A linked file deleted from the user's folder makes DVC fail loudly (a dangling link).
+noticed (not where they are cut copies: there, only the frames' links are watched). A linked file
+deleted from the user's folder makes DVC fail loudly (a dangling link).
 """
 
 from __future__ import annotations
@@ -28,7 +37,15 @@ import struct
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from wganvo.data.kitti import KittiSequence, poses_path, read_calib, read_poses, read_sequence, read_times
+from wganvo.data.kitti import (
+    KittiSequence,
+    poses_path,
+    read_calib,
+    read_pose_file,
+    read_sequence,
+    read_times,
+    write_prefix,
+)
 from wganvo.errors import ConfigError, DataError, WganvoError
 from wganvo.fsutil import atomic_dir
 from wganvo.progress import ProgressFn
@@ -79,22 +96,26 @@ def required_calib_keys(cameras: Sequence[str]) -> dict[str, str]:
 
 def validate_sequence(
     root: str | os.PathLike[str], sequence: str, cameras: Sequence[str], require_poses: bool,
-    progress: ProgressFn | None = None,
+    progress: ProgressFn | None = None, max_frames: int = 0,
 ) -> KittiSequence:
     """Check one sequence folder completely (see the module docstring); one `DataError` line if not."""
-    seq = read_sequence(root, sequence, cameras, require_poses=require_poses)
+    seq = read_sequence(root, sequence, cameras, require_poses=require_poses, max_frames=max_frames)
     calib = read_calib(seq.calib_path)
-    for key, cam in required_calib_keys(cameras).items():
+    for key, cam in required_calib_keys([c for c in cameras if seq.frames(c)]).items():
         if key not in calib:
             have = ", ".join(calib) or "no keys"
             raise DataError(f"{seq.calib_path}: no {key} (needed for camera {cam}; it has {have})")
+    if seq.frames("image_1"):
+        calib.stereo_scale("P0", "P1")
     if seq.times_path is None:
         raise DataError(f"{seq.path / 'times.txt'}: no such times file")
     read_times(seq.times_path)
     if seq.poses_path is not None:
-        read_poses(seq.poses_path)
+        read_pose_file(seq.poses_path, limit=len(seq))
     sizes: dict[tuple[int, int], Path] = {}
     for files in seq.images.values():
+        if not files:
+            continue
         first = None
         for path in files:
             size = png_size(path)
@@ -121,13 +142,14 @@ def validate_tree(
     cameras: Sequence[str],
     with_poses: Sequence[str],
     progress: ProgressFn | None = None,
+    max_frames: int = 0,
 ) -> list[KittiSequence]:
     """Validate every sequence of a KITTI-layout folder; poses are required for `with_poses`."""
     root = Path(root)
     if not (root / "sequences").is_dir():
         hint = f" (did you mean {root / 'dataset'}?)" if (root / "dataset" / "sequences").is_dir() else ""
         raise DataError(f"{root}: no sequences/ folder{hint}")
-    return [validate_sequence(root, s, cameras, s in with_poses, progress) for s in sequences]
+    return [validate_sequence(root, s, cameras, s in with_poses, progress, max_frames) for s in sequences]
 
 
 @contextlib.contextmanager
@@ -139,14 +161,17 @@ def renamed_errors(tmp: Path, final: Path) -> Iterator[None]:
         raise type(e)(str(e).replace(str(tmp), str(final))) from None
 
 
-def count_files(root: str | os.PathLike[str], sequences: Sequence[str], cameras: Sequence[str]) -> int:
+def count_files(
+    root: str | os.PathLike[str], sequences: Sequence[str], cameras: Sequence[str], max_frames: int = 0
+) -> int:
     """Frames to check over all sequences and cameras (for a progress total); 0 where a folder is missing."""
     total = 0
     for s in sequences:
         for cam in cameras:
             folder = Path(root) / "sequences" / s / cam
             if folder.is_dir():
-                total += sum(1 for e in os.scandir(folder) if e.name.endswith(".png"))
+                n = sum(1 for e in os.scandir(folder) if e.name.endswith(".png"))
+                total += min(n, max_frames) if max_frames > 0 else n
     return total
 
 
@@ -167,9 +192,11 @@ def link_local(
     cameras: Sequence[str],
     with_poses: Sequence[str],
     progress: ProgressFn | None = None,
-) -> None:
+    max_frames: int = 0,
+) -> list[str]:
     """Validate the KITTI folder `root` and make `out` a tree of symbolic links into it (see the
-    module docstring). Progress counts frames checked."""
+    module docstring). Progress counts frames checked. Returns one line per sequence that was cut
+    or has cameras with fewer frames (`KittiSequence.partial_note`)."""
     if not str(root):
         raise ConfigError("data.local.root: empty; set it to a KITTI odometry folder holding sequences/ and poses/")
     root = Path(root).absolute()
@@ -177,7 +204,7 @@ def link_local(
     if not root.is_dir():
         raise DataError(f"{root}: no such folder (data.local.root)")
     _check_apart(root, out)
-    seqs = validate_tree(root, sequences, cameras, with_poses, progress)
+    seqs = validate_tree(root, sequences, cameras, with_poses, progress, max_frames)
     with atomic_dir(out) as tmp:
         for seq in seqs:
             folder = tmp / "sequences" / seq.id
@@ -187,7 +214,16 @@ def link_local(
                     os.symlink(path, folder / cam / path.name)
             os.symlink(seq.calib_path, folder / "calib.txt")
             if seq.times_path is not None:
-                os.symlink(seq.times_path, folder / "times.txt")
+                _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
             if seq.poses_path is not None:
                 (tmp / "poses").mkdir(exist_ok=True)
-                os.symlink(seq.poses_path, poses_path(tmp, seq.id))
+                _link_or_cut(seq.poses_path, poses_path(tmp, seq.id), seq.poses_lines, len(seq))
+    return [note for seq in seqs if (note := seq.partial_note()) is not None]
+
+
+def _link_or_cut(src: Path, dest: Path, lines: int, frames: int) -> None:
+    """A link to `src`, or, where it has more entries than frames, a copy of its first `frames` lines."""
+    if lines > frames:
+        write_prefix(src, dest, frames)
+    else:
+        os.symlink(src, dest)

@@ -47,6 +47,9 @@ def check_data(cfg: DataConfig) -> None:
         raise ConfigError("data.cameras: empty (the left grey camera is image_0)")
     if (dup := _first_duplicate(cfg.cameras)) is not None:
         raise ConfigError(f"data.cameras: {dup!r} is listed twice")
+    if cfg.max_frames < 0:
+        raise ConfigError(f"data.max_frames: expected >= 0 (0 = every frame), got {cfg.max_frames}")
+
     for cam in cfg.cameras:
         if cam not in CAMERAS:
             raise ConfigError(f"data.cameras: unknown camera {cam!r} (KITTI has {', '.join(CAMERAS)})")
@@ -90,13 +93,26 @@ def with_ground_truth(cfg: DataConfig) -> tuple[str, ...]:
     return tuple(s for s in cfg.sequences if s in KITTI_SEQUENCES)
 
 
+def synthetic_frames(cfg: DataConfig) -> int:
+    """Frames rendered per synthetic sequence: `data.synthetic.frames`, at most `data.max_frames`.
+
+    The renderer plans a sequence's drive for its length, so a capped sequence is a shorter drive
+    through the same kind of world, not the first frames of the longer one.
+    """
+    n = cfg.synthetic.frames
+    return min(n, cfg.max_frames) if cfg.max_frames > 0 else n
+
+
 def build_synthetic(cfg: DataConfig, out: str | os.PathLike[str], progress: ProgressFn | None = None) -> None:
     """Render the synthetic dataset into `out`, validated, atomically (progress: the renderer's units)."""
+    import dataclasses
+
     from wganvo.data.local import renamed_errors, validate_tree
     from wganvo.data.synthetic.dataset import render_dataset
     from wganvo.fsutil import atomic_dir
 
     out = Path(out)
+    synthetic = dataclasses.replace(cfg.synthetic, frames=synthetic_frames(cfg))
     with atomic_dir(out) as tmp, renamed_errors(tmp, out):
-        render_dataset(tmp, cfg.sequences, cfg.cameras, cfg.synthetic, progress)
+        render_dataset(tmp, cfg.sequences, cfg.cameras, synthetic, progress)
         validate_tree(tmp, cfg.sequences, cfg.cameras, with_ground_truth(cfg))
