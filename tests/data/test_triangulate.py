@@ -66,17 +66,20 @@ def test_depth_range():
     right = shift_left(left, F * BASELINE / 10.0)  # a fronto-parallel plane at 10 m
     z = triangulate_stereo(left, right, P["P0"], P["P1"], min_depth=9.0, max_depth=11.0)[:, 2]
     assert len(z) > 300 and np.abs(np.median(z) - 10.0) < 0.02
-    assert len(triangulate_stereo(left, right, P["P0"], P["P1"], min_depth=11.0, max_depth=80.0)) == 0
-    assert len(triangulate_stereo(left, right, P["P0"], P["P1"], min_depth=1.0, max_depth=9.0)) == 0
+    # The plane outside the range leaves only the odd wrong match whose true partner SIFT missed and
+    # whose band held no close second (a band has fewer distractors than the whole image).
+    for lo, hi in ((11.0, 80.0), (1.0, 9.0)):
+        stray = triangulate_stereo(left, right, P["P0"], P["P1"], min_depth=lo, max_depth=hi)[:, 2]
+        assert len(stray) <= 0.01 * len(z) and (np.abs(stray - 10.0) > 1.0).all(), stray
 
 
 def test_not_a_rectified_pair_is_refused():
     img = texture(np.random.default_rng(3), (200, 100))
     P1 = P["P1"].copy()
     P1[1, 3] = 5.0
-    with pytest.raises(DataError, match="not a rectified stereo pair"):
+    with pytest.raises(DataError, match=r"P\[1:, 3\] differ .*rectified partners share K"):
         triangulate_stereo(img, img, P["P0"], P1)
-    with pytest.raises(DataError, match="not to the right of P0"):
+    with pytest.raises(DataError, match="the right camera is not to the right"):
         triangulate_stereo(img, img, P["P1"], P["P0"])
 
 

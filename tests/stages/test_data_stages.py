@@ -103,7 +103,7 @@ def test_corrupt_png_is_named(project):
 
 def test_missing_png_is_named(project):
     (project / "raw/sequences/00/image_0/000001.png").unlink()
-    assert_one_line_error(preprocess(project), "000001.png missing")
+    assert_one_line_error(preprocess(project), "image_0/000001.png: no such frame, but 000002.png exists")
     assert_nothing_written(project / "frames")
 
 
@@ -132,6 +132,33 @@ def test_calib_without_p1_when_triangulating(project):
     assert preprocess(project).exit_code == 0
     write_calib(project / "raw/sequences/00/calib.txt", calib((1241, 376), with_p1=False))
     assert_one_line_error(triangulate(project), "calib.txt", "no P1")
+    assert_nothing_written(project / "points")
+
+
+def test_frames_without_a_right_image_have_no_points(project):
+    """A partial folder: the right camera holds frame 0 only (as 00 of ../shared/kitti holds 0-99 of 300)."""
+    for k in (1, 2):
+        (project / f"raw/sequences/00/image_1/{k:06d}.png").unlink()
+    assert preprocess(project).exit_code == 0
+    result = triangulate(project)
+    assert result.exit_code == 0, result.output
+    for name in ("00", "00m"):
+        table = open_points(project / f"points/{name}.arrow")
+        assert table.frames.tolist() == [0, 1, 2] and table.counts.tolist() == [64, 0, 0]
+    import shutil
+
+    shutil.rmtree(project / "raw/sequences/00/image_1")  # a mono folder: no points at all, and no P1 needed
+    write_calib(project / "raw/sequences/00/calib.txt", calib((1241, 376), with_p1=False))
+    assert triangulate(project).exit_code == 0
+    assert open_points(project / "points/00.arrow").counts.tolist() == [0, 0, 0]
+
+
+def test_p1_not_rectified_when_triangulating(project):
+    assert preprocess(project).exit_code == 0
+    c = calib((1241, 376))
+    c["P1"][2, 3] = 0.5  # a depth offset: not a rectified partner
+    write_calib(project / "raw/sequences/00/calib.txt", c)
+    assert_one_line_error(triangulate(project), "calib.txt:2: P1 is not a rectified stereo partner of P0")
     assert_nothing_written(project / "points")
 
 

@@ -1,18 +1,26 @@
 """Stereo triangulation: 3-D points per frame from the rectified stereo pair (for L_p, paper eq. 7-9).
 
-For each frame, at native resolution: SIFT keypoints in the left and right images, nearest-neighbour
-descriptor matching with Lowe's ratio test, then the rectified-stereo checks (same row within
-`max_dy` px, positive disparity), linear triangulation with `cv2.triangulatePoints` and the projection
-matrices P0, P1 of calib.txt, a depth range, and, given the crop box, only points that project
-inside it (those the 128x96 frames see). At most `max_points` are kept, a seeded random subset of the
-points sorted by pixel position, so the choice depends on neither thread timing nor keypoint order.
+For each frame, at native resolution: SIFT keypoints in the left and right images; each left
+keypoint is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
+positive disparity) with Lowe's ratio test inside the band and a mutual-best check
+(`band_matches`); then linear triangulation with `cv2.triangulatePoints` and the projection matrices
+P0, P1 of calib.txt, a depth range, and, given the crop box, only points that project inside it
+(those the 128x96 frames see). At most `max_points` are kept, a seeded random subset of the points
+sorted by pixel position, so the choice depends on neither thread timing nor keypoint order.
 
 Points are in camera-0 coordinates (the frame of P0 = K [I | 0]), metres. The mirrored table holds
-the same points with x -> -x (geometry/mirror.py), as the flipped frames see them.
+the same points with x -> -x (geometry/mirror.py), as the flipped frames see them. A frame without
+its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 of 300) has no points.
 
-Given a box, SIFT looks only where a kept point can come from: the box (plus a margin) in the left
-image, and in the right image the box widened leftwards by the largest disparity the depth range
-allows. That keeps the result and cuts the work by about half on KITTI.
+Where the work goes (bench/bench_triangulate.py, profiled on KITTI 00): OpenCV's SIFT is about 90 %
+of a frame, and most of it is the pyramid of the image doubled before detection (Lowe's first
+octave) and the descriptors. So SIFT looks only where a kept point can come from: the box (plus a
+margin) in the left image, and in the right image the box shifted left by the disparities the depth
+range allows. Describing only the keypoints that could survive would need a second SIFT pass
+(`compute` rebuilds the pyramid), which costs more than it saves; the matching, once a 2000 x 2000
+product, is a few candidates per keypoint. Frames run on a thread pool (OpenCV releases the GIL)
+with OpenCV's own pool limited to one thread, and no BLAS product in a worker, so the workers,
+OpenCV's threads and BLAS's threads do not multiply.
 """
 
 from __future__ import annotations
@@ -25,10 +33,10 @@ import cv2
 import numpy as np
 
 from wganvo.config import TriangulateConfig
-from wganvo.data.frames import open_frames
 from wganvo.cores import resolve_workers
+from wganvo.data.frames import open_frames
 from wganvo.data.images import map_ordered, read_grey
-from wganvo.data.kitti import read_sequence
+from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_points
 from wganvo.errors import ConfigError, DataError
 from wganvo.geometry.mirror import mirror_points
@@ -47,15 +55,20 @@ class StereoPoints:
     descriptors: np.ndarray  # (N, 128) float32 SIFT descriptors of the left keypoints
 
 
-def _sift(image: np.ndarray, features: int, x_range: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """SIFT keypoint positions (n, 2) float32 and descriptors (n, 128) float32 in columns x_range."""
-    a, b = x_range
+def _sift(
+    image: np.ndarray, features: int, x_range: tuple[int, int], y_range: tuple[int, int]
+) -> tuple[np.ndarray, np.ndarray]:
+    """SIFT keypoint positions (n, 2) float32 and descriptors (n, 128) float32 in the window
+    x_range x y_range of `image` (positions in the whole image's pixels)."""
+    (a, b), (c, d) = x_range, y_range
+    if b - a < 2 or d - c < 2:
+        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
     sift = cv2.SIFT_create(nfeatures=features)
-    keypoints, desc = sift.detectAndCompute(image[:, a:b], None)
+    keypoints, desc = sift.detectAndCompute(image[c:d, a:b], None)
     if desc is None or not keypoints:
         return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
     uv = cv2.KeyPoint_convert(keypoints).astype(np.float32).reshape(-1, 2)
-    uv[:, 0] += a
+    uv += np.float32([a, c])
     return uv, desc.astype(np.float32, copy=False)
 
 
@@ -63,7 +76,8 @@ def ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float) -> tuple
     """Nearest neighbours a -> b passing Lowe's ratio test: (ia, ib) index arrays.
 
     Exact squared L2 distances through one matrix product (|a|^2 + |b|^2 - 2 a.b), then the best and
-    second-best per row by two reductions (cheaper than a partial sort).
+    second-best per row by two reductions (cheaper than a partial sort). For matching a whole image
+    against another (stereo pairs use `band_matches`).
     """
     if len(desc_a) == 0 or len(desc_b) < 2:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
@@ -83,11 +97,60 @@ def ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float) -> tuple
     return ia, best[ia]
 
 
-def _disparity_scale(P0: np.ndarray, P1: np.ndarray) -> float:
-    """f * b of a rectified pair (disparity = f b / z): P0 and P1 share K and differ in P[0, 3] only."""
-    if not np.allclose(P0[:, :3], P1[:, :3], rtol=1e-6, atol=1e-6) or not np.allclose(P0[1:, 3], P1[1:, 3]):
-        raise DataError("P0 and P1 are not a rectified stereo pair (they must differ in P[0, 3] only)")
-    return float(P0[0, 3] - P1[0, 3])
+def band_candidates(uv_l: np.ndarray, uv_r: np.ndarray, max_dy: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every (left, right) index pair a rectified pair allows: |v_l - v_r| <= max_dy and a positive
+    disparity u_l - u_r. Found through the right keypoints sorted by row, so the cost is the number
+    of keypoints in each left keypoint's row band, not n x m; pairs sorted by left index."""
+    order = np.argsort(uv_r[:, 1], kind="stable")
+    v_r = uv_r[order, 1]
+    lo = np.searchsorted(v_r, uv_l[:, 1] - max_dy, side="left")
+    hi = np.searchsorted(v_r, uv_l[:, 1] + max_dy, side="right")
+    counts = hi - lo
+    li = np.repeat(np.arange(len(uv_l)), counts)
+    ri = order[np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts - lo, counts)]
+    keep = uv_l[li, 0] - uv_r[ri, 0] > 0
+    return li[keep], ri[keep]
+
+
+def band_matches(
+    uv_l: np.ndarray, desc_l: np.ndarray, uv_r: np.ndarray, desc_r: np.ndarray, ratio: float, max_dy: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Stereo matches of a rectified pair: each left keypoint against the right keypoints of its row
+    band only (`band_candidates`), Lowe's ratio test between the nearest and the second-nearest of
+    them. A keypoint with a single candidate has no second to compare with: it is dropped (where the
+    true partner was not detected, a lone candidate is a wrong one). A match is kept only if the
+    left keypoint is also the nearest of the right keypoint's own candidates (a mutual best): a
+    band holds fewer distractors than the whole image, so the ratio test alone passes more wrong
+    matches whose true partner went undetected. Returns (il, ir), sorted by il.
+
+    The band is the rectified rows with any positive disparity, not only the disparities a depth
+    range allows: a true partner can lie outside that range (a nearer or farther object), and the
+    ratio test must see it there, or the best wrong candidate inside the range would pass for it.
+    The depth range is applied to the triangulated points afterwards."""
+    li, ri = band_candidates(uv_l, uv_r, max_dy)
+    if len(li) == 0:
+        return li, ri
+    diff = desc_l[li] - desc_r[ri]
+    d2 = np.einsum("ij,ij->i", diff, diff)  # squared descriptor distances of the candidates only
+    order = np.lexsort((d2, li))  # by left keypoint, nearest first
+    li, ri, d2 = li[order], ri[order], d2[order]
+    first = np.ones(len(li), bool)
+    first[1:] = li[1:] != li[:-1]
+    starts = np.flatnonzero(first)
+    nxt = starts + 1
+    has_second = nxt < len(li)
+    has_second[has_second] = li[nxt[has_second]] == li[starts[has_second]]
+    ok = np.zeros(len(starts), bool)
+    ok[has_second] = d2[starts[has_second]] < (ratio * ratio) * d2[nxt[has_second]]
+    il, ir = li[starts[ok]], ri[starts[ok]]
+    # The nearest left keypoint of every right keypoint, over the same candidate pairs.
+    order = np.lexsort((d2, ri))
+    lead = np.ones(len(order), bool)
+    lead[1:] = ri[order[1:]] != ri[order[:-1]]
+    nearest_left = np.full(len(uv_r), -1, np.int64)
+    nearest_left[ri[order[lead]]] = li[order[lead]]
+    mutual = nearest_left[ir] == il
+    return il[mutual], ir[mutual]
 
 
 def stereo_points(
@@ -114,22 +177,24 @@ def stereo_points(
         raise DataError(f"stereo images must be two grey images of one size, got {left.shape} and {right.shape}")
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
-    fb = _disparity_scale(P0, P1)
-    if fb <= 0:
-        raise DataError(f"P1 is not to the right of P0 (f*b = {fb:g}; expected > 0)")
+    fb = stereo_scale(P0, P1)
     H, W = left.shape
     x0, y0, bw, bh = box if box is not None else (0, 0, W, H)
-    lo = max(0, x0 - SEARCH_MARGIN)
-    hi = min(W, x0 + bw + SEARCH_MARGIN)
-    d_max = fb / min_depth  # the largest disparity a kept point can have
-    uv_l, desc_l = _sift(left, features, (lo, hi))
-    uv_r, desc_r = _sift(right, features, (max(0, int(np.floor(lo - d_max))), hi))
-
-    il, ir = ratio_matches(desc_l, desc_r, ratio)
+    d_min, d_max = fb / max_depth, fb / min_depth  # the disparities the depth range allows
+    # Where a kept point can come from: a left pixel in the box (its projection lies within max_dy / 2
+    # of it), and a right pixel d_min..d_max to its left, on the same rows within max_dy.
+    m = SEARCH_MARGIN + int(np.ceil(max_dy))
+    rows = (max(0, y0 - m), min(H, y0 + bh + m))
+    uv_l, desc_l = _sift(left, features, (max(0, x0 - m), min(W, x0 + bw + m)), rows)
+    right_cols = (max(0, int(np.floor(x0 - d_max)) - m), min(W, int(np.ceil(x0 + bw - d_min)) + m))
+    uv_r, desc_r = _sift(right, features, right_cols, rows)
+    near = max_dy / 2 + 0.5
+    inside = ((uv_l[:, 0] >= x0 - near) & (uv_l[:, 0] < x0 + bw - 1 + near)
+              & (uv_l[:, 1] >= y0 - near) & (uv_l[:, 1] < y0 + bh - 1 + near))  # fmt: skip
+    cand = np.flatnonzero(inside)
+    il, ir = band_matches(uv_l[cand], desc_l[cand], uv_r, desc_r, ratio, max_dy)
+    il = cand[il]
     pl, pr = uv_l[il], uv_r[ir]
-    disparity = pl[:, 0] - pr[:, 0]
-    ok = (np.abs(pl[:, 1] - pr[:, 1]) <= max_dy) & (disparity > 0)
-    il, pl, pr = il[ok], pl[ok], pr[ok]
     if len(il):
         X = cv2.triangulatePoints(P0, P1, pl.T.astype(np.float64), pr.T.astype(np.float64))
         with np.errstate(divide="ignore", invalid="ignore"):
@@ -199,14 +264,17 @@ def triangulate_sequence(
     """
     check_config(cfg)
     seq = read_sequence(raw, sequence, cameras=("image_0", "image_1"))
-    calib = seq.calib()
-    P0, P1 = calib["P0"], calib["P1"]
     table = open_frames(frames_path)
     if table.sequence != sequence or table.mirrored:
         raise DataError(f"{frames_path}: holds sequence {table.name}, expected {sequence}")
     if len(table) != len(seq):
         raise DataError(f"{frames_path}: {len(table)} frames but {len(seq)} in {seq.path} (preprocess again)")
     lefts, rights = seq.images["image_0"], seq.images["image_1"]
+    stereo = seq.stereo_frames  # frames 0..stereo-1 have a right image; the others get no points
+    if stereo:
+        calib = seq.calib()
+        P0, P1 = calib["P0"], calib["P1"]
+        calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
     native = table.native_size
     opts = dict(
         features=cfg.features,
@@ -217,7 +285,7 @@ def triangulate_sequence(
         box=table.crop_box,
         max_points=cfg.max_points,
     )
-    results: list[np.ndarray | None] = [None] * len(seq)
+    results: list[np.ndarray] = [np.zeros((0, 3), np.float32)] * len(seq)
 
     def one(k: int) -> None:
         left, right = read_grey(lefts[k]), read_grey(rights[k])
@@ -227,22 +295,21 @@ def triangulate_sequence(
                     f"{path}: image is {image.shape[1]}x{image.shape[0]}, but the sequence's frames are "
                     f"{native[0]}x{native[1]} ({frames_path})"
                 )
-        try:
-            pts = stereo_points(left, right, P0, P1, seed=(cfg.seed, int(table.frames[k])), **opts).points
-        except DataError as e:
-            raise DataError(f"{calib.path}: {e}") from None
+        pts = stereo_points(left, right, P0, P1, seed=(cfg.seed, int(table.frames[k])), **opts).points
         results[k] = pts.astype(np.float32)
 
     # With a pool, one OpenCV thread per worker: the pool already keeps every core busy, and
     # OpenCV's own threads on top cost ~20% (bench/bench_triangulate.py).
-    workers = resolve_workers(cfg.workers)
+    workers = max(1, min(resolve_workers(cfg.workers), stereo))
     threads = cv2.getNumThreads()
     if workers > 1:
         cv2.setNumThreads(1)
     try:
-        map_ordered(one, len(seq), workers, progress)
+        map_ordered(one, stereo, workers, progress)
     finally:
         cv2.setNumThreads(threads)
+    if progress is not None and len(seq) > stereo:
+        progress(len(seq) - stereo)
     extra = {
         "features": cfg.features,
         "ratio": cfg.ratio,
@@ -254,7 +321,7 @@ def triangulate_sequence(
         "crop_box": list(table.crop_box),
         "native_size": list(native),
     }
-    points = [r for r in results if r is not None]
+    points = results
     write_points(out, sequence=sequence, points=points, frames=table.frames, mirrored=False, extra=extra)
     write_points(
         out_mirrored,
