@@ -28,17 +28,19 @@ def main(
     cfg = load_section("baselines", params)
     data = load_section("data", params)
     tracking_cfg = load_section("tracking", params)
-    camera = sequence_dir(raw, fold) / "image_0"
-    n = len(list_frames(camera)) if camera.is_dir() else None
+    cams = [sequence_dir(raw, fold) / c for c in ("image_0", "image_1")]
+    n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
+    steps = 2 * n_left + 2 * min(n_left, n_right) - 2
     start = time.perf_counter()
-    with progress_bar(f"baselines {fold}", None if n is None else 4 * n - 2, "steps") as advance:
+    with progress_bar(f"baselines {fold}", steps if n_left else None, "steps") as advance:
         result = run_fold_baselines(raw, frames, data.sequences, fold, cfg, progress=advance)
     paths = write_fold_outputs(out, result)
     metrics = result.metrics()
     for name, m in metrics.items():
         counts = m["counts"]
         fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
-        echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m{fails}")
+        echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
+             f"{fails}, {counts['frames']} frames")  # fmt: skip
     echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
     if not track:
         return

@@ -194,3 +194,38 @@ def test_run_baselines_on_a_sequence(corridor_features, corridor):
     stereo = score_trajectory(corridor.poses, results["classical_stereo"].poses)
     const = score_trajectory(corridor.poses, results["constant_motion"].poses)
     assert stereo.r_rel < const.r_rel / 4
+
+
+def test_a_shorter_right_camera_gives_the_stereo_part(corridor_features, corridor, tmp_path):
+    """A partial folder: image_1 holds frames 0..24 of 0..39. Stereo covers those, mono all 40."""
+    import os
+
+    from wganvo.data.kitti import read_sequence
+    from wganvo.errors import DataError
+
+    seq, _, _ = corridor_features
+    m = 25
+    partial = tmp_path / "sequences" / seq.id
+    for cam, files in seq.images.items():
+        (partial / cam).mkdir(parents=True)
+        for f in files[: m if cam == "image_1" else None]:
+            os.symlink(f, partial / cam / f.name)
+    os.symlink(seq.calib_path, partial / "calib.txt")
+    (tmp_path / "poses").mkdir()
+    os.symlink(seq.poses_path, tmp_path / "poses" / f"{seq.id}.txt")
+    short = read_sequence(tmp_path, seq.id, ("image_0", "image_1"), require_poses=True)
+    seen = []
+    results = run_baselines(short, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])), n_features=1000,
+                            progress=seen.append)  # fmt: skip
+    n = len(corridor.poses)
+    assert sum(seen) == 2 * n + 2 * m - 2
+    stereo, mono = results["classical_stereo"], results["classical_mono"]
+    assert stereo.poses.shape == (m, 4, 4) and stereo.counts["frames"] == m and len(stereo.seconds) == m - 1
+    assert mono.poses.shape == (n, 4, 4) and mono.counts["frames"] == n
+    # the stereo part is the same estimate as on the full sequence, frame for frame
+    full = run_baselines(seq, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])), n_features=1000)
+    np.testing.assert_allclose(stereo.poses, full["classical_stereo"].poses[:m])
+    for k in range(2, m):
+        os.unlink(partial / "image_1" / f"{k:06d}.png")
+    with pytest.raises(DataError, match="image_1: 2 right frames; the classical stereo baseline needs at least 3"):
+        run_baselines(read_sequence(tmp_path, seq.id, ("image_0", "image_1")), np.eye(4), n_features=1000)

@@ -36,7 +36,9 @@ def test_stereo_pnp_recovers_the_real_motion_of_sequence_06(shared_kitti):
 def test_mono_vo_recovers_the_real_direction_of_sequence_00(shared_kitti):
     seq = shared_kitti / "sequences" / "00"
     calib = read_calib(seq / "calib.txt")
-    features, _ = detect_all(sorted((seq / "image_0").glob("*.png")), 2000)
+    # The first five frames, as when ../shared/kitti held only those: a monocular scale drifts by
+    # about 2 % a frame here, so "every step about as long as the first" holds over a few frames only.
+    features, _ = detect_all(sorted((seq / "image_0").glob("*.png"))[:5], 2000)
     result = run_mono_vo(features, calib["P0"][:, :3], MonoOptions())
     gt = relative_poses(read_poses(shared_kitti / "poses" / "00.txt")[: len(features)])
     assert result.counts()["failures"] == 0

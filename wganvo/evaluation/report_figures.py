@@ -37,12 +37,13 @@ def fold_trajectories(path: Path, gt: np.ndarray, fold: FoldResults, order: Sequ
             continue
         result = fold.methods[name]
         poses = result.poses()
-        if len(poses) != len(gt):
+        # Shorter is allowed: the stereo baseline covers only the frames with a right image.
+        if len(poses) > len(gt) or len(poses) < 3:
             from wganvo.errors import DataError
 
             raise DataError(f"{result.trajectory_path}: {len(poses)} poses, ground truth has {len(gt)}")
         if result.reported == "sim3":
-            poses = score_trajectory(gt, poses, align="sim3").est_aligned
+            poses = score_trajectory(gt[: len(poses)], poses, align="sim3").est_aligned
         shown[name] = poses
     return plot_trajectories_topdown(path, gt, shown, title=f"sequence {fold.sequence} (classical_mono Sim(3)-aligned)")
 

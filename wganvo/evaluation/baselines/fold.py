@@ -2,8 +2,10 @@
 
 Outputs under `out` (e.g. `eval/03/baselines/`), each written atomically:
 
-    trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity
-    metrics.json                {<method>: metrics (scoring.py shape) + "counts"}   (DVC metric)
+    trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity (the stereo
+                                baseline: M lines, the frames with both images)
+    metrics.json                {<method>: metrics (scoring.py shape) + "counts"}   (DVC metric);
+                                counts["frames"]: how many frames the method covered
     timings.json                {<method>: {"ms_per_frame": [...]}}  (classical methods)
     plots/trajectory.png        ground truth and every baseline, top-down
     plots/errors_<method>.png   error by segment length, in the method's reported alignment
@@ -101,7 +103,11 @@ def run_fold_baselines(
         max_depth=cfg.max_depth,
     )
     results = run_baselines(seq, motion, cfg.features, mono, stereo, progress)
-    scores = {name: score_method(gt, res.poses, name, REPORTED_ALIGNMENT[name]) for name, res in results.items()}
+    # The stereo baseline may cover only the first frames (a right camera shorter than the left).
+    scores = {
+        name: score_method(gt[: len(res.poses)], res.poses, name, REPORTED_ALIGNMENT[name])
+        for name, res in results.items()
+    }
     return FoldBaselines(held_out, gt, results, scores, motion, [p.stem for p in tables])
 
 

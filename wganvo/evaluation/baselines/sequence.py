@@ -2,9 +2,11 @@
 
 `run_baselines` reads the sequence's left and right frames and calib.txt, detects SIFT features
 once per image (the monocular and the stereo baseline share the left features), runs both
-classical VOs, and applies the constant motion of the training set. Per-frame times are what a
-method spends on a frame: its feature detection plus its pair estimation (the paper's timing
-boxplot); constant motion costs nothing and has no timings.
+classical VOs, and applies the constant motion of the training set. Where the right camera holds
+fewer frames than the left (a partial folder), the stereo baseline runs on the frames both have,
+0..M-1, and its trajectory has M poses; `counts["frames"]` says how many frames each method covered.
+Per-frame times are what a method spends on a frame: its feature detection plus its pair
+estimation (the paper's timing boxplot); constant motion costs nothing and has no timings.
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from wganvo.geometry.se3 import accumulate
 from wganvo.progress import ProgressFn
 
 METHODS: tuple[str, ...] = ("constant_motion", "classical_mono", "classical_stereo")
+MIN_STEREO_FRAMES = 3  # the fewest positions a trajectory can be scored with (Sim(3) alignment)
 # The alignment each method is reported with: monocular VO has no scale (paper, Sec. 4.5).
 REPORTED_ALIGNMENT = {"constant_motion": "none", "classical_mono": "sim3", "classical_stereo": "none"}
 
@@ -82,17 +85,23 @@ def run_baselines(
 ) -> dict[str, BaselineResult]:
     """Every baseline on `sequence` (needs image_0 and image_1); `training_motion` (4, 4) is the
     constant-motion baseline's mean relative motion. Progress: one unit per image, then per pair
-    of each VO (4 N - 2 in all)."""
+    of each VO (2 N + 2 M - 2 in all, M the stereo frames)."""
     for cam in ("image_0", "image_1"):
         if cam not in sequence.images:
             raise DataError(f"{sequence.path}: the stereo baseline needs {cam} (read the sequence with it)")
+    n, m = len(sequence), sequence.stereo_frames
+    if m < MIN_STEREO_FRAMES:
+        raise DataError(
+            f"{sequence.path / 'image_1'}: {m} right frames; the classical stereo baseline needs at least "
+            f"{MIN_STEREO_FRAMES} frames with both images (its score needs 3 positions)"
+        )
     mono, stereo = mono or MonoOptions(), stereo or StereoOptions()
     calib = sequence.calib()
     P0, P1 = calib["P0"], calib["P1"]
+    calib.stereo_scale("P0", "P1")
     K = P0[:, :3].copy()
-    n = len(sequence)
     left, t_left = detect_all(sequence.images["image_0"], n_features, progress)
-    right, t_right = detect_all(sequence.images["image_1"], n_features, progress)
+    right, t_right = detect_all(sequence.images["image_1"][:m], n_features, progress)
 
     # Both VOs match frame i's left features to frame i+1's: match once (mono's ratio test).
     matches, t_match = [], np.zeros(max(n - 1, 0))
@@ -103,22 +112,24 @@ def run_baselines(
     mono_result, t_mono = _timed(run_mono_vo, left, K, mono, matches=matches)
     if progress is not None:
         progress(max(n - 1, 0))
-    stereo_result, t_stereo = _timed(run_stereo_vo, left, right, P0, P1, stereo, matches=matches)
+    stereo_result, t_stereo = _timed(run_stereo_vo, left[:m], right, P0, P1, stereo, matches=matches[: m - 1])
     if progress is not None:
-        progress(max(n - 1, 0))
+        progress(m - 1)
 
     # A frame's time: detecting its features (left; and right for stereo) and estimating its pair.
     return {
         "constant_motion": BaselineResult(
-            "constant_motion", constant_motion_trajectory(training_motion, n), np.zeros(0), {"pairs": n - 1}
-        ),
+            "constant_motion", constant_motion_trajectory(training_motion, n), np.zeros(0),
+            {"pairs": n - 1, "frames": n},
+        ),  # fmt: skip
         "classical_mono": BaselineResult(
-            "classical_mono", accumulate(mono_result.motions), t_left[1:] + t_match + t_mono, mono_result.counts()
-        ),
+            "classical_mono", accumulate(mono_result.motions), t_left[1:] + t_match + t_mono,
+            {**mono_result.counts(), "frames": n},
+        ),  # fmt: skip
         "classical_stereo": BaselineResult(
             "classical_stereo",
             accumulate(stereo_result.motions),
-            t_left[1:] + t_right[:-1] + t_match + t_stereo,
-            stereo_result.counts(),
+            t_left[1:m] + t_right[:-1] + t_match[: m - 1] + t_stereo,
+            {**stereo_result.counts(), "frames": m},
         ),
     }
