@@ -43,6 +43,12 @@ from wganvo.geometry.mirror import mirror_points
 from wganvo.progress import ProgressFn
 
 SEARCH_MARGIN = 16  # px around a search region, so that SIFT's border does not eat keypoints near the box
+# SIFT doubles the image before detection; by default OpenCV maps the doubled pixel X back to X / 2,
+# which puts every keypoint 0.25 px right of and below where it is in this project's convention
+# (pixel centres at integers): a flipped image's keypoints, flipped back, land 0.5 px off the
+# original's (measured on KITTI 00). The precise upscale maps x to 2x and has no such bias, at the
+# same cost.
+PRECISE_UPSCALE = True
 
 
 @dataclass(frozen=True)
@@ -63,7 +69,7 @@ def _sift(
     (a, b), (c, d) = x_range, y_range
     if b - a < 2 or d - c < 2:
         return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
-    sift = cv2.SIFT_create(nfeatures=features)
+    sift = cv2.SIFT_create(nfeatures=features, enable_precise_upscale=PRECISE_UPSCALE)
     keypoints, desc = sift.detectAndCompute(image[c:d, a:b], None)
     if desc is None or not keypoints:
         return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
