@@ -46,6 +46,14 @@ def _override(cfg, option: str, **change):  # noqa: ANN001, ANN202 (a config dat
         raise ConfigError(f"{option}: {str(e).split(': ', 1)[-1]}") from None
 
 
+def _say(notes: list[str]) -> None:
+    """Each note as exactly one line on stderr (rich would wrap it at the terminal's width)."""
+    import sys
+
+    for note in notes:
+        print(note, file=sys.stderr)
+
+
 @stage
 def main(
     out: Annotated[Path, typer.Option("--out", help="output folder (KITTI layout), replaced atomically")],
@@ -111,8 +119,7 @@ def main(
                           max_frames=cfg.max_frames)  # fmt: skip
         with _bytes_bar("download", total=plan.fetch_bytes) as advance:
             notes = fetch_kitti(plan, out, advance)
-        for note in notes:
-            echo(note)
+        _say(notes)
         echo(f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})")
     else:
         from wganvo.data.local import count_files, link_local
@@ -121,8 +128,7 @@ def main(
         with progress_bar("check", total=total, unit="frame") as advance:
             notes = link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), advance,
                                cfg.max_frames)  # fmt: skip
-        for note in notes:
-            echo(note)
+        _say(notes)
         echo(f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)")
 
 

@@ -210,9 +210,9 @@ def test_a_partial_local_folder_is_accepted_with_one_line(tmp_path, kitti):
     out = tmp_path / "raw"
     result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out), "--max-frames", "2")
     assert result.exit_code == 0, result.output
-    said = " ".join(result.stderr.split())  # rich wraps long lines at the test console's 80 columns
-    assert said.count("sequence ") == 1 and ("sequence 00: 2 frames (image_0); image_1 1 frames; cut to the frames "
-                                             "present: times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines") in said, said
+    notes = [line for line in result.stderr.splitlines() if line.startswith("sequence ")]
+    assert notes == ["sequence 00: 2 frames (image_0); image_1 1 frames; cut to the frames present: times.txt 3 -> 2 "
+                     "lines, 00.txt 3 -> 2 lines"], result.stderr  # one line, whatever the terminal's width
     assert len(list((out / "sequences/00/image_0").iterdir())) == 2
     assert len(list((out / "sequences/00/image_1").iterdir())) == 1
     assert len((out / "poses/00.txt").read_text().splitlines()) == 2
@@ -238,7 +238,9 @@ def test_kitti_source_with_max_frames_fetches_only_those_frames(tmp_path):
     fetched = {name for s in cfg.log if s.path.endswith("gray.zip")
                for name, (a, b) in spans.items() if a < s.end and s.start < b}  # fmt: skip
     assert fetched == {f"dataset/sequences/04/{cam}/00000{k}.png" for cam in ("image_0", "image_1") for k in (0, 1)}
-    assert "sequence 04: 2 frames (image_0); cut to the frames present" in " ".join(result.stderr.split())
+    notes = [line for line in result.stderr.splitlines() if line.startswith("sequence 04: ")]
+    assert notes == ["sequence 04: 2 frames (image_0); cut to the frames present: times.txt 5 -> 2 lines, 04.txt 5 -> "
+                     "2 lines"], result.stderr  # fmt: skip
 
 def test_kitti_http_errors_are_one_line(tmp_path):
     cfg = ServerConfig(files={}, status={"data_odometry_calib.zip": 403})
