@@ -29,8 +29,9 @@ def main(
 
     p = load_params(params)
     cfg = p.baselines
-    camera = sequence_dir(raw, fold) / "image_0"
-    n = len(list_frames(camera)) if camera.is_dir() else None
+    cams = [sequence_dir(raw, fold) / c for c in ("image_0", "image_1")]
+    n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
+    steps = 2 * n_left + 2 * min(n_left, n_right) - 2
     handle = None
     params_hash = config_hash({"sequences": list(p.data.sequences), "baselines": to_dict(cfg)})
     if track:
@@ -38,7 +39,7 @@ def main(
         handle = record.start_baselines_run(uri, experiment_id, fold=fold, params_hash=params_hash)
     start, start_ms = time.perf_counter(), record.now_ms()
     with record.tracked(handle) if handle is not None else contextlib.nullcontext():
-        with progress_bar(f"baselines {fold}", None if n is None else 4 * n - 2, "steps") as advance:
+        with progress_bar(f"baselines {fold}", steps if n_left else None, "steps") as advance:
             result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance)
         paths = write_fold_outputs(out, result)
         metrics = result.metrics()
@@ -46,7 +47,7 @@ def main(
             counts = m["counts"]
             fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
             echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
-                 f"{fails}")  # fmt: skip
+                 f"{fails}, {counts['frames']} frames")  # fmt: skip
         echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
         if handle is not None:
             handle.log_params(flatten(cfg, "baselines"))

@@ -47,8 +47,8 @@ def main(
 
     job = TrainJob.from_params(
         params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
-        out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, device=device, resume=resume,
-        fresh=fresh,
+        out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, device=device,
+        resume=resume, fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()
     with lazy_progress(f"finetune {fold} {job.run}", job.finetune.iterations.get(job.run)) as advance:

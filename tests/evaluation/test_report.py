@@ -62,7 +62,8 @@ def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90) 
             est = _estimate(gt, name)
             write_poses(folder / "trajectories" / f"{name}.txt", est)
             score = score_method(gt, est, name, REPORTED_ALIGNMENT[name])
-            metrics[name], infos[name] = split_numbers(metrics_dict(score, fold, {"counts": {"pairs": 89, "failures": 1}}))
+            counts = {"counts": {"pairs": 89, "failures": 1}}
+            metrics[name], infos[name] = split_numbers(metrics_dict(score, fold, counts))
             if name != "constant_motion":
                 timings[name] = {"ms_per_frame": list(np.linspace(40, 80, 89))}
         write_json(folder / "metrics.json", metrics)
