@@ -32,13 +32,17 @@ def main(
     cams = [sequence_dir(raw, fold) / c for c in ("image_0", "image_1")]
     n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
     steps = 2 * n_left + 2 * min(n_left, n_right) - 2
-    handle = None
+    handles = {}
     params_hash = config_hash({"sequences": list(p.data.sequences), "baselines": to_dict(cfg)})
     if track:
+        from wganvo.evaluation.baselines.sequence import METHODS
+
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
-        handle = record.start_baselines_run(uri, experiment_id, fold=fold, params_hash=params_hash)
-    start, start_ms = time.perf_counter(), record.now_ms()
-    with record.tracked(handle) if handle is not None else contextlib.nullcontext():
+        handles = record.start_baseline_runs(uri, experiment_id, fold=fold, methods=METHODS, params_hash=params_hash)
+    start = time.perf_counter()
+    with contextlib.ExitStack() as stack:
+        for handle in handles.values():  # each ended FINISHED, or FAILED if the stage fails
+            stack.enter_context(record.tracked(handle))
         with progress_bar(f"baselines {fold}", steps if n_left else None, "steps") as advance:
             result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance)
         paths = write_fold_outputs(out, result)
@@ -49,12 +53,9 @@ def main(
             echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
                  f"{fails}, {counts['frames']} frames")  # fmt: skip
         echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
-        if handle is not None:
-            handle.log_params(flatten(cfg, "baselines"))
-            for name, m in metrics.items():
-                files = {k: f for k, f in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
-                record.log_baseline(handle, fold=fold, method=name, params_hash=params_hash, metrics=m, files=files,
-                                    params=flatten(cfg, "baselines"), start_ms=start_ms)  # fmt: skip
+        for name, handle in handles.items():
+            files = {k: f for k, f in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
+            record.log_evaluation(handle, metrics[name], files, params=flatten(cfg, "baselines"))
 
 
 def _fmt(value: float | None) -> str:

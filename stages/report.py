@@ -48,4 +48,8 @@ def main(
         if handle is not None:
             record.log_report(handle, report.summary, list(report.paths.values()), list(report.figures.values()))
     if handle is not None:
-        echo(f"logged to MLflow run {handle.run_id} ({handle.uri})")
+        from wganvo import tracking
+
+        url = tracking.ui_url(handle.experiment_id, "tags.scored = 'true'")
+        echo(f"logged to MLflow run {handle.run_id} ({handle.uri}); compare the runs: "
+             f"mlflow ui --backend-store-uri {handle.uri}, then open {url}")  # fmt: skip

@@ -14,6 +14,7 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
@@ -21,6 +22,7 @@ import socket
 import subprocess
 import sys
 import time
+import urllib.parse
 import urllib.request
 from pathlib import Path
 
@@ -196,7 +198,9 @@ def _get(url: str) -> dict:
         return json.loads(r.read())
 
 
-def test_mlflow_server_lists_every_evaluated_run(project):
+@contextlib.contextmanager
+def mlflow_server(project: Path):
+    """`mlflow server` over the project's store on a free loopback port; yields its base URL."""
     port = _free_port()
     server = subprocess.Popen(
         [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
@@ -205,7 +209,7 @@ def test_mlflow_server_lists_every_evaluated_run(project):
     )  # fmt: skip
     base = f"http://127.0.0.1:{port}"
     try:
-        deadline = time.monotonic() + 90
+        deadline = time.monotonic() + 120
         while True:
             try:
                 with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
@@ -214,30 +218,76 @@ def test_mlflow_server_lists_every_evaluated_run(project):
             except OSError:
                 pass
             assert server.poll() is None, server.stderr.read()
-            assert time.monotonic() < deadline, "mlflow server did not come up in 90 s"
+            assert time.monotonic() < deadline, "mlflow server did not come up in 120 s"
             time.sleep(0.5)
-        experiment = _get(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"]
-        runs = _post(
-            f"{base}/api/2.0/mlflow/runs/search",
-            {"experiment_ids": [experiment["experiment_id"]], "filter": "tags.evaluated = 'true'", "max_results": 500},
-        )["runs"]
-        found = {}
-        for run in runs:
-            tags = {t["key"]: t["value"] for t in run["data"].get("tags", [])}
-            metrics = {m["key"]: m["value"] for m in run["data"].get("metrics", [])}
-            found.setdefault((tags.get("fold"), tags.get("run")), []).append((run["info"]["run_id"], metrics))
-        for fold in FOLDS:
-            for name in RUNS:
-                entries = found.get((fold, name), [])
-                assert len(entries) == 1, (fold, name, entries)  # one run holds training and evaluation
-                run_id, metrics = entries[0]
-                assert {"t_rel", "r_rel"} <= set(metrics), (fold, name, metrics)
-                listed = _get(f"{base}/api/2.0/mlflow/artifacts/list?run_id={run_id}&path=evaluation")
-                assert "evaluation/trajectory.txt" in {f["path"] for f in listed.get("files", [])}
-                assert "pose_loss" in metrics  # the training curves are in the same run
+        yield base
     finally:
         server.terminate()
         server.wait(timeout=30)
+
+
+BASELINES = ("constant_motion", "classical_mono", "classical_stereo")
+
+
+def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_path):
+    """The MLflow server shows the runs as a newcomer should find them: training runs with their
+    datasets and model, and every scored method of every fold (evaluations and baselines) side by
+    side in the runs table of a real browser, each run page with its metrics and artifacts."""
+    from tests.browser import chromium, wait_for
+
+    with mlflow_server(project) as base:
+        experiment = _get(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"]
+        eid = experiment["experiment_id"]
+        assert {"key": "mlflow.experimentKind", "value": "custom_model_development"} in experiment["tags"]
+        runs = _post(f"{base}/api/2.0/mlflow/runs/search", {"experiment_ids": [eid], "max_results": 500})["runs"]
+        by_name = {}
+        for run in runs:
+            tags = {t["key"]: t["value"] for t in run["data"].get("tags", [])}
+            metrics = {m["key"]: m["value"] for m in run["data"].get("metrics", [])}
+            by_name.setdefault(run["info"]["run_name"], []).append((run, tags, metrics))
+        scored = {}
+        for fold in FOLDS:
+            for name in RUNS:
+                ((train, tags, metrics),) = by_name[f"{fold}/{name}"]  # one training run per fold and run
+                assert "pose_loss" in metrics and "system/cpu_utilization_percentage" in metrics
+                assert train["inputs"]["dataset_inputs"] and tags["dvc_exp"] == "workspace"
+                assert tags["mlflow.source.git.commit"] and tags["dvc_stage"] == f"finetune@{fold}-{name}"
+                ((evaluation, etags, emetrics),) = by_name[f"{fold}/{name}/evaluate"]
+                assert etags["training_run_id"] == train["info"]["run_id"] and {"t_rel", "r_rel"} <= set(emetrics)
+                scored[f"{fold}/{name}/evaluate"] = evaluation["info"]["run_id"]
+            for name in BASELINES:
+                ((baseline, btags, bmetrics),) = by_name[f"{fold}/{name}"]
+                assert btags["scored"] == "true" and "t_rel" in bmetrics
+                scored[f"{fold}/{name}"] = baseline["info"]["run_id"]
+        models = _post(f"{base}/api/2.0/mlflow/logged-models/search", {"experiment_ids": [eid]})["models"]
+        assert len(models) == len(FOLDS) * len(RUNS)  # a pose model (pyfunc) per training run
+
+        with chromium() as driver:
+            query = urllib.parse.quote("tags.scored = 'true'")
+            driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
+            text = wait_for(driver, lambda d: (t := d.execute_script("return document.body.innerText"))
+                            and all(n in t for n in scored) and t, timeout=90, what="every scored run")  # fmt: skip
+            driver.save_screenshot(str(tmp_path / "mlflow_runs.png"))
+            assert f"{2 * len(scored)} matching runs" not in text  # the training runs are not in this view
+            run_id = scored[f"{FOLDS[0]}/wganvo_L_beta/evaluate"]
+            driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
+            wait_for(driver, lambda d: "t_rel" in d.execute_script("return document.body.innerText"),
+                     timeout=60, what="the run page's metrics")  # fmt: skip
+            driver.save_screenshot(str(tmp_path / "mlflow_run.png"))
+            driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}/artifacts?workflowType=machine_learning")
+            wait_for(driver, lambda d: "trajectory.txt" in d.execute_script("return document.body.innerText")
+                     or _expand_evaluation(d), timeout=60, what="the run's artifacts")  # fmt: skip
+            driver.save_screenshot(str(tmp_path / "mlflow_artifacts.png"))
+
+
+def _expand_evaluation(driver) -> bool:
+    """Open the artifact tree's `evaluation` folder (clicked once it is shown); False until its files show."""
+    for node in driver.find_elements("xpath", "//*[normalize-space(text())='evaluation']"):
+        try:
+            node.click()
+        except Exception:  # not clickable yet
+            pass
+    return False
 
 
 def _changed(status: str) -> set[str]:

@@ -135,8 +135,13 @@ def test_a_run_logs_params_metrics_images_and_can_be_reopened(tmp_path, monkeypa
     again.log_metrics({"t_rel": 4.2}, 0)
     again.end()
     assert client.get_run(run.run_id).data.metrics["t_rel"] == 4.2
+    # A finished run is never reopened: continuing it is a new run that names it.
     resumed = tracking.start_run(uri, exp, "x", {"stage": "finetune"}, resume_run_id=run.run_id)
-    assert resumed.run_id == run.run_id and client.get_run(run.run_id).info.status == "RUNNING"
+    assert resumed.run_id != run.run_id and client.get_run(run.run_id).info.status == "FINISHED"
+    assert client.get_run(resumed.run_id).data.tags["continues_run_id"] == run.run_id
+    # A run left RUNNING (its process was killed) is reopened by the run that resumes its checkpoint.
+    again = tracking.start_run(uri, exp, "x", {"stage": "finetune"}, resume_run_id=resumed.run_id)
+    assert again.run_id == resumed.run_id
     fresh = tracking.start_run(uri, exp, "y", {}, resume_run_id="0" * 32)  # unknown id: a new run
     assert fresh.run_id != run.run_id
     assert not (tmp_path / "mlruns").exists()  # never the file store

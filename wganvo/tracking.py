@@ -29,6 +29,7 @@ import os
 import subprocess
 import tempfile
 import time
+import urllib.parse
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
@@ -361,6 +362,13 @@ def start_run(
         tags[PARENT_TAG] = parent_run_id
     created = _retry(client.create_run, experiment_id, tags=tags, run_name=run_name, start_time=start_time)
     return TrackedRun(uri, created.info.run_id, experiment_id)
+
+
+def ui_url(experiment_id: str, search: str = "", base: str = "http://127.0.0.1:5000") -> str:
+    """The MLflow UI's runs table of the experiment (its "Model training" view, not the GenAI
+    overview that MLflow 3.18 opens by default), optionally filtered by a search expression."""
+    url = f"{base}/#/experiments/{experiment_id}/runs?workflowType=machine_learning"
+    return url + (f"&searchFilter={urllib.parse.quote(search)}" if search else "")
 
 
 def run_exists(uri: str, run_id: str) -> bool:

@@ -1,6 +1,7 @@
 """The pair dataset: labels of T_i_j, frame order, padded points, fold splits, seeded sampling."""
 
 import pickle
+import re
 
 import numpy as np
 import pytest
@@ -143,3 +144,19 @@ def test_ranks_split_every_global_batch():
         np.testing.assert_array_equal(np.concatenate(shards), next(single))
     with pytest.raises(ValueError, match="does not split evenly"):
         BatchSampler(50, 6, seed=0, world_size=4)
+
+
+@pytest.mark.parametrize(
+    ("src", "dst", "says"),
+    [
+        ("03", "01", "sequence 03, not mirrored (03), its name says 01"),  # the held-out one, renamed
+        ("01m", "01", "sequence 01, mirrored (01m), its name says 01"),  # a mirror passed as the original
+    ],
+)
+def test_a_table_is_what_its_metadata_says_not_its_file_name(tmp_path, rng, src, dst, says):
+    import shutil
+
+    make_tables(tmp_path, rng)
+    shutil.copy(tmp_path / "frames" / f"{src}.arrow", tmp_path / "frames" / f"{dst}.arrow")
+    with pytest.raises(DataError, match=re.escape(f"frames/{dst}.arrow: its metadata says {says}")):
+        training_split(tmp_path / "frames", None, TABLES, "03")

@@ -175,3 +175,28 @@ def test_a_sequence_shorter_than_100_m_is_named_not_failed(tmp_path):
     assert not check.defined and not check.passed and check.verdict.startswith("undefined")
     md = (root / "reports" / "report.md").read_text()
     assert "07 are shorter than 100 m" in md
+
+
+def test_the_report_in_a_real_browser(built, tmp_path):
+    """Chromium opens report.html from disk: no console error, every image decodes, every table has
+    its rows, and no request leaves the machine (a screenshot lands in the test's folder)."""
+    from tests.browser import chromium, console_errors, external, requested_urls
+
+    root, report = built
+    with chromium() as driver:
+        driver.get((root / "reports" / "report.html").as_uri())
+        images = driver.execute_script(
+            "return [...document.images].map(i => [i.complete, i.naturalWidth, i.naturalHeight, i.alt])"
+        )
+        tables = driver.execute_script(
+            "return [...document.querySelectorAll('table')].map(t => t.querySelectorAll('tbody tr').length)"
+        )
+        heading = driver.find_element("tag name", "h1").text
+        driver.save_screenshot(str(tmp_path / "report.png"))
+        errors, urls = console_errors(driver), requested_urls(driver)
+    assert heading == "Test report"
+    assert len(images) == len(report.figures) and all(ok and w > 0 and h > 0 for ok, w, h, _ in images), images
+    assert len(tables) >= 3 and all(rows > 0 for rows in tables), tables
+    assert errors == []
+    assert urls and external(urls) == []  # the page itself was requested, nothing else left the machine
+    assert (tmp_path / "report.png").stat().st_size > 10_000

@@ -128,8 +128,8 @@ def test_evaluate_baselines_report_and_mlflow(project):
     experiment = finetune.info.experiment_id
     (evaluation,) = client.search_runs([experiment], "tags.stage = 'evaluate'")
     assert evaluation.info.run_name == "03/wganvo_L_beta/evaluate"
-    assert evaluation.data.tags["mlflow.parentRunId"] == training_id  # a child of its training run
-    assert evaluation.data.tags["training_run_id"] == training_id
+    assert evaluation.data.tags["training_run_id"] == training_id  # linked, not nested
+    assert training_id in evaluation.data.tags["mlflow.note.content"]
     assert (evaluation.data.tags["fold"], evaluation.data.tags["method"]) == ("03", "wganvo_L_beta")
     assert {"t_rel", "r_rel", "sim3.t_rel", "unaligned.ate", "timing.ms_mean"} <= set(evaluation.data.metrics)
     assert evaluation.data.metrics["t_rel"] == pytest.approx(metrics["t_rel"])
@@ -138,12 +138,12 @@ def test_evaluate_baselines_report_and_mlflow(project):
     assert dataset.dataset.name == "03 frames" and len(dataset.dataset.digest) == 16
     artifacts = {a.path for a in client.list_artifacts(evaluation.info.run_id, "evaluation")}
     assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
-    (parent,) = client.search_runs([experiment], "tags.stage = 'baselines' and tags.method = 'baselines'")
-    assert parent.info.run_name == "03/baselines" and parent.info.status == "FINISHED"
-    baseline_runs = client.search_runs([experiment], f"tags.`mlflow.parentRunId` = '{parent.info.run_id}'")
-    assert sorted(r.info.run_name for r in baseline_runs) == ["03/classical_mono", "03/classical_stereo",
-                                                              "03/constant_motion"]  # fmt: skip
-    assert all(r.data.tags["variant"] == "baseline" and "t_rel" in r.data.metrics for r in baseline_runs)
+    scored = client.search_runs([experiment], "tags.scored = 'true' and tags.fold = '03'")
+    assert sorted(r.info.run_name for r in scored) == [
+        "03/classical_mono", "03/classical_stereo", "03/constant_motion", "03/wganvo_L_beta/evaluate"]  # fmt: skip
+    for r in scored:
+        assert "t_rel" in r.data.metrics and r.info.status == "FINISHED" and "mlflow.parentRunId" not in r.data.tags
+        assert r.info.end_time - r.info.start_time > 100  # ms: opened when the stage started
     (summary_run,) = client.search_runs([experiment], "tags.stage = 'report'")
     names = {a.path for a in client.list_artifacts(summary_run.info.run_id, "report")}
     assert {"report/report.html", "report/report.md", "report/summary.json"} <= names
@@ -157,6 +157,28 @@ def test_evaluate_refuses_another_folds_frames(project):
                  "--out", str(root / "eval/bad"))  # fmt: skip
     assert_one_line_error(res, "frames/00.arrow", "sequence 00", "--fold is 03")
     assert not (root / "eval/bad").exists()
+
+
+@pytest.mark.parametrize("how", ["mislabelled", "same bytes"])
+def test_evaluate_refuses_a_model_that_saw_the_held_out_sequence(project, tmp_path, how):
+    """A fold-03 model whose training tables (as its file records them) held sequence 03, under
+    another name or as a copy of the very bytes scored: its score would measure training data."""
+    from wganvo.data.frames import open_frames
+    from wganvo.data.identity import short, table_identity
+
+    root, uri = project
+    identity = short(table_identity(open_frames(root / "frames/03.arrow")))
+    if how == "mislabelled":
+        identity = {**identity, "name": "01 frames", "sha256": "0" * 64}  # named 01, metadata says 03
+    else:
+        identity = {**identity, "name": "01 frames", "sequence": "01"}  # relabelled, same bytes
+    save_pose_model(tmp_path / "leaky.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
+                    {"fold": "03", "run": "wganvo_L_beta", "tables": [identity]})  # fmt: skip
+    frames = str(root / "frames/03.arrow")
+    res = invoke(root, uri, "evaluate", "--model", str(tmp_path / "leaky.pt"), "--frames", frames,
+                 "--fold", "03", "--run", "wganvo_L_beta", "--out", str(tmp_path / "eval"))  # fmt: skip
+    assert_one_line_error(res, "leaky.pt: trained on 01 frames", "would measure training data")
+    assert not (tmp_path / "eval").exists()
 
 
 def test_infer_on_a_folder_and_a_video(project, tmp_path):

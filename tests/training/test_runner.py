@@ -141,7 +141,11 @@ def test_a_longer_pretrain_continues_a_shorter_one_exactly(world, tmp_path, stor
     _, short = _pretrain(world, tmp_path, "extended", pretrain=dataclasses.replace(pre, iterations=2))
     _, longer = _pretrain(world, tmp_path, "extended")
     assert longer.resumed_from == 2 and longer.step == 4
-    assert longer.run_id == short.run_id  # the same MLflow run continues
+    # The finished short run stays as it was; the continuation is a new MLflow run linked to it.
+    assert longer.run_id != short.run_id
+    client = MlflowClient(store)
+    assert client.get_run(longer.run_id).data.tags["continues_run_id"] == short.run_id
+    assert [m.step for m in client.get_metric_history(short.run_id, "critic_loss")] == [1, 2]
     a, b = load_gan(straight / "gan.pt"), load_gan(tmp_path / "extended" / "gan.pt")
     for module in (0, 1):
         for (name, x), y in zip(a[module].state_dict().items(), b[module].state_dict().values(), strict=True):

@@ -214,7 +214,17 @@ def training_split(
     names = training_tables(sequences, held_out, mirrored)
     frames = [Path(frames_dir) / f"{n}.arrow" for n in names]
     points = None if points_dir is None else [Path(points_dir) / f"{n}.arrow" for n in names]
-    return PairDataset(frames, points, strides=strides, pad_points=pad_points)
+    dataset = PairDataset(frames, points, strides=strides, pad_points=pad_points)
+    check_names(dataset.tables, names)  # by content: a renamed or copied table is refused
+    return dataset
+
+
+def check_names(tables: Sequence[FrameTable | PointTable], names: Sequence[str]) -> None:
+    """Every table holds what its file name promises: `08m.arrow` says sequence 08, mirrored."""
+    for table, name in zip(tables, names, strict=True):
+        if table.name != name:
+            what = f"sequence {table.sequence}" + (", mirrored" if table.mirrored else ", not mirrored")
+            raise DataError(f"{table.path}: its metadata says {what} ({table.name}), its name says {name}")
 
 
 class BatchSampler:

@@ -24,6 +24,7 @@ import torch
 
 from wganvo.config import EvaluateConfig
 from wganvo.data.frames import FrameTable, open_frames
+from wganvo.data.identity import file_digests
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.kitti_metric import SegmentErrors
@@ -33,6 +34,7 @@ from wganvo.fsutil import write_csv, write_json
 from wganvo.geometry.quaternion import label_to_pose
 from wganvo.geometry.se3 import accumulate
 from wganvo.models import images_to_input, load_pose_model
+from wganvo.models.critic import IMAGE_SIZE
 from wganvo.progress import ProgressFn
 
 
@@ -123,16 +125,31 @@ def open_evaluation(
 ) -> tuple[torch.nn.Module, dict[str, Any], FrameTable]:
     """The pose model and the held-out frames table it is to be scored on, checked against leakage.
 
-    The table must hold the sequence `fold`, and the model must have been trained for that fold
-    (a model of another fold has seen this sequence in training).
+    By content, not by file name: the table must say (in its own metadata) that it holds sequence
+    `fold`, unmirrored; the model must have been trained for that fold, and none of the tables it
+    was trained on (their identities are in the model file) may hold that sequence or these bytes.
     """
     table = open_frames(frames_path)
-    if table.sequence != fold:
-        raise DataError(f"{frames_path}: holds sequence {table.sequence}, but --fold is {fold}")
+    if table.sequence != fold or table.mirrored:
+        held = f"sequence {table.sequence}" + (" mirrored" if table.mirrored else "")
+        raise DataError(f"{frames_path}: holds {held}, but --fold is {fold} (the unmirrored sequence)")
+    w, h = table.image_size
+    if (h, w) != IMAGE_SIZE:
+        raise DataError(f"{frames_path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]}")
     critic, meta = load_pose_model(model_path, map_location=device)
     held_out = meta.get("fold")
     if held_out is not None and str(held_out) != fold:
         raise DataError(f"{model_path}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
+    trained = meta.get("tables") or []
+    seen = [t["name"] for t in trained if str(t.get("sequence")) == fold]
+    if not seen and trained:
+        sha, _ = file_digests(frames_path)
+        seen = [t["name"] for t in trained if t.get("sha256") == sha]
+    if seen:
+        raise DataError(
+            f"{model_path}: trained on {', '.join(seen)}, which holds the sequence {frames_path} scores "
+            f"({fold}): its score would measure training data"
+        )
     return critic, meta, table
 
 

@@ -5,12 +5,15 @@ Every call goes through `wganvo.tracking` (the one module that talks to MLflow).
 UI's filters and Group by find them; each is opened when its stage starts and ended when it ends,
 so its duration is the stage's real wall time.
 
-- An evaluation (`03/wganvo_L_beta/evaluate`) is a child run of the finetune run that trained the
-  model (named by `models/finetune/XX/<run>/mlflow_run.json`), tagged `training_run_id`, with the
-  held-out frames table and the logged model as its inputs. A training run is never written by a
-  later stage: a DVC experiment that only changes evaluation adds evaluation runs of its own.
-- The baselines of a fold are a run `03/baselines` (the stage) with a child run per method
-  (`03/classical_mono`, ...), tagged `variant=baseline`.
+- An evaluation (`03/wganvo_L_beta/evaluate`) is a run linked to the finetune run that trained
+  the model (named by `models/finetune/XX/<run>/mlflow_run.json`): tagged `training_run_id`, its
+  description links to it, and the held-out frames table and the logged model are its inputs. A
+  training run is never written by a later stage: a DVC experiment that only changes evaluation
+  adds evaluation runs of its own.
+- Each baseline of a fold is a run (`03/classical_mono`, ...), tagged `variant=baseline`, opened
+  when the baselines stage starts (they run together) and ended when it ends.
+- Evaluations and baselines are tagged `scored=true` and are not nested: `tags.scored = 'true'`
+  lists every scored method of every fold side by side, ready for Group by fold and Compare.
 - The report is a run `report` with the headline metrics of summary.json.
 Metric keys: the headline `t_rel`, `r_rel` (% and deg/100m, the method's reported alignment) and
 the flattened rest (`unaligned.t_rel`, `sim3.ate`, `timing.ms_mean`, ...).
@@ -19,7 +22,6 @@ the flattened rest (`unaligned.t_rel`, `sim3.ate`, `timing.ms_mean`, ...).
 from __future__ import annotations
 
 import contextlib
-import time
 from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -76,35 +78,31 @@ def start_evaluation_run(
     tags["training_run_id"] = info["run_id"]
     if info.get("model_uri"):
         tags["model_uri"] = info["model_uri"]
-    parent = info["run_id"] if tracking.run_exists(uri, info["run_id"]) else None
+    tags["scored"] = "true"
+    if tracking.run_exists(uri, info["run_id"]):
+        tags["mlflow.note.content"] = (
+            f"Evaluation of the model trained by run [{tracking.run_name(fold, run)}]"
+            f"(#/experiments/{experiment_id}/runs/{info['run_id']}) on held-out sequence {fold}."
+        )
     tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
-    handle = tracking.start_run(uri, experiment_id, tracking.run_name(fold, run, "evaluate"), tags,
-                                parent_run_id=parent)  # fmt: skip
+    handle = tracking.start_run(uri, experiment_id, tracking.run_name(fold, run, "evaluate"), tags)
     if info.get("model_uri"):
         handle.log_model_input(info["model_uri"])
     return handle
 
 
-def start_baselines_run(uri: str, experiment_id: str, *, fold: str, params_hash: str) -> tracking.TrackedRun:
-    """The run of one fold's baselines stage (its methods are child runs, `log_baseline`)."""
-    tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method="baselines",
-                             params_hash=params_hash)  # fmt: skip
-    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
-    return tracking.start_run(uri, experiment_id, tracking.run_name(fold, "baselines"), tags)
-
-
-def log_baseline(
-    parent: tracking.TrackedRun, *, fold: str, method: str, params_hash: str, metrics: Mapping[str, Any],
-    files: Mapping[str, Path], params: Mapping[str, Any], start_ms: int,
-) -> tracking.TrackedRun:  # fmt: skip
-    """A finished child run of `parent` for one baseline method (it ran from `start_ms` until now)."""
-    tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
-                             params_hash=params_hash)  # fmt: skip
-    handle = tracking.start_run(parent.uri, parent.experiment_id, tracking.run_name(fold, method), tags,
-                                parent_run_id=parent.run_id, start_time=start_ms)  # fmt: skip
-    with tracked(handle):
-        log_evaluation(handle, metrics, files, params=params)
-    return handle
+def start_baseline_runs(
+    uri: str, experiment_id: str, *, fold: str, methods: Sequence[str], params_hash: str
+) -> dict[str, tracking.TrackedRun]:
+    """A run per baseline method of a fold, opened when the baselines stage starts."""
+    out = {}
+    for method in methods:
+        tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
+                                 params_hash=params_hash)  # fmt: skip
+        tags["scored"] = "true"
+        tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
+        out[method] = tracking.start_run(uri, experiment_id, tracking.run_name(fold, method), tags)
+    return out
 
 
 def log_evaluation(
@@ -148,7 +146,3 @@ def log_report(
     for path in figures:
         handle.log_artifact(path, "report/figures")
     handle.flush()
-
-
-def now_ms() -> int:
-    return int(time.time() * 1000)

@@ -265,11 +265,12 @@ def _learning_text(checks: Sequence[LearningCheck]) -> str:
 
 def _mlflow_text() -> str:
     return (
-        "Run `mlflow ui --backend-store-uri sqlite:///mlflow.db` in the project folder and open the `wganvo` "
-        "experiment. Every finetune run holds its training curves and its evaluation (metrics `t_rel`, `r_rel`, "
-        "`sim3.t_rel`, ..., artifacts under `evaluation/`); baselines have runs of their own (tag "
-        "`variant = baseline`); this report is the run tagged `stage = report`. Filter with, e.g., "
-        "`tags.fold = '03'` or `tags.run = 'wganvo_L_beta'`, select runs and press Compare."
+        "Run `mlflow ui --backend-store-uri sqlite:///$PWD/mlflow.db` in the project folder and open the `wganvo` "
+        "experiment's runs (its **Model training** view). Runs are named `<fold>/<method>`: the training runs "
+        "(`03/wganvo_L_beta`, with their curves and the pose model), their evaluations "
+        "(`03/wganvo_L_beta/evaluate`: `t_rel`, `r_rel`, `sim3.t_rel`, ..., artifacts under `evaluation/`), the "
+        "baselines (`03/classical_mono`, ...) and this report (`report`). Search `tags.scored = 'true'`, group by "
+        "`fold`, select runs and press Compare."
     )
 
 

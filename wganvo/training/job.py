@@ -26,7 +26,8 @@ from wganvo.config import (
 )
 from wganvo.data.identity import fingerprint
 from wganvo.data.pairs import PairDataset, training_split
-from wganvo.errors import ConfigError
+from wganvo.errors import ConfigError, DataError
+from wganvo.models.critic import IMAGE_SIZE
 from wganvo.runs import RunSpec, parse_run
 
 PRETRAIN = "pretrain"  # the run name of a fold's GAN pretraining
@@ -119,7 +120,7 @@ class TrainJob:
         """The fold's training pairs: every sequence but the held-out one (and its mirror)."""
         if self.fold not in self.data.sequences:
             raise ConfigError(f"fold {self.fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
-        return training_split(
+        dataset = training_split(
             self.data.frames_dir,
             self.data.points_dir if with_points else None,
             self.data.sequences,
@@ -127,6 +128,13 @@ class TrainJob:
             mirrored=self.train.mirrored,
             strides=self.data.strides,
         )
+        w, h = dataset.tables[0].image_size
+        if (h, w) != IMAGE_SIZE:
+            raise DataError(
+                f"{dataset.tables[0].path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]} "
+                f"(preprocess.size)"
+            )
+        return dataset
 
     def config(self, dataset: PairDataset, tables: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         """The resolved config of the run, as its checkpoints, MLflow run and exported model record it.

@@ -28,7 +28,7 @@ import numpy as np
 from wganvo.config import BaselinesConfig
 from wganvo.data.frames import open_frames
 from wganvo.data.kitti import read_sequence, write_poses
-from wganvo.data.pairs import training_tables
+from wganvo.data.pairs import check_names, training_tables
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
 from wganvo.evaluation.baselines.mono import MonoOptions
@@ -68,6 +68,7 @@ def training_motion(tables: Sequence[Path]) -> np.ndarray:
     trajectories = []
     for path in tables:
         table = open_frames(path)
+        check_names([table], [Path(path).stem])  # by content: a renamed copy of the held-out table is refused
         if table.poses is None:
             raise DataError(f"{path}: no poses (a sequence without ground truth cannot train constant motion)")
         trajectories.append(table.poses)
