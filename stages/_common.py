@@ -24,6 +24,21 @@ def fail(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code)
 
 
+def check_ids(**options: str | None) -> None:
+    """Validate command-line ids before they become paths: fold= / sequence= as sequence ids ('03'),
+    run= as a run name ('wganvo_L_beta'); one ConfigError line naming the option otherwise."""
+    from wganvo.config import sequence_id
+    from wganvo.runs import parse_run
+
+    for name, value in options.items():
+        if value is None:
+            continue
+        if name == "run":
+            parse_run(value, "--run")
+        else:
+            sequence_id(value, f"--{name}")
+
+
 def stage(fn: F) -> F:
     """Run a command body; the project's own errors become one line on stderr and a non-zero exit.
 

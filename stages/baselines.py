@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, echo, progress_bar, stage
+from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
 
 
 @stage
@@ -20,6 +20,7 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to MLflow")] = True,
 ) -> None:
+    check_ids(fold=fold)
     import time
 
     from wganvo.config import config_hash, flatten, load_params, to_dict

@@ -79,28 +79,29 @@ def main(
     import dataclasses
 
     from wganvo.config import DataConfig, load_section
-    from wganvo.data.sources import check_data, output_cameras, with_ground_truth
+    from wganvo.data.sources import output_cameras, with_ground_truth
     from wganvo.errors import ConfigError
 
     if params is not None or Path("params.yaml").is_file():
         cfg = load_section("data", params or Path("params.yaml"))
     else:
         cfg = DataConfig()
-    cfg = _override(cfg, "--source", source=source)
-    cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
-    cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
-    cfg = _override(cfg, "--max-frames", max_frames=max_frames)
+    # The sources' own settings first: the data section is checked whole at every step, and
+    # `--source local` is only valid once `--root` has given it a folder.
     cfg = dataclasses.replace(
         cfg,
         synthetic=_override(_override(cfg.synthetic, "--frames", frames=frames), "--seed", seed=seed),
         local=_override(cfg.local, "--root", root=root),
         kitti=_override(cfg.kitti, "--base-url", base_url=base_url),
     )
+    cfg = _override(cfg, "--source", source=source)
+    cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
+    cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
+    cfg = _override(cfg, "--max-frames", max_frames=max_frames)
     for option, value, wanted in (("--frames", frames, "synthetic"), ("--seed", seed, "synthetic"),
                                   ("--root", root, "local"), ("--base-url", base_url, "kitti")):
         if value is not None and cfg.source != wanted:
             raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
-    check_data(cfg)
     seqs = ", ".join(cfg.sequences)
 
     if cfg.source == "synthetic":

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, echo, progress_bar, stage
+from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
 
 
 @stage
@@ -24,6 +24,7 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
 ) -> None:
+    check_ids(fold=fold, run=run)
     import time
 
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict

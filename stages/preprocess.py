@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, echo, progress_bar, stage
+from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
 
 
 @stage
@@ -18,6 +18,7 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     workers: Annotated[int | None, typer.Option("--workers", help="decoding threads (overrides params)")] = None,
 ) -> None:
+    check_ids(sequence=sequence)
     import time
 
     from wganvo.config import load_section, replace

@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, echo, stage
+from stages._common import ParamsOption, check_ids, echo, stage
 from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
 
 
@@ -36,6 +36,7 @@ def main(
     resume: ResumeOption = None,
     fresh: FreshOption = False,
 ) -> None:
+    check_ids(fold=fold)
     from wganvo.training.job import PRETRAIN, Outputs, TrainJob
     from wganvo.training.scaffold import train
 

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, echo, progress_bar, stage
+from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
 
 
 @stage
@@ -20,6 +20,7 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     workers: Annotated[int | None, typer.Option("--workers", help="threads (overrides params)")] = None,
 ) -> None:
+    check_ids(sequence=sequence)
     import time
 
     import numpy as np

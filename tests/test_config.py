@@ -135,3 +135,52 @@ def test_dict_flatten_and_hash():
     assert flatten(p)["finetune.lr"] == p.finetune.lr
     assert config_hash(p) == config_hash(Params())
     assert config_hash(p) != config_hash(dataclasses.replace(p, finetune=replace(p.finetune, lr=0.5)))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("train:\n  batch: 0\n", "train.batch: 0 is out of range (allowed: >= 1)"),
+        ("pretrain:\n  n_critic: -1\n", "pretrain.n_critic: -1 is out of range (allowed: >= 1)"),
+        ("pretrain:\n  lr: 0\n", "pretrain.lr: 0 is out of range (allowed: (0, 1])"),
+        ("pretrain:\n  betas: [0.5, 1.0]\n", "pretrain.betas[1]: 1.0 is out of range (allowed: [0, 1))"),
+        ("finetune:\n  reverse_pairs: 1.5\n", "finetune.reverse_pairs: 1.5 is out of range (allowed: [0, 1])"),
+        ("finetune:\n  iterations: {wganvo_L_beta: 0}\n", "finetune.iterations.wganvo_L_beta: 0 is out of range"),
+        ("model:\n  width: 0\n", "model.width: 0 is out of range (allowed: (0, 4])"),
+        ("model:\n  dropout: 1.0\n", "model.dropout: 1.0 is out of range (allowed: [0, 1))"),
+        ("train:\n  keep_checkpoints: 0\n", "train.keep_checkpoints: 0 is out of range (allowed: >= 1)"),
+        ("triangulate:\n  ratio: 0\n", "triangulate.ratio: 0 is out of range (allowed: (0, 1])"),
+        ("triangulate:\n  min_depth: 50\n  max_depth: 40\n", "triangulate.max_depth: 40 is not above"),
+        ("pairs:\n  strides: []\n", "pairs.strides: empty (list at least one value)"),
+        ("pairs:\n  strides: [0]\n", "pairs.strides[0]: 0 is out of range (allowed: >= 1)"),
+        ("data:\n  sequences: []\n", "data.sequences: empty"),
+        ("data:\n  cameras: [image_0, image_0]\n", "data.cameras: 'image_0' is listed twice"),
+        ("data:\n  cameras: [image_9]\n", "data.cameras: unknown camera 'image_9'"),
+        ("data:\n  source: local\n", "data.local.root: empty"),
+        ("evaluate:\n  throughput_batch: 0\n", "evaluate.throughput_batch: 0 is out of range (allowed: >= 1)"),
+        ("preprocess:\n  size: [128, 0]\n", "preprocess.size[1]: 0 is out of range (allowed: >= 1)"),
+    ],
+)
+def test_every_number_has_a_range_named_in_one_line(tmp_path, text, message):
+    with pytest.raises(ConfigError) as e:
+        load_params(write(tmp_path, text))
+    assert message in str(e.value) and "\n" not in str(e.value)
+
+
+def test_command_line_ids_are_checked_before_they_become_paths(tmp_path):
+    from typer.testing import CliRunner
+
+    from stages.cli import app
+
+    for args, option in [
+        (["preprocess", "--raw", str(tmp_path), "--sequence", "../etc", "--out", str(tmp_path / "x.arrow")],
+         "--sequence"),
+        (["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "3", "--run", "wganvo_L_beta",
+          "--out", str(tmp_path / "e")], "--fold"),
+        (["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "03", "--run", "../x_L_beta",
+          "--out", str(tmp_path / "e")], "--run"),
+    ]:  # fmt: skip
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 2, result.output
+        assert result.stderr.strip().startswith(f"error: {option}: ") and "\n" not in result.stderr.strip()
+    assert not list(tmp_path.iterdir())

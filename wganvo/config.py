@@ -22,6 +22,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Annotated, Any, Literal
+from urllib.parse import urlsplit
 
 from wganvo.errors import ConfigError
 from wganvo.runs import parse_run
@@ -32,6 +33,49 @@ SequenceId = Annotated[str, SEQUENCE_ID]
 _SEQUENCE_ID_RE = re.compile(r"^\d{2}$")
 
 KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # sequences with ground truth
+KITTI_ALL_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(22))  # 00-21
+KITTI_CAMERAS = ("image_0", "image_1", "image_2", "image_3")  # grey left, right; colour left, right
+SYNTHETIC_CAMERAS = ("image_0", "image_1")  # the rendered grey pair
+
+
+@dataclass(frozen=True)
+class Range:
+    """The allowed values of a numeric param: low <= v <= high (or < where open), either bound optional."""
+
+    low: float | None = None
+    high: float | None = None
+    open_low: bool = False
+    open_high: bool = False
+
+    def contains(self, v: float) -> bool:
+        if self.low is not None and (v <= self.low if self.open_low else v < self.low):
+            return False
+        return not (self.high is not None and (v >= self.high if self.open_high else v > self.high))
+
+    def describe(self) -> str:
+        def num(x: float) -> str:
+            return f"{x:g}"
+
+        if self.low is not None and self.high is not None:
+            return f"{'(' if self.open_low else '['}{num(self.low)}, {num(self.high)}{')' if self.open_high else ']'}"
+        if self.low is not None:
+            return f"{'>' if self.open_low else '>='} {num(self.low)}"
+        return f"{'<' if self.open_high else '<='} {num(self.high)}"
+
+
+NON_EMPTY = "non_empty"  # marks a list that must hold at least one value
+
+# Numeric params, each with its range; a value outside it is one line naming the key and the range.
+Count = Annotated[int, Range(1)]  # steps, sizes, batches: at least 1
+Optional0 = Annotated[int, Range(0)]  # 0 means "off" / "all" / "one per core" (the key's comment says which)
+Seed = Annotated[int, Range(0, 2**32 - 1)]
+Workers = Annotated[int, Range(0, 1024)]
+Probability = Annotated[float, Range(0.0, 1.0)]
+Fraction = Annotated[float, Range(0.0, 1.0, open_low=True)]  # Lowe's ratio
+Positive = Annotated[float, Range(0.0, open_low=True)]
+NonNegative = Annotated[float, Range(0.0)]
+LearningRate = Annotated[float, Range(0.0, 1.0, open_low=True)]
+Beta = Annotated[float, Range(0.0, 1.0, open_high=True)]  # an Adam beta
 
 
 # --------------------------------------------------------------------------------------------
@@ -52,8 +96,8 @@ class SyntheticConfig:
 class KittiDownloadConfig:
     base_url: str = "https://s3.eu-central-1.amazonaws.com/avg-kitti/"  # the KITTI host, or a mirror
     color: bool = False  # also fetch data_odometry_color.zip (image_2, image_3)
-    retries: int = 5  # failures in a row per request (exponential backoff); progress resets the count
-    timeout: float = 60.0  # seconds a connection may stall
+    retries: Optional0 = 5  # failures in a row per request (exponential backoff); progress resets the count
+    timeout: Positive = 60.0  # seconds a connection may stall
 
 
 @dataclass(frozen=True)
@@ -64,20 +108,45 @@ class LocalConfig:
 @dataclass(frozen=True)
 class DataConfig:
     source: Literal["synthetic", "kitti", "local"] = "synthetic"
-    sequences: tuple[SequenceId, ...] = KITTI_SEQUENCES
-    cameras: tuple[str, ...] = ("image_0", "image_1")  # left and right grey cameras
-    max_frames: int = 0  # keep only the first N frames of every sequence (0: all); synthetic: render N
+    sequences: Annotated[tuple[SequenceId, ...], NON_EMPTY] = KITTI_SEQUENCES
+    cameras: Annotated[tuple[str, ...], NON_EMPTY] = ("image_0", "image_1")  # left and right grey cameras
+    max_frames: Optional0 = 0  # keep only the first N frames of every sequence (0: all); synthetic: render N
     synthetic: SyntheticConfig = field(default_factory=SyntheticConfig)
     kitti: KittiDownloadConfig = field(default_factory=KittiDownloadConfig)
     local: LocalConfig = field(default_factory=LocalConfig)
 
+    def __post_init__(self) -> None:
+        """What the data section needs to work with its source (the one place the ids, cameras and
+        counts of the raw dataset are checked)."""
+        _unique(self.sequences, "data.sequences")
+        _unique(self.cameras, "data.cameras")
+        for cam in self.cameras:
+            if cam not in KITTI_CAMERAS:
+                raise ConfigError(f"data.cameras: unknown camera {cam!r} (KITTI has {', '.join(KITTI_CAMERAS)})")
+            if self.source == "synthetic" and cam not in SYNTHETIC_CAMERAS:
+                raise ConfigError(
+                    f"data.cameras: the synthetic source renders {' and '.join(SYNTHETIC_CAMERAS)} only, got {cam!r}"
+                )
+        if self.source == "synthetic":
+            return
+        for s in self.sequences:
+            if s not in KITTI_ALL_SEQUENCES:
+                raise ConfigError(
+                    f"data.sequences: {s!r} is not a KITTI odometry sequence (00-21 exist; 00-10 have ground truth)"
+                )
+        url = urlsplit(self.kitti.base_url)
+        if self.source == "kitti" and (url.scheme not in ("http", "https") or not url.netloc):
+            raise ConfigError(f"data.kitti.base_url: expected an http:// or https:// URL, got {self.kitti.base_url!r}")
+        if self.source == "local" and not self.local.root:
+            raise ConfigError("data.local.root: empty; set it to a KITTI odometry folder holding sequences/ and poses/")
+
 
 @dataclass(frozen=True)
 class PreprocessConfig:
-    crop: tuple[int, int] = (500, 375)  # width, height of the central crop (paper, Sec. 4.1)
-    size: tuple[int, int] = (128, 96)  # width, height after resizing (paper, Sec. 4.1)
-    crop_tolerance: int = 5  # px a crop may exceed the image, cut to fit (KITTI 04-12: 370 rows < 375)
-    workers: int = 0  # decoding threads; 0 = one per core
+    crop: tuple[Count, Count] = (500, 375)  # width, height of the central crop (paper, Sec. 4.1)
+    size: tuple[Count, Count] = (128, 96)  # width, height after resizing (paper, Sec. 4.1)
+    crop_tolerance: Optional0 = 5  # px a crop may exceed the image, cut to fit (KITTI 04-12: 370 rows < 375)
+    workers: Workers = 0  # decoding threads; 0 = one per core
 
 
 @dataclass(frozen=True)
@@ -88,27 +157,33 @@ class MirrorConfig:
 
 @dataclass(frozen=True)
 class TriangulateConfig:
-    features: int = 2000  # SIFT features per image
-    ratio: float = 0.8  # Lowe's ratio test
-    max_dy: float = 1.0  # rectified rows: |y_left - y_right| <= max_dy px
-    min_depth: float = 3.0  # metres (nearer points are rare in a centred crop; the right-image search shrinks)
-    max_depth: float = 80.0  # metres
-    max_points: int = 256  # per frame, chosen deterministically
-    seed: int = 0
-    workers: int = 0  # processes; 0 = one per core
+    features: Count = 2000  # SIFT features per image
+    ratio: Fraction = 0.8  # Lowe's ratio test
+    max_dy: NonNegative = 1.0  # rectified rows: |y_left - y_right| <= max_dy px
+    min_depth: Positive = 3.0  # metres (nearer points are rare in a centred crop; the right-image search shrinks)
+    max_depth: Positive = 80.0  # metres
+    max_points: Count = 256  # per frame, chosen deterministically
+    seed: Seed = 0
+    workers: Workers = 0  # processes; 0 = one per core
+
+    def __post_init__(self) -> None:
+        _depth_range(self.min_depth, self.max_depth, "triangulate")
 
 
 @dataclass(frozen=True)
 class PairsConfig:
-    strides: tuple[int, ...] = (1, 2)  # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
+    # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
+    strides: Annotated[tuple[Count, ...], NON_EMPTY] = (1, 2)
 
 
 @dataclass(frozen=True)
 class ModelConfig:
-    width: float = 0.125  # channel (and pose-head) multiplier; 1.0 = the paper's network (CPU profile: 0.125)
-    z_dim: int = 128  # generator input (paper, Sec. 3.1)
-    dropout: float = 0.0  # pose head dropout; paper: 0.5 (CPU profile: 0, the narrow head cannot spare it)
-    init_std: float = 0.02  # weight initialisation std (DCGAN / WGAN-GP)
+    # channel (and pose-head) multiplier; 1.0 = the paper's network (CPU profile: 0.125)
+    width: Annotated[float, Range(0.0, 4.0, open_low=True)] = 0.125
+    z_dim: Count = 128  # generator input (paper, Sec. 3.1)
+    # pose head dropout; paper: 0.5 (CPU profile: 0, the narrow head cannot spare it)
+    dropout: Annotated[float, Range(0.0, 1.0, open_high=True)] = 0.0
+    init_std: Positive = 0.02  # weight initialisation std (DCGAN / WGAN-GP)
     # The critic's LayerNorm: 'element' learns a gain and bias per activation (C, H, W; 14.63 M
     # parameters at width 1.0), 'channel' one per channel, as the authors' TensorFlow layer norm
     # does (14.28 M). Both normalise over (C, H, W) per sample.
@@ -117,29 +192,29 @@ class ModelConfig:
 
 @dataclass(frozen=True)
 class TrainConfig:
-    seed: int = 0
+    seed: Seed = 0
     device: Literal["auto", "cpu", "cuda"] = "auto"
-    batch: int = 32  # global batch, split over DDP ranks (paper: 100; CPU profile: 32)
+    batch: Count = 32  # global batch, split over DDP ranks (paper: 100; CPU profile: 32)
     mirrored: bool = True  # train on the mirrored sequences too (paper, Sec. 4.1.1)
     channels_last: bool = False  # NHWC convolutions (helps on CUDA)
     bf16: bool = False  # bf16 autocast of the forward passes
     compile: bool = False  # torch.compile the critic and the generator
-    prefetch: int = 0  # batches gathered ahead in a background thread (0: in the loop's thread)
-    threads: int = 0  # torch CPU threads; 0 = torch's default
-    keep_checkpoints: int = 2  # newest checkpoints kept per run
+    prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
+    threads: Workers = 0  # torch CPU threads; 0 = torch's default
+    keep_checkpoints: Count = 2  # newest checkpoints kept per run
 
 
 @dataclass(frozen=True)
 class PretrainConfig:
-    iterations: int = 40  # generator steps; paper: 10k (WGANVO, Sec. 4.3)
-    n_critic: int = 5  # critic steps per generator step (WGAN-GP)
-    gp_lambda: float = 10.0  # gradient penalty weight (WGAN-GP)
-    lr: float = 1e-4  # Adam (paper, Sec. 4.3)
-    betas: tuple[float, float] = (0.0, 0.9)  # Adam betas (WGAN-GP)
-    checkpoint_every: int = 20  # generator steps
-    log_every: int = 5
-    sample_every: int = 10  # generated pairs logged as an image grid
-    samples: int = 16  # pairs in the grid
+    iterations: Count = 40  # generator steps; paper: 10k (WGANVO, Sec. 4.3)
+    n_critic: Count = 5  # critic steps per generator step (WGAN-GP)
+    gp_lambda: NonNegative = 10.0  # gradient penalty weight (WGAN-GP)
+    lr: LearningRate = 1e-4  # Adam (paper, Sec. 4.3)
+    betas: tuple[Beta, Beta] = (0.0, 0.9)  # Adam betas (WGAN-GP)
+    checkpoint_every: Count = 20  # generator steps
+    log_every: Count = 5
+    sample_every: Optional0 = 10  # generated pairs logged as an image grid
+    samples: Annotated[int, Range(1, 256)] = 16  # pairs in the grid
 
 
 @dataclass(frozen=True)
@@ -147,7 +222,7 @@ class FinetuneConfig:
     # Steps of each run, by name: its own key, so that DVC reruns only that run when it changes.
     # wganvo: pose steps after pretraining (paper: 40k); only_vo: pose steps from scratch (paper:
     # 50k); simultaneous: critic+pose steps, a generator step every n_critic (paper: 50k).
-    iterations: dict[str, int] = field(
+    iterations: dict[str, Count] = field(
         default_factory=lambda: {
             "wganvo_L_beta": 1600,
             "only_vo_L_beta": 1600,
@@ -155,40 +230,44 @@ class FinetuneConfig:
             "wganvo_L_p": 1600,
         }
     )
-    lr: float = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
-    betas: tuple[float, float] = (0.9, 0.999)  # Adam betas of the pose optimiser (the paper names none)
-    beta: float = 100.0  # L_beta weight of the rotation term (paper, eq. 3)
+    lr: LearningRate = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
+    betas: tuple[Beta, Beta] = (0.9, 0.999)  # Adam betas of the pose optimiser (the paper names none)
+    beta: NonNegative = 100.0  # L_beta weight of the rotation term (paper, eq. 3)
     init_bias: bool = True  # start t's output bias at the mean training translation (not in the paper)
-    warmup: int = 300  # pose steps of linear lr warm-up, at most a quarter of the run (the paper: none)
+    warmup: Optional0 = 300  # pose steps of linear lr warm-up, at most a quarter of the run (the paper: none)
     lr_decay: bool = True  # linear decay of the pose lr to 0 over the run (the paper: constant)
-    reverse_pairs: float = 0.2  # probability of training a pair backwards, (j, i) (not in the paper)
-    checkpoint_every: int = 500
-    log_every: int = 20
-    sample_every: int = 100  # simultaneous runs: generated pairs as an image grid
+    reverse_pairs: Probability = 0.2  # probability of training a pair backwards, (j, i) (not in the paper)
+    checkpoint_every: Count = 500
+    log_every: Count = 20
+    sample_every: Optional0 = 100  # simultaneous runs: generated pairs as an image grid
 
-    def __post_init__(self) -> None:
-        for run, n in self.iterations.items():
-            if n < 1:
-                raise ConfigError(f"finetune.iterations.{run}: expected at least 1 step, got {n}")
 
 
 @dataclass(frozen=True)
 class EvaluateConfig:
-    batch: int = 64
-    timing_frames: int = 100  # per-frame timings at batch 1, after warm-up
-    warmup: int = 10
-    throughput_batch: int = 256
+    batch: Count = 64
+    timing_frames: Count = 100  # per-frame timings at batch 1, after warm-up
+    warmup: Optional0 = 10
+    throughput_batch: Count = 256
 
 
 @dataclass(frozen=True)
 class BaselinesConfig:
-    features: int = 2000  # SIFT features per native-resolution image
-    ratio: float = 0.8  # Lowe's ratio test
-    ransac_threshold: float = 1.0  # px: essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
-    max_dy: float = 1.0  # px: stereo matches on the same rectified row
-    min_depth: float = 1.0  # m: stereo points kept for PnP
-    max_depth: float = 80.0  # m
+    features: Count = 2000  # SIFT features per native-resolution image
+    ratio: Fraction = 0.8  # Lowe's ratio test
+    ransac_threshold: Positive = 1.0  # px: essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
+    max_dy: NonNegative = 1.0  # px: stereo matches on the same rectified row
+    min_depth: Positive = 1.0  # m: stereo points kept for PnP
+    max_depth: Positive = 80.0  # m
     mirrored: bool = True  # constant motion averages the mirrored training sequences too
+
+    def __post_init__(self) -> None:
+        _depth_range(self.min_depth, self.max_depth, "baselines")
+
+
+def _depth_range(low: float, high: float, section: str) -> None:
+    if high <= low:
+        raise ConfigError(f"{section}.max_depth: {high:g} is not above {section}.min_depth ({low:g})")
 
 
 @dataclass(frozen=True)
@@ -209,8 +288,8 @@ RUNS: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta
 class Params:
     # Top-level, so that the training sections can be declared whole in dvc.yaml: changing the
     # list of folds or runs adds or removes stages, it retrains nothing that exists.
-    folds: tuple[SequenceId, ...] = ("03", "07")  # held-out sequences, one fold each; paper: all 11
-    runs: tuple[str, ...] = RUNS  # <variant>_<loss> (runs.py), each a finetune stage per fold
+    folds: Annotated[tuple[SequenceId, ...], NON_EMPTY] = ("03", "07")  # held-out sequences; paper: all 11
+    runs: Annotated[tuple[str, ...], NON_EMPTY] = RUNS  # <variant>_<loss> (runs.py), each a finetune stage per fold
     data: DataConfig = field(default_factory=DataConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     mirror: MirrorConfig = field(default_factory=MirrorConfig)
@@ -263,7 +342,13 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
     if origin is Annotated:
         base, *marks = typing.get_args(tp)
         out = _convert_sequence_id(value, path) if SEQUENCE_ID in marks else None
-        return out if out is not None else _convert(value, base, path)
+        out = out if out is not None else _convert(value, base, path)
+        for mark in marks:
+            if isinstance(mark, Range) and not mark.contains(out):
+                raise ConfigError(f"{path}: {_describe(value)} is out of range (allowed: {mark.describe()})")
+            if mark == NON_EMPTY and len(out) == 0:
+                raise ConfigError(f"{path}: empty (list at least one value)")
+        return out
     if dataclasses.is_dataclass(tp):
         if value is None:  # a section whose keys are all commented out
             value = {}
@@ -320,6 +405,12 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
             raise ConfigError(f"{path}: expected str, got {_describe(value)}")
         return value
     raise TypeError(f"config.py: unsupported annotation {tp!r} at {path}")  # a bug in this module
+
+
+def sequence_id(value: Any, where: str) -> str:
+    """`value` as a sequence id ('08'), or a one-line ConfigError naming `where` (a key or option):
+    ids become file names (data/frames/08.arrow), so nothing else may pass."""
+    return _convert_sequence_id(value, where)
 
 
 def _convert_sequence_id(value: Any, path: str) -> str:

@@ -7,6 +7,7 @@ half-written file under the final name. The JSON and PNG writers every stage use
 from __future__ import annotations
 
 import contextlib
+import glob
 import json
 import math
 import os
@@ -20,12 +21,55 @@ import numpy as np
 
 from wganvo.errors import DataError
 
+_FOLDER_NOT_FILE = "{path}: is a folder, but this output is a file (move the folder away or name another path)"
+
+
+def umask() -> int:
+    """The process's umask (read from /proc where possible: setting it to read it is not thread-safe)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
+def remove_stale_temporaries(path: Path) -> list[Path]:
+    """Remove what an interrupted write of `path` left beside it (`.<name>.*.tmp*`, `.<name>.*.old*`).
+
+    Every output has one writer at a time (its DVC stage), so these are leftovers of a killed
+    earlier write, never another process's work in progress. Returns what was removed.
+    """
+    removed = []
+    if not path.parent.is_dir():
+        return removed
+    for stale in path.parent.glob(f".{glob.escape(path.name)}.*"):
+        if ".tmp" not in stale.name and not stale.name.endswith(".old"):
+            continue
+        if stale.is_dir() and not stale.is_symlink():
+            shutil.rmtree(stale, ignore_errors=True)
+        else:
+            stale.unlink(missing_ok=True)
+        removed.append(stale)
+    return removed
+
 
 def _tmp_sibling(path: Path, suffix: str = "") -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    # mkstemp makes the file 0600; the output gets the permissions any new file of the user gets.
+    os.fchmod(fd, 0o666 & ~umask())
     os.close(fd)
     return Path(name)
+
+
+def _tmp_dir(path: Path, suffix: str) -> Path:
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent))
+    tmp.chmod(0o777 & ~umask())  # mkdtemp makes it 0700
+    return tmp
 
 
 @contextlib.contextmanager
@@ -36,12 +80,41 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     still work.
     """
     path = Path(path)
+    if path.is_dir() and not path.is_symlink():
+        raise DataError(_FOLDER_NOT_FILE.format(path=path))
+    remove_stale_temporaries(path)
     tmp = _tmp_sibling(path, suffix=path.suffix)
     try:
         yield tmp
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_paths(paths: list[str | os.PathLike[str]]) -> Iterator[list[Path]]:
+    """Temporary paths for outputs that belong together; on success they appear together or not at all.
+
+    The old outputs are removed first, then the new ones renamed into place in order: the last
+    path is the commit point. A kill in between leaves some of them absent (a clean "missing
+    file" for a reader), never an old one beside a new one.
+    """
+    targets = [Path(p) for p in paths]
+    for path in targets:
+        if path.is_dir() and not path.is_symlink():
+            raise DataError(_FOLDER_NOT_FILE.format(path=path))
+        remove_stale_temporaries(path)
+    temps = [_tmp_sibling(path, suffix=path.suffix) for path in targets]
+    try:
+        yield temps
+        for path in reversed(targets):
+            path.unlink(missing_ok=True)
+        for tmp, path in zip(temps, targets, strict=True):
+            os.replace(tmp, path)
+    except BaseException:
+        for tmp in temps:
+            tmp.unlink(missing_ok=True)
         raise
 
 
@@ -62,8 +135,11 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     an interruption never leaves a mixture of old and new files.
     """
     path = Path(path)
+    if path.is_file() and not path.is_symlink():
+        raise DataError(f"{path}: is a file, but this output is a folder (move the file away or name another path)")
     path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    remove_stale_temporaries(path)
+    tmp = _tmp_dir(path, ".tmp")
     try:
         yield tmp
     except BaseException:
@@ -74,7 +150,7 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
         old = _tmp_sibling(path, suffix=".old")
         os.replace(path, old)
     elif path.exists():
-        old = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".old", dir=path.parent))
+        old = _tmp_dir(path, ".old")
         os.replace(path, old / path.name)
     os.replace(tmp, path)
     if old is not None:

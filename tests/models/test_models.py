@@ -138,7 +138,7 @@ def test_bad_model_files_are_one_line_errors(tmp_path):
         load_pose_model(path)
     assert "\n" not in str(e.value)
     (tmp_path / "junk.pt").write_bytes(b"not a torch file")
-    with pytest.raises(DataError, match="not a readable model file"):
+    with pytest.raises(DataError, match="not a model file of this project"):
         load_pose_model(tmp_path / "junk.pt")
 
 

@@ -186,7 +186,9 @@ def test_a_sequence_without_ground_truth(project):
 
 def test_out_of_range_params_name_their_key(project):
     (project / "params.yaml").write_text(PARAMS.replace("max_points: 64", "max_points: 64\n  min_depth: 0.0"))
-    assert preprocess(project).exit_code == 0
-    assert_one_line_error(triangulate(project), "triangulate.min_depth", "expected > 0")
+    # The whole file is validated by every stage: preprocess refuses it too, before writing anything.
+    assert_one_line_error(preprocess(project), "triangulate.min_depth: 0.0 is out of range (allowed: > 0)")
+    assert not (project / "frames").exists()
+    assert_one_line_error(triangulate(project), "triangulate.min_depth", "allowed: > 0")
     (project / "params.yaml").write_text(PARAMS.replace("size: [128, 96]", "size: [0, 96]"))
     assert_one_line_error(preprocess(project), "preprocess.size")

@@ -66,7 +66,7 @@ def test_local_source(tmp_path, kitti):
 
 
 def test_synthetic_source_is_validated_and_repeatable(tmp_path):
-    params = _params(tmp_path / "params.yaml", "source: local\nsynthetic: {workers: 1, frames: 9}")
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsynthetic: {workers: 1, frames: 9}")
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
         result = _run("--params", str(params), "--out", str(out), "--source", "synthetic",
@@ -316,4 +316,4 @@ def test_max_frames_for_the_synthetic_source_caps_the_rendered_frames(tmp_path):
     params = _params(tmp_path / "params.yaml", "source: synthetic\nmax_frames: -1")
     result = _run("--params", str(params), "--out", str(tmp_path / "raw"))
     assert result.exit_code == 2
-    _one_error_line(result.stderr, "data.max_frames: expected >= 0 (0 = every frame), got -1")
+    _one_error_line(result.stderr, "data.max_frames: -1 is out of range (allowed: >= 0)")

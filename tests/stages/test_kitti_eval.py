@@ -100,3 +100,20 @@ def test_missing_ground_truth_folder(dirs, tmp_path):
     _, est = dirs
     proc = run_cli("kitti-eval", "--gt", str(tmp_path / "nope"), "--est", str(est))
     assert proc.returncode == 2 and "no such ground-truth folder" in proc.stderr
+
+
+def test_a_trajectory_of_another_length_needs_frame_indices(dirs, tmp_path):
+    """As in the KITTI devkit: 250 unindexed poses for 300 frames is an error that says how to fix it;
+    the same poses with their frame indices (13 numbers a line) are scored on those frames."""
+    from wganvo.data.kitti import read_poses
+
+    gt, est = dirs
+    poses = read_poses(est / "05.txt")[:250]
+    write_poses(est / "05.txt", poses)
+    result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "05"])
+    assert result.exit_code == 2
+    (line,) = result.stderr.strip().splitlines()
+    assert "05.txt: 250 poses for 300 ground-truth frames" in line and "frame index" in line
+    write_poses(est / "05.txt", poses, frames=range(250))
+    result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "05"])
+    assert result.exit_code == 0, result.output

@@ -85,8 +85,21 @@ def test_unreadable_files(tmp_path):
     with pytest.raises(TrainingError, match="no such checkpoint"):
         load_checkpoint(tmp_path / "step_0000001.pt")
     (tmp_path / "junk.pt").write_bytes(b"\x00garbage")
-    with pytest.raises(TrainingError, match="not a readable checkpoint"):
+    with pytest.raises(TrainingError, match="not a checkpoint of this project"):
         load_checkpoint(tmp_path / "junk.pt")
     torch.save({"something": 1}, tmp_path / "other.pt")
     with pytest.raises(TrainingError, match="not a wganvo training checkpoint"):
         load_checkpoint(tmp_path / "other.pt")
+
+
+class _Anything:  # a class in a pickle: what a foreign checkpoint may hold
+    pass
+
+
+def test_a_foreign_pickle_is_refused_in_one_line_without_torchs_advice(tmp_path):
+    torch.save({"model": _Anything()}, tmp_path / "foreign.pt")
+    with pytest.raises(TrainingError) as e:
+        load_checkpoint(tmp_path / "foreign.pt")
+    message = str(e.value)
+    assert message.startswith(f"{tmp_path / 'foreign.pt'}: not a checkpoint of this project")
+    assert "not written by wganvo" in message and "weights_only" not in message and "\n" not in message

@@ -23,13 +23,14 @@ from pathlib import Path
 
 import numpy as np
 
+from wganvo.config import KITTI_CAMERAS
 from wganvo.errors import DataError, where
 from wganvo.fsutil import atomic_open
 from wganvo.geometry.se3 import from_kitti_rows, orthonormality_error, to_kitti_rows
 
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted in a pose file
 CALIB_KEYS = ("P0", "P1", "P2", "P3", "Tr")
-CAMERAS = ("image_0", "image_1", "image_2", "image_3")
+CAMERAS = KITTI_CAMERAS
 _FRAME_NAME = re.compile(r"^(\d{6})\.png$")
 
 

@@ -27,7 +27,7 @@ from typing import Any
 import numpy as np
 
 from wganvo.data.frames import FrameTable, open_frames
-from wganvo.data.points import PointTable, open_points
+from wganvo.data.points import PointTable, check_pair, open_points
 from wganvo.errors import DataError
 from wganvo.geometry.quaternion import pose_to_label
 from wganvo.geometry.se3 import relative_poses
@@ -110,6 +110,10 @@ class PairDataset:
                     f"{table.path}: images are {table.image_size[0]}x{table.image_size[1]}, but "
                     f"{self.tables[0].path.name} has {size[0]}x{size[1]}"
                 )
+        by_name = {pts.name: pts for pts in self.point_tables or ()}
+        for pts in self.point_tables or ():
+            if not pts.mirrored and pts.name + "m" in by_name:
+                check_pair(pts, by_name[pts.name + "m"])  # never a torn pair of an interrupted triangulation
         for table, pts in zip(self.tables, self.point_tables or (), strict=False):
             if pts.name != table.name or not np.array_equal(pts.frames, table.frames):
                 raise DataError(

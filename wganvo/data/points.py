@@ -13,6 +13,7 @@ zero-copy views: `offsets` (N + 1,) and `values` (T, 3), frame k's points being
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping, Sequence
@@ -25,7 +26,7 @@ import pyarrow as pa
 
 from wganvo.data.frames import open_ipc
 from wganvo.errors import DataError
-from wganvo.fsutil import atomic_path
+from wganvo.fsutil import atomic_path, atomic_paths
 
 FORMAT = "wganvo.points/1"
 POINTS_TYPE = pa.list_(pa.list_(pa.float32(), 3))
@@ -60,16 +61,10 @@ class PointTable:
         return int(self.frames.shape[0])
 
 
-def write_points(
-    path: str | os.PathLike[str],
-    *,
-    sequence: str,
-    points: Sequence[np.ndarray],
-    frames: np.ndarray | None = None,
-    mirrored: bool = False,
-    extra: Mapping[str, Any] | None = None,
-) -> None:
-    """Write a points table atomically: `points[k]` (n_k, 3) are the points of frame `frames[k]`."""
+def _points_batch(
+    sequence: str, points: Sequence[np.ndarray], frames: np.ndarray | None, mirrored: bool,
+    extra: Mapping[str, Any] | None,
+) -> pa.RecordBatch:  # fmt: skip
     n = len(points)
     frames = np.arange(n, dtype=np.int32) if frames is None else np.asarray(frames, dtype=np.int32)
     if frames.shape != (n,):
@@ -83,10 +78,60 @@ def write_points(
     column = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
     meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {}))}
     batch = pa.record_batch([pa.array(frames, type=pa.int32()), column], names=["frame", "points"])
-    batch = batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
+    return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
+
+
+def _write_batch(path: Path, batch: pa.RecordBatch) -> None:
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as writer:
+        writer.write_batch(batch)
+
+
+def write_points(
+    path: str | os.PathLike[str],
+    *,
+    sequence: str,
+    points: Sequence[np.ndarray],
+    frames: np.ndarray | None = None,
+    mirrored: bool = False,
+    extra: Mapping[str, Any] | None = None,
+) -> None:
+    """Write a points table atomically: `points[k]` (n_k, 3) are the points of frame `frames[k]`."""
+    batch = _points_batch(sequence, points, frames, mirrored, extra)
     with atomic_path(path) as tmp:
-        with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as writer:
-            writer.write_batch(batch)
+        _write_batch(tmp, batch)
+
+
+def write_point_pair(
+    path: str | os.PathLike[str],
+    path_mirrored: str | os.PathLike[str],
+    *,
+    sequence: str,
+    points: Sequence[np.ndarray],
+    points_mirrored: Sequence[np.ndarray],
+    frames: np.ndarray | None = None,
+    extra: Mapping[str, Any] | None = None,
+) -> None:
+    """A points table and its mirror, which appear together or not at all (fsutil.atomic_paths),
+    both stamped with the same `pair` token, so a reader can tell a torn pair (`check_pair`)."""
+    digest = hashlib.sha256()
+    for p in points:
+        digest.update(np.ascontiguousarray(p, dtype=np.float32).tobytes() + b";")
+    token = {**dict(extra or {}), "pair": digest.hexdigest()[:16]}
+    batches = [_points_batch(sequence, points, frames, False, token),
+               _points_batch(sequence, points_mirrored, frames, True, token)]  # fmt: skip
+    with atomic_paths([path_mirrored, path]) as (tmp_mirrored, tmp):  # the original last: the commit point
+        _write_batch(tmp, batches[0])
+        _write_batch(tmp_mirrored, batches[1])
+
+
+def check_pair(table: PointTable, mirror: PointTable) -> None:
+    """A one-line DataError when a points table and its mirror come from different triangulations."""
+    a, b = table.metadata.get("pair"), mirror.metadata.get("pair")
+    if a != b:
+        raise DataError(
+            f"{mirror.path}: not the mirror of {table.path} (pair {b!r}, expected {a!r}): the triangulation that "
+            "wrote them was interrupted or one was replaced; run the triangulate stage again"
+        )
 
 
 def open_points(path: str | os.PathLike[str]) -> PointTable:

@@ -13,68 +13,12 @@ from __future__ import annotations
 import os
 from collections.abc import Sequence
 from pathlib import Path
-from urllib.parse import urlsplit
 
 from wganvo.config import KITTI_SEQUENCES, DataConfig
 from wganvo.data.kitti import CAMERAS
-from wganvo.errors import ConfigError
 from wganvo.progress import ProgressFn
 
-SOURCES = ("synthetic", "kitti", "local")
-KITTI_ALL_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(22))  # 00-21
-SYNTHETIC_CAMERAS = ("image_0", "image_1")  # the rendered grey stereo pair
 COLOR_CAMERAS = ("image_2", "image_3")
-
-
-def _first_duplicate(values: Sequence[str]) -> str | None:
-    seen: set[str] = set()
-    for v in values:
-        if v in seen:
-            return v
-        seen.add(v)
-    return None
-
-
-def check_data(cfg: DataConfig) -> None:
-    """`ConfigError` naming the key when the data section cannot work with its source."""
-    if cfg.source not in SOURCES:
-        raise ConfigError(f"data.source: expected one of {', '.join(map(repr, SOURCES))}, got {cfg.source!r}")
-    if not cfg.sequences:
-        raise ConfigError("data.sequences: empty (list at least one sequence id, quoted: ['00'])")
-    if (dup := _first_duplicate(cfg.sequences)) is not None:
-        raise ConfigError(f"data.sequences: {dup!r} is listed twice")
-    if not cfg.cameras:
-        raise ConfigError("data.cameras: empty (the left grey camera is image_0)")
-    if (dup := _first_duplicate(cfg.cameras)) is not None:
-        raise ConfigError(f"data.cameras: {dup!r} is listed twice")
-    if cfg.max_frames < 0:
-        raise ConfigError(f"data.max_frames: expected >= 0 (0 = every frame), got {cfg.max_frames}")
-
-    for cam in cfg.cameras:
-        if cam not in CAMERAS:
-            raise ConfigError(f"data.cameras: unknown camera {cam!r} (KITTI has {', '.join(CAMERAS)})")
-    if cfg.source == "synthetic":
-        for cam in cfg.cameras:
-            if cam not in SYNTHETIC_CAMERAS:
-                raise ConfigError(
-                    f"data.cameras: the synthetic source renders {' and '.join(SYNTHETIC_CAMERAS)} only, got {cam!r}"
-                )
-        return
-    for s in cfg.sequences:
-        if s not in KITTI_ALL_SEQUENCES:
-            raise ConfigError(
-                f"data.sequences: {s!r} is not a KITTI odometry sequence (00-21 exist; 00-10 have ground truth)"
-            )
-    if cfg.source == "kitti":
-        url = urlsplit(cfg.kitti.base_url)
-        if url.scheme not in ("http", "https") or not url.netloc:
-            raise ConfigError(f"data.kitti.base_url: expected an http:// or https:// URL, got {cfg.kitti.base_url!r}")
-        if cfg.kitti.retries < 0:
-            raise ConfigError(f"data.kitti.retries: expected >= 0, got {cfg.kitti.retries}")
-        if cfg.kitti.timeout <= 0:
-            raise ConfigError(f"data.kitti.timeout: expected > 0 seconds, got {cfg.kitti.timeout}")
-    if cfg.source == "local" and not cfg.local.root:
-        raise ConfigError("data.local.root: empty; set it to a KITTI odometry folder holding sequences/ and poses/")
 
 
 def output_cameras(cfg: DataConfig) -> tuple[str, ...]:

@@ -37,7 +37,7 @@ from wganvo.cores import resolve_workers
 from wganvo.data.frames import open_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence, stereo_scale
-from wganvo.data.points import PointTable, open_points, write_points
+from wganvo.data.points import PointTable, open_points, write_point_pair
 from wganvo.errors import ConfigError, DataError
 from wganvo.geometry.mirror import mirror_points
 from wganvo.progress import ProgressFn
@@ -327,14 +327,7 @@ def triangulate_sequence(
         "crop_box": list(table.crop_box),
         "native_size": list(native),
     }
-    points = results
-    write_points(out, sequence=sequence, points=points, frames=table.frames, mirrored=False, extra=extra)
-    write_points(
-        out_mirrored,
-        sequence=sequence,
-        points=[mirror_points(p) for p in points],
-        frames=table.frames,
-        mirrored=True,
-        extra=extra,
-    )
+    mirrored = [mirror_points(p) for p in results]
+    write_point_pair(out, out_mirrored, sequence=sequence, points=results, points_mirrored=mirrored,
+                     frames=table.frames, extra=extra)  # fmt: skip
     return open_points(out), open_points(out_mirrored)

@@ -68,5 +68,6 @@ def evaluate_directories(
             raise DataError(f"{gt_path}: no ground truth for sequence {seq}")
         est = read_pose_file(est_path)
         gt = read_poses(gt_path)
-        scores[seq] = score_trajectory(gt, est.poses, est.frames, align=align, name=str(est_path))
+        frames = est.frames if est.indexed else None  # without indices the counts must agree (devkit)
+        scores[seq] = score_trajectory(gt, est.poses, frames, align=align, name=str(est_path))
     return KittiEvalResult(align=align, scores=scores, pooled=pool_scores(scores.values()))

@@ -232,6 +232,11 @@ def score_trajectory(
     gt = np.asarray(gt, dtype=np.float64)
     est = np.asarray(est, dtype=np.float64)
     n = len(gt)
+    if est_frames is None and len(est) != n:
+        raise DataError(
+            f"{name}: {len(est)} poses for {n} ground-truth frames; a trajectory of another length must say which "
+            "frames it holds (13 numbers a line: the frame index, then the pose), as the KITTI devkit requires"
+        )
     frames = np.arange(len(est)) if est_frames is None else np.asarray(est_frames, dtype=np.int64)
     if len(frames) != len(est):
         raise ValueError(f"{len(frames)} frame indices for {len(est)} poses")

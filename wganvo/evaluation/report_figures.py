@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from wganvo.data.kitti import read_pose_file
 from wganvo.errors import DataError
 from wganvo.evaluation.collect import FoldResults
 from wganvo.evaluation.kitti_metric import score_trajectory
@@ -27,12 +28,17 @@ def fold_trajectories(path: Path, gt: np.ndarray, fold: FoldResults, order: Sequ
         if name not in fold.methods:
             continue
         result = fold.methods[name]
-        poses = result.poses()
-        # Shorter is allowed: the stereo baseline covers only the frames with a right image.
-        if len(poses) > len(gt) or len(poses) < 3:
-            raise DataError(f"{result.trajectory_path}: {len(poses)} poses, ground truth has {len(gt)}")
+        trajectory = read_pose_file(result.trajectory_path)
+        poses, frames = trajectory.poses, trajectory.frames
+        # Shorter is allowed only with frame indices (the stereo baseline covers the frames that
+        # have a right image): as in the KITTI devkit, a count of its own is an error otherwise.
+        if not trajectory.indexed and len(poses) != len(gt):
+            raise DataError(
+                f"{result.trajectory_path}: {len(poses)} poses for {len(gt)} ground-truth frames, and no frame "
+                "indices (13 numbers a line) saying which frames they are"
+            )
         if result.reported == "sim3":
-            poses = score_trajectory(gt[: len(poses)], poses, align="sim3").est_aligned
+            poses = score_trajectory(gt, poses, frames, align="sim3", name=str(result.trajectory_path)).est_aligned
         shown[name] = poses
     return plot_trajectories_topdown(path, gt, shown, title=f"sequence {fold.sequence} (classical_mono Sim(3)-aligned)")
 

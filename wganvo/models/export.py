@@ -58,14 +58,25 @@ def save_pose_model(
         torch.save(blob, tmp)
 
 
-def _read(path: Path, fmt: str, map_location: str | torch.device) -> dict[str, Any]:
+def safe_load(path: Path, what: str, error: type = DataError, map_location: str | torch.device = "cpu") -> Any:
+    """`torch.load(weights_only=True)` of a file this project wrote, with one line of our own when it
+    is not one: a foreign pickle is refused without running it (and without torch's advice to load
+    it unsafely), a truncated or non-torch file is named as such."""
     try:
-        blob = torch.load(path, map_location=map_location, weights_only=True)
+        return torch.load(path, map_location=map_location, weights_only=True)
     except FileNotFoundError:
-        raise DataError(f"{path}: no such model file") from None
-    except Exception as e:
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise DataError(f"{path}: not a readable model file ({first})") from None
+        raise error(f"{path}: no such {what}") from None
+    except Exception as e:  # a truncated or foreign file: pickle, zip or weights-only errors
+        text = str(e)
+        if "Weights only load failed" in text or "weights_only" in text:
+            why = "it holds Python objects besides tensors and plain data; it was not written by wganvo and is not run"
+        else:
+            why = "a truncated file, or not a torch file"
+        raise error(f"{path}: not a {what} of this project ({why})") from None
+
+
+def _read(path: Path, fmt: str, map_location: str | torch.device) -> dict[str, Any]:
+    blob = safe_load(path, "model file", DataError, map_location)
     if not isinstance(blob, dict) or blob.get("format") != fmt:
         found = blob.get("format") if isinstance(blob, dict) else type(blob).__name__
         raise DataError(f"{path}: expected a {fmt} file, found {found!r}")

@@ -32,6 +32,7 @@ import torch
 
 from wganvo.errors import TrainingError
 from wganvo.fsutil import atomic_path
+from wganvo.models.export import safe_load
 
 FORMAT = "wganvo-checkpoint"
 VERSION = 1
@@ -126,13 +127,7 @@ def save_checkpoint(folder: str | os.PathLike[str], ckpt: Checkpoint, keep: int 
 def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.device = "cpu") -> Checkpoint:
     """Read a checkpoint (weights_only: plain data and tensors, never arbitrary objects)."""
     path = Path(path)
-    try:
-        blob = torch.load(path, map_location=map_location, weights_only=True)
-    except FileNotFoundError:
-        raise TrainingError(f"{path}: no such checkpoint") from None
-    except Exception as e:  # a truncated or foreign file: pickle, zip or weights-only errors
-        first = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        raise TrainingError(f"{path}: not a readable checkpoint ({first})") from None
+    blob = safe_load(path, "checkpoint", TrainingError, map_location)
     if not isinstance(blob, dict) or blob.get("format") != FORMAT:
         raise TrainingError(f"{path}: not a wganvo training checkpoint")
     if blob.get("version") != VERSION:

@@ -3,7 +3,7 @@
 Outputs under `out` (e.g. `eval/03/baselines/`), each written atomically:
 
     trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity (the stereo
-                                baseline: M lines, the frames with both images)
+                                baseline: M lines, the frames with both images, with frame indices)
     metrics.json                {<method>: numbers (scoring.py) + "counts"}   (DVC metric);
                                 counts["frames"]: how many frames the method covered
     info.json                   {<method>: identifiers: "reported", the training tables, ...}
@@ -101,7 +101,7 @@ def run_fold_baselines(
     scores = {
         name: score_method(gt[: len(res.poses)], res.poses, name, REPORTED_ALIGNMENT[name])
         for name, res in results.items()
-    }
+    }  # scored on its frames (0..M-1); its trajectory file says which (frame indices)
     return FoldBaselines(held_out, gt, results, scores, motion, [p.stem for p in tables])
 
 
@@ -111,7 +111,8 @@ def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
     paths: dict[str, Path] = {}
     for name, res in fold.results.items():
         paths[f"trajectory_{name}"] = out / "trajectories" / f"{name}.txt"
-        write_poses(paths[f"trajectory_{name}"], res.poses)
+        partial = len(res.poses) != len(fold.gt)  # a shorter trajectory carries its frame indices
+        write_poses(paths[f"trajectory_{name}"], res.poses, np.arange(len(res.poses)) if partial else None)
     numbers, identifiers = {}, {}
     for name, m in fold.metrics().items():
         numbers[name], identifiers[name] = split_numbers(m)
