@@ -396,6 +396,7 @@ stages:
         - eval/${item}/baselines/trajectories
         - eval/${item}/baselines/timings.json
         - eval/${item}/baselines/info.json
+        - eval/${item}/baselines/ground_truth.txt
       metrics:
         - eval/${item}/baselines/metrics.json:
             cache: false
@@ -407,6 +408,158 @@ stages:
             template: scatter
             x: x
             y: z
+
+  cross_data:
+    # Off unless cross.sequences lists some: a sequence of a second KITTI-layout folder (cross.root,
+    # say real KITTI), linked and preprocessed as the training data is, for "trained on X, tested on Y".
+    foreach: ${cross.sequences}
+    do:
+      cmd: >-
+        wganvo cross-data --params params.yaml --sequence ${item} --raw data/cross/raw/${item}
+        --out data/cross/frames/${item}.arrow
+      deps:
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/cross_data.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/cores.py
+        - wganvo/data/__init__.py
+        - wganvo/data/cross.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/kitti.py
+        - wganvo/data/local.py
+        - wganvo/data/preprocess.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+      params:
+        - cross
+        - preprocess
+      outs:
+        - data/cross/raw/${item}:
+            cache: false
+        - data/cross/frames/${item}.arrow
+
+  cross_evaluate:
+    # Every fold's every model scored on every cross sequence, exactly as evaluate scores the held-out one.
+    matrix:
+      fold: ${folds}
+      run: ${runs}
+      seq: ${cross.sequences}
+    cmd: >-
+      wganvo evaluate --model models/finetune/${item.fold}/${item.run}/model.pt
+      --mlflow-run models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      --frames data/cross/frames/${item.seq}.arrow --fold ${item.fold} --run ${item.run} --cross ${item.seq}
+      --out eval/${item.fold}/${item.run}/cross/${item.seq}
+    deps:
+      - stages/__init__.py
+      - stages/_common.py
+      - stages/evaluate.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
+      - wganvo/data/frames.py
+      - wganvo/data/identity.py
+      - wganvo/data/kitti.py
+      - wganvo/data/points.py
+      - wganvo/errors.py
+      - wganvo/evaluation/__init__.py
+      - wganvo/evaluation/alignment.py
+      - wganvo/evaluation/evaluate.py
+      - wganvo/evaluation/kitti_metric.py
+      - wganvo/evaluation/plots.py
+      - wganvo/evaluation/record.py
+      - wganvo/evaluation/scoring.py
+      - wganvo/fsutil.py
+      - wganvo/geometry
+      - wganvo/models/__init__.py
+      - wganvo/models/critic.py
+      - wganvo/models/export.py
+      - wganvo/models/generator.py
+      - wganvo/models/layers.py
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/tracking.py
+      - wganvo/training/__init__.py
+      - wganvo/training/device.py
+      - models/finetune/${item.fold}/${item.run}/model.pt
+      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      - data/cross/frames/${item.seq}.arrow
+    params:
+      - evaluate
+      - train.device
+      - tracking
+    outs:
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/trajectory.txt
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/timings.json
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/info.json
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/plots
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/series
+    metrics:
+      - eval/${item.fold}/${item.run}/cross/${item.seq}/metrics.json:
+          cache: false
+
+  cross_baselines:
+    # The baselines on the same cross sequences: constant motion of the fold's training tables,
+    # classical mono and stereo VO on the cross folder's native images.
+    matrix:
+      fold: ${folds}
+      seq: ${cross.sequences}
+    cmd: >-
+      wganvo baselines --raw data/cross/raw/${item.seq} --frames data/frames --fold ${item.fold}
+      --sequence ${item.seq} --out eval/${item.fold}/baselines/cross/${item.seq}
+    deps:
+      - stages/__init__.py
+      - stages/_common.py
+      - stages/baselines.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
+      - wganvo/data/frames.py
+      - wganvo/data/kitti.py
+      - wganvo/data/pairs.py
+      - wganvo/data/points.py
+      - wganvo/errors.py
+      - wganvo/evaluation/__init__.py
+      - wganvo/evaluation/alignment.py
+      - wganvo/evaluation/baselines
+      - wganvo/evaluation/kitti_metric.py
+      - wganvo/evaluation/plots.py
+      - wganvo/evaluation/record.py
+      - wganvo/evaluation/scoring.py
+      - wganvo/fsutil.py
+      - wganvo/geometry/__init__.py
+      - wganvo/geometry/mirror.py
+      - wganvo/geometry/projection.py
+      - wganvo/geometry/quaternion.py
+      - wganvo/geometry/se3.py
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/tracking.py
+      - data/cross/raw/${item.seq}
+      - data/frames
+    params:
+      - data.sequences
+      - baselines
+      - tracking
+    outs:
+      - eval/${item.fold}/baselines/cross/${item.seq}/trajectories
+      - eval/${item.fold}/baselines/cross/${item.seq}/timings.json
+      - eval/${item.fold}/baselines/cross/${item.seq}/info.json
+      - eval/${item.fold}/baselines/cross/${item.seq}/ground_truth.txt
+      - eval/${item.fold}/baselines/cross/${item.seq}/plots
+      - eval/${item.fold}/baselines/cross/${item.seq}/series
+    metrics:
+      - eval/${item.fold}/baselines/cross/${item.seq}/metrics.json:
+          cache: false
 
   report:
     # The paper's Tables 2-4 and figures from every evaluation; summary.json is the headline metric.
@@ -456,6 +609,7 @@ stages:
       - runs
       - data.source
       - report
+      - cross.sequences
       - tracking
     outs:
       - reports/report.md

@@ -110,6 +110,11 @@ baselines:
   max_depth: 80.0            # m
   mirrored: true             # constant motion: average the mirrored training sequences too
 
+cross:                       # also score every trained model on another KITTI-layout folder (off: no sequences)
+  root: ''                   # e.g. ../shared/kitti, or a full KITTI odometry folder (relative: to the project)
+  sequences: []              # e.g. ['00']: real KITTI 00 for models trained on the synthetic world
+  max_frames: 0              # only their first N frames (0: all)
+
 report:
   title: WGANVO reproduction
 

@@ -25,7 +25,7 @@ def fail(message: str, code: int = 2) -> typer.Exit:
 
 
 def check_ids(**options: str | None) -> None:
-    """Validate command-line ids before they become paths: fold= / sequence= as sequence ids ('03'),
+    """Validate command-line ids before they become paths: fold= / sequence= / cross= as sequence ids ('03'),
     run= as a run name ('wganvo_L_beta'); one ConfigError line naming the option otherwise."""
     from wganvo.config import sequence_id
     from wganvo.runs import parse_run

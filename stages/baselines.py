@@ -19,8 +19,12 @@ def main(
     out: Annotated[Path, typer.Option("--out", help="output folder, e.g. eval/03/baselines")],
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to MLflow")] = True,
+    sequence: Annotated[
+        str | None,
+        typer.Option("--sequence", help="cross evaluation: score this sequence of --raw (default: the fold)"),
+    ] = None,
 ) -> None:
-    check_ids(fold=fold)
+    check_ids(fold=fold, sequence=sequence)
     import time
 
     from wganvo.config import config_hash, flatten, load_params, to_dict
@@ -30,7 +34,8 @@ def main(
 
     p = load_params(params)
     cfg = p.baselines
-    cams = [sequence_dir(raw, fold) / c for c in ("image_0", "image_1")]
+    scored = fold if sequence is None else sequence
+    cams = [sequence_dir(raw, scored) / c for c in ("image_0", "image_1")]
     n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
     steps = 2 * n_left + 2 * min(n_left, n_right) - 2
     handles = {}
@@ -39,21 +44,23 @@ def main(
         from wganvo.evaluation.baselines.sequence import METHODS
 
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
-        handles = record.start_baseline_runs(uri, experiment_id, fold=fold, methods=METHODS, params_hash=params_hash)
+        handles = record.start_baseline_runs(uri, experiment_id, fold=fold, methods=METHODS, params_hash=params_hash,
+                                             cross=sequence)  # fmt: skip
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         for handle in handles.values():  # each ended FINISHED, or FAILED if the stage fails
             stack.enter_context(record.tracked(handle))
-        with progress_bar(f"baselines {fold}", steps if n_left else None, "steps") as advance:
-            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance)
+        label = f"baselines {fold}" + (f" on {sequence}" if sequence else "")
+        with progress_bar(label, steps if n_left else None, "steps") as advance:
+            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance, scored=sequence)
         paths = write_fold_outputs(out, result)
         metrics = result.metrics()
         for name, m in metrics.items():
             counts = m["counts"]
             fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
-            echo(f"{fold} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
+            echo(f"{scored} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
                  f"{fails}, {counts['frames']} frames")  # fmt: skip
-        echo(f"{out}: baselines of sequence {fold} in {time.perf_counter() - start:.0f} s")
+        echo(f"{out}: baselines of sequence {scored} in {time.perf_counter() - start:.0f} s")
         for name, handle in handles.items():
             files = {k: f for k, f in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}
             record.log_evaluation(handle, metrics[name], files, params=flatten(cfg, "baselines"))

@@ -32,6 +32,7 @@ COMMANDS = {
     "evaluate": "stages.evaluate",
     "baselines": "stages.baselines",
     "report": "stages.report",
+    "cross-data": "stages.cross_data",
     "kitti-eval": "stages.kitti_eval",
     "profile": "stages.profile",
     "infer": "stages.infer",

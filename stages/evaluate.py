@@ -23,8 +23,11 @@ def main(
     ] = None,
     params: ParamsOption = Path("params.yaml"),
     device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
+    cross: Annotated[
+        str | None, typer.Option("--cross", help="cross evaluation: --frames holds this sequence of another dataset")
+    ] = None,
 ) -> None:
-    check_ids(fold=fold, run=run)
+    check_ids(fold=fold, run=run, cross=cross)
     import time
 
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict
@@ -36,21 +39,24 @@ def main(
     p = load_params(params)
     cfg = p.evaluate
     torch_device = resolve_device(replace(p.train, device=device).device)
-    critic, _, table = open_evaluation(model, frames, fold, torch_device)
+    critic, _, table = open_evaluation(model, frames, fold, torch_device, cross)
     handle = None
     if mlflow_run is not None:
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
         handle = record.start_evaluation_run(mlflow_run, uri, experiment_id, fold=fold, run=run,
-                                             params_hash=config_hash(to_dict(cfg)))  # fmt: skip
+                                             params_hash=config_hash(to_dict(cfg)), cross=cross)  # fmt: skip
         handle.log_datasets([table_identity(table)], "evaluation")
     start = time.perf_counter()
+    scored = fold if cross is None else cross
     with record.tracked(handle) if handle is not None else contextlib.nullcontext():
-        with progress_bar(f"evaluate {fold} {run}", len(table) - 1, "pairs") as advance:
-            ev = evaluate_model(critic, table.images, table.poses, fold, run, cfg, torch_device, progress=advance)
-        paths = write_outputs(out, ev, extra={"fold": fold, "run": run, "model": str(model)})
+        with progress_bar(f"evaluate {fold} {run}" + (f" on {cross}" if cross else ""), len(table) - 1,
+                          "pairs") as advance:  # fmt: skip
+            ev = evaluate_model(critic, table.images, table.poses, scored, run, cfg, torch_device, progress=advance)
+        ids = {"fold": fold, "run": run, "model": str(model)} | ({"cross": cross} if cross else {})
+        paths = write_outputs(out, ev, extra=ids)
         m = ev.metrics()
         echo(
-            f"{fold} {run}: t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m (unaligned); "
+            f"{scored} {run}: t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m (unaligned); "
             f"Sim(3): t_rel {_fmt(m['sim3']['t_rel'])} %, r_rel {_fmt(m['sim3']['r_rel'])} deg/100m; "
             f"{m['timing']['ms_mean']:.2f} ms/frame, {m['timing']['throughput_fps']:.0f} pairs/s at batch "
             f"{cfg.throughput_batch} on {ev.device} ({time.perf_counter() - start:.0f} s)"

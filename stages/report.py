@@ -24,7 +24,7 @@ def main(
 ) -> None:
     from wganvo.config import load_params
     from wganvo.evaluation import record
-    from wganvo.evaluation.collect import collect
+    from wganvo.evaluation.collect import collect, collect_cross
     from wganvo.evaluation.history import pipeline_curves, sample_grids
     from wganvo.evaluation.report import ReportInputs, build_report
 
@@ -37,7 +37,13 @@ def main(
         results = collect(eval_dir, p.folds, p.runs)
         samples = sample_grids(models, p.folds) if models is not None else {}
         curves = pipeline_curves(handle.uri, models, p.folds, p.runs) if models is not None and handle else {}
-        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves)
+        cross, cross_gt = {}, {}
+        if p.cross.sequences:  # the ground truth the cross baselines were scored against
+            cross = collect_cross(eval_dir, p.folds, p.runs, p.cross.sequences)
+            first = eval_dir / p.folds[0] / "baselines" / "cross"
+            cross_gt = {s: first / s / "ground_truth.txt" for s in p.cross.sequences}
+        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves, cross, cross_gt,
+                              p.cross.root)  # fmt: skip
         report = build_report(inputs, out)
         for check in report.learning:
             echo(

@@ -29,7 +29,11 @@ REAL = {
     **{k: v for k, v in OVERRIDES.items() if not k.startswith("data.")},
     "data.source": "local",
     "data.sequences": ["00", "03"],
-    "train.folds": ["00"],
+    "folds": ["00"],
+    # Cross evaluation on the real slice itself (as a user scores synthetic-trained models on real
+    # KITTI): its first 150 frames (110 m, so 100 m segments exist), beside the held-out fold.
+    "cross.sequences": ["00"],
+    "cross.max_frames": 150,
 }
 
 
@@ -57,7 +61,7 @@ def project(tmp_path_factory):
     project = copy_repo(tmp_path_factory.mktemp("pipeline_real"))
     set_params(project / "params.yaml", {"data.synthetic.workers": 2})
     kitti = kitti_folder(tmp_path_factory.mktemp("data"), project)
-    set_params(project / "params.yaml", {**REAL, "data.local.root": str(kitti)})
+    set_params(project / "params.yaml", {**REAL, "data.local.root": str(kitti), "cross.root": str(SHARED_KITTI)})
     commit(project, "tiny pipeline on the real KITTI slice")
     repro = dvc(project, "repro", timeout=1500)
     return project, repro.stdout + repro.stderr
@@ -95,3 +99,27 @@ def test_the_kitti_metric_is_defined_on_the_real_fold(project):
 
     counts = open_points(points).counts
     assert len(counts) == 300 and (counts[:100] > 0).all() and (counts[100:] == 0).all()
+
+
+def test_cross_evaluation_scores_every_model_on_the_other_folder(project):
+    """`cross.sequences` scores every fold's every model (and the baselines) on another KITTI-layout
+    folder, exactly as evaluate does: here the first 150 frames of the real slice."""
+    from mlflow.tracking import MlflowClient
+
+    project, out = project
+    ran = set(ran_stages(out))
+    assert {"cross_data@00", "cross_baselines@00-00"} | {f"cross_evaluate@00-{r}-00" for r in RUNS} <= ran
+    summary = json.loads((project / "reports/summary.json").read_text())
+    cross = summary["cross"]["00"]["00"]  # fold 00's models on cross sequence 00
+    assert set(cross) == set(RUNS) | {"constant_motion", "classical_mono", "classical_stereo"}
+    assert all(cross[m]["t_rel"] is not None for m in (*RUNS, "constant_motion", "classical_mono"))
+    info = json.loads((project / "eval/00/wganvo_L_beta/cross/00/info.json").read_text())
+    assert info["cross"] == "00" and info["sequence"] == "00"
+    assert len((project / "eval/00/wganvo_L_beta/cross/00/trajectory.txt").read_text().splitlines()) == 150
+    report = (project / "reports/report.md").read_text()
+    assert "### Cross-domain" in report and "| 00 -> 00 |" in report
+    client = MlflowClient(f"sqlite:///{project / 'mlflow.db'}")
+    (experiment,) = [e.experiment_id for e in client.search_experiments() if e.name == "wganvo"]
+    names = {r.info.run_name for r in client.search_runs([experiment], "tags.scored = 'cross'")}
+    assert names == {f"00/{r}/cross-00" for r in RUNS} | {f"00/{m}/cross-00" for m in
+                                                             ("constant_motion", "classical_mono", "classical_stereo")}

@@ -271,6 +271,21 @@ def _depth_range(low: float, high: float, section: str) -> None:
 
 
 @dataclass(frozen=True)
+class CrossConfig:
+    """Extra evaluation on a second KITTI-layout folder: "trained on the synthetic world, tested on
+    real KITTI" (or any other pairing). Off while `sequences` is empty."""
+
+    root: str = ""  # a KITTI odometry folder holding sequences/ and poses/ (relative: to the project root)
+    sequences: tuple[SequenceId, ...] = ()  # its sequences every trained model is scored on, e.g. ['00']
+    max_frames: Optional0 = 0  # keep only their first N frames (0: all)
+
+    def __post_init__(self) -> None:
+        _unique(self.sequences, "cross.sequences")
+        if self.sequences and not self.root:
+            raise ConfigError("cross.root: empty; set it to the KITTI folder holding cross.sequences")
+
+
+@dataclass(frozen=True)
 class ReportConfig:
     title: str = "WGANVO reproduction"
 
@@ -301,6 +316,7 @@ class Params:
     finetune: FinetuneConfig = field(default_factory=FinetuneConfig)
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
+    cross: CrossConfig = field(default_factory=CrossConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 

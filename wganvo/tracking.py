@@ -292,6 +292,12 @@ class TrackedRun:
             yield
         finally:
             monitor.finish()
+            # The monitor drops the sample it was collecting when stopped: a run shorter than one
+            # interval would have none. One last sample, so every training run has its figures.
+            with contextlib.suppress(Exception):
+                monitor.collect_metrics()
+                monitor.publish_metrics(monitor.aggregate_metrics())
+                monitor.mlflow_logger.flush()
 
     def log_pyfunc_model(
         self, name: str, loader_module: str, data_path: str | os.PathLike[str], signature, requirements: list[str]

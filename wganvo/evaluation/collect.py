@@ -13,7 +13,7 @@ silently leaves out a method it was asked for.
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -72,8 +72,8 @@ def _ms(timings: dict[str, Any] | None) -> np.ndarray:
     return np.asarray(timings.get("ms_per_frame", []), np.float64)
 
 
-def load_run(eval_dir: Path, fold: str, run: str) -> MethodResult:
-    folder = Path(eval_dir) / fold / run
+def load_run(eval_dir: Path, fold: str, run: str, cross: str | None = None) -> MethodResult:
+    folder = Path(eval_dir) / fold / run / ("" if cross is None else f"cross/{cross}")
     metrics = read_json(folder / "metrics.json")
     info = read_json(folder / "info.json")
     timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else None
@@ -83,8 +83,8 @@ def load_run(eval_dir: Path, fold: str, run: str) -> MethodResult:
     return MethodResult(run, metrics, trajectory, _ms(timings), info)
 
 
-def load_baselines(eval_dir: Path, fold: str) -> dict[str, MethodResult]:
-    folder = Path(eval_dir) / fold / "baselines"
+def load_baselines(eval_dir: Path, fold: str, cross: str | None = None) -> dict[str, MethodResult]:
+    folder = Path(eval_dir) / fold / "baselines" / ("" if cross is None else f"cross/{cross}")
     metrics = read_json(folder / "metrics.json")
     info = read_json(folder / "info.json")
     timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else {}
@@ -109,6 +109,30 @@ def collect(
         if baselines:
             methods.update(load_baselines(eval_dir, fold))
         out[fold] = FoldResults(fold, methods)
+    return out
+
+
+def collect_cross(
+    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], sequences: Sequence[str]
+) -> dict[tuple[str, str], FoldResults]:
+    """{(fold, cross sequence): FoldResults}: every model and baseline of every fold scored on every
+    sequence of the cross-evaluation folder (eval/XX/<run>/cross/YY, eval/XX/baselines/cross/YY)."""
+    out = {}
+    for fold in folds:
+        for seq in sequences:
+            methods = {run: load_run(eval_dir, fold, run, seq) for run in runs}
+            methods.update(load_baselines(eval_dir, fold, seq))
+            out[(fold, seq)] = FoldResults(seq, methods)
+    return out
+
+
+def cross_summary(results: Mapping[tuple[str, str], FoldResults]) -> dict[str, Any]:
+    """summary.json's "cross" entry: {fold: {cross sequence: {method: {"t_rel", "r_rel"}}}}."""
+    out: dict[str, Any] = {}
+    for (fold, seq), res in results.items():
+        out.setdefault(fold, {})[seq] = {
+            name: {"t_rel": _finite(m.t_rel), "r_rel": _finite(m.r_rel)} for name, m in res.methods.items()
+        }
     return out
 
 

@@ -121,18 +121,21 @@ def throughput(model: torch.nn.Module, images: np.ndarray, device: torch.device,
 
 
 def open_evaluation(
-    model_path: Path, frames_path: Path, fold: str, device: torch.device
+    model_path: Path, frames_path: Path, fold: str, device: torch.device, cross: str | None = None
 ) -> tuple[torch.nn.Module, dict[str, Any], FrameTable]:
-    """The pose model and the held-out frames table it is to be scored on, checked against leakage.
+    """The pose model and the frames table it is to be scored on, checked against leakage.
 
     By content, not by file name: the table must say (in its own metadata) that it holds sequence
-    `fold`, unmirrored; the model must have been trained for that fold, and none of the tables it
-    was trained on (their identities are in the model file) may hold that sequence or these bytes.
+    `fold` (or `cross`, a sequence of another dataset), unmirrored; the model must have been trained
+    for that fold, and none of the tables it was trained on (their identities are in the model
+    file) may hold that sequence (of the same dataset) or these very bytes.
     """
     table = open_frames(frames_path)
-    if table.sequence != fold or table.mirrored:
+    expected = fold if cross is None else cross
+    if table.sequence != expected or table.mirrored:
         held = f"sequence {table.sequence}" + (" mirrored" if table.mirrored else "")
-        raise DataError(f"{frames_path}: holds {held}, but --fold is {fold} (the unmirrored sequence)")
+        option = f"--fold is {fold}" if cross is None else f"--cross is {cross}"
+        raise DataError(f"{frames_path}: holds {held}, but {option} (the unmirrored sequence)")
     w, h = table.image_size
     if (h, w) != IMAGE_SIZE:
         raise DataError(f"{frames_path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]}")
@@ -141,14 +144,15 @@ def open_evaluation(
     if held_out is not None and str(held_out) != fold:
         raise DataError(f"{model_path}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
     trained = meta.get("tables") or []
-    seen = [t["name"] for t in trained if str(t.get("sequence")) == fold]
+    # Another dataset's sequence 00 is not the training set's 00: there, only identical bytes leak.
+    seen = [t["name"] for t in trained if str(t.get("sequence")) == fold] if cross is None else []
     if not seen and trained:
         sha, _ = file_digests(frames_path)
         seen = [t["name"] for t in trained if t.get("sha256") == sha]
     if seen:
         raise DataError(
             f"{model_path}: trained on {', '.join(seen)}, which holds the sequence {frames_path} scores "
-            f"({fold}): its score would measure training data"
+            f"({expected}): its score would measure training data"
         )
     return critic, meta, table
 

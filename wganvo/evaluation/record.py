@@ -64,7 +64,7 @@ def tracked(handle: tracking.TrackedRun) -> Iterator[tracking.TrackedRun]:
 
 
 def start_evaluation_run(
-    run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str
+    run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str, cross: str | None = None
 ) -> tracking.TrackedRun:
     """A new evaluation run, a child of the finetune run `run_info` (mlflow_run.json) names.
 
@@ -78,31 +78,45 @@ def start_evaluation_run(
     tags["training_run_id"] = info["run_id"]
     if info.get("model_uri"):
         tags["model_uri"] = info["model_uri"]
-    tags["scored"] = "true"
+    tags.update(_cross_tags(cross))
+    scored = f"held-out sequence {fold}" if cross is None else f"sequence {cross} of the cross-evaluation folder"
     if tracking.run_exists(uri, info["run_id"]):
         tags["mlflow.note.content"] = (
             f"Evaluation of the model trained by run [{tracking.run_name(fold, run)}]"
-            f"(#/experiments/{experiment_id}/runs/{info['run_id']}) on held-out sequence {fold}."
+            f"(#/experiments/{experiment_id}/runs/{info['run_id']}) on {scored}."
         )
-    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
-    handle = tracking.start_run(uri, experiment_id, tracking.run_name(fold, run, "evaluate"), tags)
+    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS})
+    name = tracking.run_name(fold, run, "evaluate" if cross is None else f"cross-{cross}")
+    handle = tracking.start_run(uri, experiment_id, name, tags)
     if info.get("model_uri"):
         handle.log_model_input(info["model_uri"])
     return handle
 
 
 def start_baseline_runs(
-    uri: str, experiment_id: str, *, fold: str, methods: Sequence[str], params_hash: str
+    uri: str, experiment_id: str, *, fold: str, methods: Sequence[str], params_hash: str, cross: str | None = None
 ) -> dict[str, tracking.TrackedRun]:
-    """A run per baseline method of a fold, opened when the baselines stage starts."""
+    """A run per baseline method of a fold, opened when the baselines stage starts; `cross`: the
+    sequence of the cross-evaluation folder they score (runs `03/classical_mono/cross-00`)."""
     out = {}
     for method in methods:
         tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
                                  params_hash=params_hash)  # fmt: skip
-        tags["scored"] = "true"
-        tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")})
-        out[method] = tracking.start_run(uri, experiment_id, tracking.run_name(fold, method), tags)
+        tags.update(_cross_tags(cross))
+        tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS})
+        name = tracking.run_name(fold, method, None if cross is None else f"cross-{cross}")
+        out[method] = tracking.start_run(uri, experiment_id, name, tags)
     return out
+
+
+_STALE_KEYS = ("stage", "fold", "method", "dvc_exp", "scored_sequence")
+
+
+def _cross_tags(cross: str | None) -> dict[str, str]:
+    """`scored` for the side-by-side view of a fold's methods; a cross evaluation is tagged apart."""
+    if cross is None:
+        return {"scored": "true", "scored_sequence": "held-out"}
+    return {"scored": "cross", "scored_sequence": cross}
 
 
 def log_evaluation(

@@ -59,6 +59,20 @@ PAPER_TABLES: tuple[TableSpec, ...] = (
 )
 
 
+CROSS_TABLE = TableSpec(
+    "cross",
+    "Cross-domain: trained on the pipeline's data, scored on another dataset",
+    "Every fold's models scored on the sequences of `cross.root` (rows: fold -> sequence), exactly as "
+    "on their held-out sequence: unaligned, classical mono after Sim(3). Constant motion moves by the "
+    "fold's mean training motion.",
+    (
+        ("wganvo_L_beta", "WGANVO"), ("only_vo_L_beta", "Only-VO"), ("simultaneous_L_beta", "Simult."),
+        ("wganvo_L_p", "WGANVO L_p"), ("classical_mono", "Classical mono (Sim(3))"),
+        ("classical_stereo", "Classical stereo"),
+    ),
+)  # fmt: skip
+
+
 @dataclass(frozen=True)
 class Cell:
     text: str

@@ -4,6 +4,7 @@ Outputs under `out` (e.g. `eval/03/baselines/`), each written atomically:
 
     trajectories/<method>.txt   KITTI format, N lines for N frames, the first the identity (the stereo
                                 baseline: M lines, the frames with both images, with frame indices)
+    ground_truth.txt            the ground-truth poses of the scored sequence (KITTI format)
     metrics.json                {<method>: numbers (scoring.py) + "counts"}   (DVC metric);
                                 counts["frames"]: how many frames the method covered
     info.json                   {<method>: identifiers: "reported", the training tables, ...}
@@ -82,11 +83,15 @@ def run_fold_baselines(
     held_out: str,
     cfg: BaselinesConfig,
     progress: ProgressFn | None = None,
+    scored: str | None = None,
 ) -> FoldBaselines:
-    """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout)."""
+    """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout), or,
+    for a cross evaluation, on sequence `scored` of `raw` (another dataset); constant motion always
+    averages the fold's training tables."""
     tables = [Path(frames_dir) / f"{n}.arrow" for n in training_tables(sequences, held_out, cfg.mirrored)]
     motion = training_motion(tables)
-    seq = read_sequence(raw, held_out, cameras=("image_0", "image_1"), require_poses=True)
+    scored = held_out if scored is None else scored
+    seq = read_sequence(raw, scored, cameras=("image_0", "image_1"), require_poses=True)
     gt = seq.poses()
     mono = MonoOptions(ratio=cfg.ratio, ransac_threshold=cfg.ransac_threshold)
     stereo = StereoOptions(
@@ -102,7 +107,7 @@ def run_fold_baselines(
         name: score_method(gt[: len(res.poses)], res.poses, name, REPORTED_ALIGNMENT[name])
         for name, res in results.items()
     }  # scored on its frames (0..M-1); its trajectory file says which (frame indices)
-    return FoldBaselines(held_out, gt, results, scores, motion, [p.stem for p in tables])
+    return FoldBaselines(scored, gt, results, scores, motion, [p.stem for p in tables])
 
 
 def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
@@ -113,6 +118,8 @@ def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
         paths[f"trajectory_{name}"] = out / "trajectories" / f"{name}.txt"
         partial = len(res.poses) != len(fold.gt)  # a shorter trajectory carries its frame indices
         write_poses(paths[f"trajectory_{name}"], res.poses, np.arange(len(res.poses)) if partial else None)
+    paths["ground_truth"] = out / "ground_truth.txt"  # what they were scored against (the report draws it)
+    write_poses(paths["ground_truth"], fold.gt)
     numbers, identifiers = {}, {}
     for name, m in fold.metrics().items():
         numbers[name], identifiers[name] = split_numbers(m)

@@ -1,0 +1,30 @@
+"""Link one sequence of the cross-evaluation folder (cross.root) and preprocess it into a frames table."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
+
+
+@stage
+def main(
+    sequence: Annotated[str, typer.Option("--sequence", help="sequence id of cross.sequences, e.g. 00")],
+    raw: Annotated[Path, typer.Option("--raw", help="output: its raw folder of links (KITTI layout)")],
+    out: Annotated[Path, typer.Option("--out", help="output: its frames table (Arrow IPC)")],
+    params: ParamsOption = Path("params.yaml"),
+) -> None:
+    check_ids(sequence=sequence)
+    from wganvo.config import load_params
+    from wganvo.data.cross import prepare_cross_sequence
+
+    p = load_params(params)
+    with progress_bar(f"cross {sequence}", None, "frames") as advance:
+        table, notes = prepare_cross_sequence(p, sequence, raw, out, progress=advance)
+    for note in notes:
+        echo(note)
+    echo(f"{out}: {len(table)} frames of {p.cross.root} sequence {sequence} "
+         f"({'with' if table.poses is not None else 'no'} poses)")  # fmt: skip
