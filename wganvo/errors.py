@@ -25,6 +25,10 @@ class DownloadError(WganvoError):
     """Fetching or verifying remote data failed."""
 
 
+class OutputError(WganvoError):
+    """An output could not be written (the disk is full); the previous output is kept."""
+
+
 class TrainingError(WganvoError):
     """Training cannot start or cannot go on (bad variant, NaN loss, incompatible checkpoint)."""
 

@@ -7,6 +7,7 @@ half-written file under the final name. The JSON and PNG writers every stage use
 from __future__ import annotations
 
 import contextlib
+import errno
 import glob
 import json
 import math
@@ -19,9 +20,27 @@ from typing import IO, Any
 
 import numpy as np
 
-from wganvo.errors import DataError
+from wganvo.errors import DataError, OutputError
 
 _FOLDER_NOT_FILE = "{path}: is a folder, but this output is a file (move the folder away or name another path)"
+
+
+def _raise_if_full(error: BaseException, path: Path) -> None:
+    """A write that failed because the disk is full becomes one line naming the output. Writers in
+    C++ (pyarrow, torch.save) lose the errno on the way, so a failed write on a nearly full disk counts."""
+    if isinstance(error, OutputError | KeyboardInterrupt | SystemExit):
+        return
+    full = isinstance(error, OSError) and error.errno in (errno.ENOSPC, errno.EDQUOT)
+    full = full or "No space left on device" in str(error)
+    if not full and isinstance(error, OSError | RuntimeError):
+        try:
+            stats = os.statvfs(path.parent)
+            full = stats.f_bavail * stats.f_frsize < (1 << 20)
+        except OSError:
+            pass
+    if full:
+        kept = "the previous one is kept" if path.exists() else "nothing was written"
+        raise OutputError(f"{path}: no space left on the device while writing it ({kept})") from None
 
 
 def umask() -> int:
@@ -57,6 +76,24 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     return removed
 
 
+@contextlib.contextmanager
+def _parents_undone_on_error(path: Path) -> Iterator[None]:
+    """The folders above `path` that a failed write created are removed again (when still empty):
+    an output that failed leaves no trace, not even an empty folder."""
+    missing = []
+    parent = path.parent
+    while not parent.exists() and parent != parent.parent:
+        missing.append(parent)
+        parent = parent.parent
+    try:
+        yield
+    except BaseException:
+        for folder in missing:  # deepest first
+            with contextlib.suppress(OSError):
+                folder.rmdir()
+        raise
+
+
 def _tmp_sibling(path: Path, suffix: str = "") -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
@@ -82,14 +119,16 @@ def atomic_path(path: str | os.PathLike[str]) -> Iterator[Path]:
     path = Path(path)
     if path.is_dir() and not path.is_symlink():
         raise DataError(_FOLDER_NOT_FILE.format(path=path))
-    remove_stale_temporaries(path)
-    tmp = _tmp_sibling(path, suffix=path.suffix)
-    try:
-        yield tmp
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with _parents_undone_on_error(path):
+        remove_stale_temporaries(path)
+        tmp = _tmp_sibling(path, suffix=path.suffix)
+        try:
+            yield tmp
+            os.replace(tmp, path)
+        except BaseException as e:
+            tmp.unlink(missing_ok=True)
+            _raise_if_full(e, path)
+            raise
 
 
 @contextlib.contextmanager
@@ -112,9 +151,10 @@ def atomic_paths(paths: list[str | os.PathLike[str]]) -> Iterator[list[Path]]:
             path.unlink(missing_ok=True)
         for tmp, path in zip(temps, targets, strict=True):
             os.replace(tmp, path)
-    except BaseException:
+    except BaseException as e:
         for tmp in temps:
             tmp.unlink(missing_ok=True)
+        _raise_if_full(e, targets[-1])
         raise
 
 
@@ -137,14 +177,16 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     path = Path(path)
     if path.is_file() and not path.is_symlink():
         raise DataError(f"{path}: is a file, but this output is a folder (move the file away or name another path)")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    remove_stale_temporaries(path)
-    tmp = _tmp_dir(path, ".tmp")
-    try:
-        yield tmp
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
+    with _parents_undone_on_error(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        remove_stale_temporaries(path)
+        tmp = _tmp_dir(path, ".tmp")
+        try:
+            yield tmp
+        except BaseException as e:
+            shutil.rmtree(tmp, ignore_errors=True)
+            _raise_if_full(e, path)
+            raise
     old = None
     if path.is_symlink() or path.is_file():
         old = _tmp_sibling(path, suffix=".old")

@@ -312,7 +312,7 @@ class TrackedRun:
 
         mlflow.set_tracking_uri(self.uri)
         with mlflow.start_run(run_id=self.run_id), warnings.catch_warnings():  # the fluent API logs into the active run
-            warnings.filterwarnings("ignore", message="An input example was not provided")  # the signature says it
+            warnings.filterwarnings("ignore", message=".*An input example was not provided")  # the signature says it
             info = mlflow.pyfunc.log_model(name=name, loader_module=loader_module, data_path=str(data_path),
                                            signature=signature, pip_requirements=requirements)  # fmt: skip
         _retry(self._client.update_run, self.run_id, status="RUNNING")  # the block ended it; end() decides

@@ -18,6 +18,7 @@ images a batch touches are all that is ever read.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -100,6 +101,7 @@ def write_frames(
         # Built straight on the numpy buffer: no per-row Python objects, no copy.
         "image": pa.FixedSizeBinaryArray.from_buffers(pa.binary(h * w), n, [None, pa.py_buffer(images)]),
     }
+    rows = None
     if poses is not None:
         poses = np.asarray(poses, dtype=np.float64)
         if poses.shape != (n, 4, 4):
@@ -115,12 +117,30 @@ def write_frames(
         "crop_box": [int(v) for v in crop_box],
         "K": K.tolist(),
         **(dict(extra) if extra else {}),
+        "checksum": content_digest(frames, images, rows),
     }
     batch = pa.record_batch(list(columns.values()), names=list(columns))
     batch = batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
     with atomic_path(path) as tmp:
         with pa.OSFile(str(tmp), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as writer:
             writer.write_batch(batch)
+
+
+def content_digest(*arrays: np.ndarray | None) -> str:
+    """SHA-256 (first 16 hex digits) of the arrays' bytes: a table's `checksum`, stored in its
+    metadata when written and compared when opened, so a flipped byte in its data is an error, not
+    a silently different image or pose (Arrow IPC files carry no checksum of their own)."""
+    digest = hashlib.sha256()
+    for a in arrays:
+        digest.update(b"-" if a is None else memoryview(np.ascontiguousarray(a)).cast("B"))
+    return digest.hexdigest()[:16]
+
+
+def verify_checksum(meta: Mapping[str, Any], path: Path, *arrays: np.ndarray | None) -> None:
+    """A one-line DataError when the table's content does not match the checksum it was written with."""
+    expected = meta.get("checksum")
+    if expected is not None and content_digest(*arrays) != expected:
+        raise DataError(f"{path}: its content does not match its checksum (the file is corrupt; run its stage again)")
 
 
 def read_metadata(schema: pa.Schema, path: Path) -> dict[str, Any]:
@@ -198,6 +218,7 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
     K = np.asarray(meta["K"], dtype=np.float64)
     if K.shape != (3, 3):
         raise DataError(f"{path}: metadata K has shape {K.shape}, expected 3x3")
+    verify_checksum(meta, path, frames, images, None if pose_rows is None else pose_rows.reshape(-1))
     return FrameTable(
         path=path,
         sequence=str(meta["sequence"]),

@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from wganvo.data.frames import open_ipc
+from wganvo.data.frames import content_digest, open_ipc, verify_checksum
 from wganvo.errors import DataError
 from wganvo.fsutil import atomic_path, atomic_paths
 
@@ -76,7 +76,8 @@ def _points_batch(
     values = np.concatenate(arrays, axis=0) if n else np.zeros((0, 3), np.float32)
     flat = pa.array(np.ascontiguousarray(values).reshape(-1), type=pa.float32())
     column = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
-    meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {}))}
+    meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {})),
+            "checksum": content_digest(frames, offsets, values)}  # fmt: skip
     batch = pa.record_batch([pa.array(frames, type=pa.int32()), column], names=["frame", "points"])
     return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
 
@@ -152,11 +153,13 @@ def open_points(path: str | os.PathLike[str]) -> PointTable:
     values = col.values.values.to_numpy(zero_copy_only=True).reshape(-1, 3)
     if len(offsets) != len(col) + 1 or (len(offsets) and offsets[0] != 0):
         raise DataError(f"{path}: points column is sliced (offset {offsets[0]}); not written by wganvo")
+    frames = frame.to_numpy(zero_copy_only=True)
+    verify_checksum(meta, path, frames, offsets, values)
     return PointTable(
         path=path,
         sequence=str(meta["sequence"]),
         mirrored=bool(meta["mirrored"]),
-        frames=frame.to_numpy(zero_copy_only=True),
+        frames=frames,
         offsets=offsets,
         values=values,
         metadata=meta,

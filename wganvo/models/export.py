@@ -11,6 +11,7 @@ with `torch.load(weights_only=True)`: no pickled code runs on load.
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 from collections.abc import Mapping
@@ -36,6 +37,32 @@ def _plain_state(module: torch.nn.Module) -> dict[str, torch.Tensor]:
     return {k: v.detach().cpu().clone() for k, v in module.state_dict().items()}
 
 
+def tensor_digest(tree: Any) -> str:
+    """SHA-256 (16 hex digits) of every tensor in a nested dict/list, in key order: the `checksum` a
+    model or checkpoint file is written with and verified against (torch's zip format checks none)."""
+    digest = hashlib.sha256()
+
+    def walk(node: Any, key: str) -> None:
+        if isinstance(node, torch.Tensor):
+            t = node.detach().cpu().contiguous()
+            digest.update(f"{key}:{t.dtype}:{tuple(t.shape)};".encode())
+            digest.update(t.reshape(-1).view(torch.uint8).numpy().tobytes() if t.numel() else b"")
+        elif isinstance(node, Mapping):
+            for k in sorted(node, key=str):
+                walk(node[k], f"{key}.{k}")
+        elif isinstance(node, list | tuple):
+            for i, v in enumerate(node):
+                walk(v, f"{key}[{i}]")
+
+    walk(tree, "")
+    return digest.hexdigest()[:16]
+
+
+def verify_digest(path: Path, tree: Any, expected: str | None, error: type = DataError) -> None:
+    if expected is not None and tensor_digest(tree) != expected:
+        raise error(f"{path}: its weights do not match their checksum (the file is corrupt)")
+
+
 def _check_meta(meta: dict[str, Any]) -> dict[str, Any]:
     try:
         return json.loads(json.dumps(meta))
@@ -54,6 +81,7 @@ def save_pose_model(
         "state_dict": _plain_state(critic),
         "meta": _check_meta(meta),
     }
+    blob["checksum"] = tensor_digest(blob["state_dict"])
     with atomic_path(path) as tmp:
         torch.save(blob, tmp)
 
@@ -68,7 +96,7 @@ def safe_load(path: Path, what: str, error: type = DataError, map_location: str 
         raise error(f"{path}: no such {what}") from None
     except Exception as e:  # a truncated or foreign file: pickle, zip or weights-only errors
         text = str(e)
-        if "Weights only load failed" in text or "weights_only" in text:
+        if "Unsupported global" in text or "GLOBAL" in text:
             why = "it holds Python objects besides tensors and plain data; it was not written by wganvo and is not run"
         else:
             why = "a truncated file, or not a torch file"
@@ -125,6 +153,7 @@ def load_pose_model(
     """(critic in eval mode, meta) from a file written by `save_pose_model`."""
     path = Path(path)
     blob = _read(path, POSE_FORMAT, map_location)
+    verify_digest(path, blob["state_dict"], blob.get("checksum"))
     critic = _build(path, Critic, _model_config(path, blob["model"]), blob["state_dict"])
     return critic.to(map_location).eval(), blob["meta"]
 
@@ -145,6 +174,7 @@ def save_gan(
         "generator": _plain_state(generator),
         "meta": _check_meta(meta),
     }
+    blob["checksum"] = tensor_digest({"critic": blob["critic"], "generator": blob["generator"]})
     with atomic_path(path) as tmp:
         torch.save(blob, tmp)
 
@@ -155,6 +185,7 @@ def load_gan(
     """(critic, generator, model config, meta) from a file written by `save_gan`."""
     path = Path(path)
     blob = _read(path, GAN_FORMAT, map_location)
+    verify_digest(path, {"critic": blob["critic"], "generator": blob["generator"]}, blob.get("checksum"))
     cfg = _model_config(path, blob["model"])
     critic = _build(path, Critic, cfg, blob["critic"])
     generator = _build(path, Generator, cfg, blob["generator"])

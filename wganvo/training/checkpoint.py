@@ -32,7 +32,7 @@ import torch
 
 from wganvo.errors import TrainingError
 from wganvo.fsutil import atomic_path
-from wganvo.models.export import safe_load
+from wganvo.models.export import safe_load, tensor_digest, verify_digest
 
 FORMAT = "wganvo-checkpoint"
 VERSION = 1
@@ -116,6 +116,7 @@ def save_checkpoint(folder: str | os.PathLike[str], ckpt: Checkpoint, keep: int 
         "identity": ckpt.identity,
         "extra": ckpt.extra,
     }
+    blob["checksum"] = tensor_digest({"models": blob["models"], "optimizers": blob["optimizers"]})
     with atomic_path(path) as tmp:
         torch.save(blob, tmp)
     if keep > 0:
@@ -132,6 +133,8 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
         raise TrainingError(f"{path}: not a wganvo training checkpoint")
     if blob.get("version") != VERSION:
         raise TrainingError(f"{path}: checkpoint version {blob.get('version')}, this code reads {VERSION}")
+    tensors = {"models": blob.get("models"), "optimizers": blob.get("optimizers")}
+    verify_digest(path, tensors, blob.get("checksum"), TrainingError)
     return Checkpoint(
         step=int(blob["step"]),
         models=blob["models"],
