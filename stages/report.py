@@ -42,8 +42,8 @@ def main(
             cross = collect_cross(eval_dir, p.folds, p.runs, p.cross.sequences)
             first = eval_dir / p.folds[0] / "baselines" / "cross"
             cross_gt = {s: first / s / "ground_truth.txt" for s in p.cross.sequences}
-        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples, curves, cross, cross_gt,
-                              p.cross.root)  # fmt: skip
+        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples=samples, curves=curves, cross=cross,
+                              cross_gt=cross_gt, cross_source=p.cross.root)  # fmt: skip
         report = build_report(inputs, out)
         for check in report.learning:
             echo(
