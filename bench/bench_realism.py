@@ -1,0 +1,90 @@
+"""The synthetic world beside real KITTI, on what matters to visual odometry (wganvo.evaluation.realism).
+
+    python bench/bench_realism.py                      # synthetic '00' (params.yaml's world) vs KITTI 00
+    python bench/bench_realism.py --sequence 03 --figure realism.png --json realism.json
+
+Real frames: the KITTI slice in ../shared/kitti (sequence 00: 300 left frames, the first 100 with
+their right partner). The synthetic sequence is rendered in memory with the same number of left
+and right frames, from data.synthetic of params.yaml. Prints both sets' statistics and whether
+each meets its target (image statistics within 25 % of KITTI's, distances between distributions
+at most a quarter of KITTI's spread, baseline errors within a factor of 2), and writes a figure
+with both sets' histograms and sample frames side by side. Takes a few minutes (SIFT on every
+frame, both baselines).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--kitti", type=Path, default=ROOT.parent / "shared" / "kitti", help="real KITTI root")
+    parser.add_argument("--real-sequence", default="00")
+    parser.add_argument("--sequence", default="00", help="synthetic sequence id")
+    parser.add_argument("--frames", type=int, default=0, help="left frames (0: as many as the real slice)")
+    parser.add_argument("--params", type=Path, default=ROOT / "params.yaml")
+    parser.add_argument("--figure", type=Path, default=Path("realism.png"))
+    parser.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
+    parser.add_argument("--features", type=int, default=2000, help="SIFT features of the baselines")
+    args = parser.parse_args()
+
+    import cv2
+
+    from wganvo.config import SyntheticConfig, load_section, replace
+    from wganvo.data.synthetic import make_sequence, render_frame
+    from wganvo.evaluation.realism import (
+        FrameSet,
+        draw_realism_figure,
+        format_table,
+        kitti_frames,
+        measure,
+        realism_table,
+        table_records,
+    )
+
+    cv2.setNumThreads(2)
+    say = lambda msg: print(f"[{time.perf_counter() - t0:6.1f} s] {msg}", flush=True)  # noqa: E731
+    t0 = time.perf_counter()
+    real = kitti_frames(args.kitti, args.real_sequence, args.frames or None)
+    say(f"{real.name}: {len(real.left)} left frames ({len(real.right)} with the right frame)")
+
+    cfg = load_section("data", args.params).synthetic if args.params.is_file() else SyntheticConfig()
+    n, s = len(real.left), len(real.right)
+    cfg = replace(cfg, frames=n)
+    seq = make_sequence(args.sequence, cfg)
+    left, right = [], []
+    for i in range(n):
+        cams = ["image_0", "image_1"] if i < s else ["image_0"]
+        images = render_frame(seq, i, cams, cfg)
+        left.append(images["image_0"])
+        if i < s:
+            right.append(images["image_1"])
+    from wganvo.data.synthetic import rig
+
+    P = rig.calibration()
+    synthetic = FrameSet(f"synthetic {args.sequence}", left, right, seq.trajectory.poses, P["P0"], P["P1"])
+    say(f"{synthetic.name}: rendered {n} frames ({s} stereo)")
+
+    m_real = measure(real, args.features, progress=say)
+    m_syn = measure(synthetic, args.features, progress=say)
+    rows = realism_table(m_real, m_syn)
+    print()
+    for m in (m_real, m_syn):
+        print(f"{m.name}: path {m.path_length:.0f} m ({m.stereo_path_length:.0f} m with stereo frames)")
+    print(format_table(rows, "KITTI", "synthetic"))
+    met = [r.ok for r in rows if r.ok is not None]
+    print(f"targets met: {sum(met)} of {len(met)}")
+    draw_realism_figure(args.figure, [real, synthetic], [m_real, m_syn])
+    print(f"figure: {args.figure}")
+    if args.json:
+        args.json.write_text(json.dumps(table_records(rows), indent=1, default=float) + "\n")
+
+
+if __name__ == "__main__":
+    main()
