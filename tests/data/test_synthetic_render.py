@@ -12,6 +12,7 @@ import pytest
 from wganvo.config import SyntheticConfig
 from wganvo.data.synthetic import make_sequence, render_stereo, render_view, rig
 from wganvo.data.synthetic.motion import camera_rotation
+from wganvo.data.synthetic.render import Motion
 from wganvo.data.synthetic.scene import Quads
 from wganvo.data.synthetic.textures import make_texture
 from wganvo.geometry.projection import project
@@ -133,3 +134,22 @@ def test_one_sided_quads_are_not_drawn_from_behind():
     centre = project(rig.K, np.array([[0.0, 0.0, 8.0]]))[0].round().astype(int)
     assert render_view(_scene_with(front, [tex]), np.eye(4))[centre[1], centre[0]] == 250
     assert render_view(_scene_with(back, [tex]), np.eye(4))[centre[1], centre[0]] != 250
+
+
+def test_motion_blur_softens_what_moves_fast_in_the_image_and_only_that():
+    seq = _town()
+    T = seq.trajectory.poses[10]
+    still = render_view(seq.scene, T)
+    assert np.array_equal(render_view(seq.scene, T, motion=Motion(np.zeros(3), np.zeros(3), 0.01)), still)
+    fast = render_view(seq.scene, T, motion=Motion(np.array([0.0, 0.0, 15.0]), np.zeros(3), 0.01))
+    detail = lambda img: np.abs(cv2.Laplacian(img, cv2.CV_32F))  # noqa: E731
+    centre = (slice(150, 220), slice(560, 660))  # near the focus of expansion: little image motion
+    corner = (slice(300, 376), slice(0, 200))  # the near road at the edge: several pixels of motion
+    assert detail(fast)[corner].mean() < 0.8 * detail(still)[corner].mean()
+    assert detail(fast)[centre].mean() > 0.9 * detail(still)[centre].mean()
+    # The image motion of a point is its projection's rate times the exposure.
+    X = np.array([[2.0, 1.0, 10.0]])
+    m = Motion(np.array([0.0, 0.0, 10.0]), np.zeros(3), 0.002)
+    u = lambda P: rig.FX * P[..., :2] / P[..., 2:]  # noqa: E731
+    expected = np.linalg.norm(u(X - 0.002 * np.array([0.0, 0.0, 10.0])) - u(X), axis=1)
+    np.testing.assert_allclose(m.blur_px(X), expected, rtol=0.01)

@@ -26,21 +26,42 @@ Nothing is approximated in the geometry: every pixel shows the surface point its
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import cv2
 import numpy as np
 
 from wganvo.data.synthetic.rig import HEIGHT, WIDTH, K, T_c0_camera
 from wganvo.data.synthetic.road import STRIP_PERIOD, STRIP_TEXEL
-from wganvo.data.synthetic.scene import Scene
+from wganvo.data.synthetic.scene import Quads, Scene
 
 NEAR = 0.05  # m: quads are clipped to z >= NEAR for their bounding boxes
+SMALL_BOX = 400  # px: quads with smaller bounding boxes are drawn together (_draw_small)
 K_INV = np.linalg.inv(K)
 _XS = np.arange(WIDTH, dtype=np.float32)
 _YS = np.arange(HEIGHT, dtype=np.float32)[:, None]
 _WARP = cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP
 _NEAREST = cv2.INTER_NEAREST | cv2.WARP_INVERSE_MAP
-_MASK = np.ones((2, 2), np.uint8)
-_TO_MASK = np.array([[2.0, 0, -0.5], [0, 2.0, -0.5], [0, 0, 1]])
+_IX = np.arange(WIDTH, dtype=np.int32)
+
+
+@dataclass(frozen=True)
+class Motion:
+    """How the camera moves while the shutter is open: velocity (m/s) and angular velocity (rad/s)
+    in camera coordinates, and the exposure time (s). Surfaces are blurred by their image motion."""
+
+    velocity: np.ndarray  # (3,)
+    angular: np.ndarray  # (3,)
+    exposure: float
+
+    def blur_px(self, X: np.ndarray) -> np.ndarray:
+        """Image motion in pixels during the exposure of camera points X (..., 3) (static points:
+        dX/dt = -v - w x X; its projection's rate u' = fx (x' z - x z') / z^2, v' alike)."""
+        Xd = -self.velocity - np.cross(self.angular, X)
+        z = np.maximum(X[..., 2], 0.5)
+        du = K[0, 0] * (Xd[..., 0] * z - X[..., 0] * Xd[..., 2]) / z**2
+        dv = K[1, 1] * (Xd[..., 1] * z - X[..., 1] * Xd[..., 2]) / z**2
+        return np.hypot(du, dv) * self.exposure
 
 
 def _level(texels_per_pixel: np.ndarray, levels: int) -> np.ndarray:
@@ -49,44 +70,61 @@ def _level(texels_per_pixel: np.ndarray, levels: int) -> np.ndarray:
     return np.clip(lv, 0, levels - 1).astype(int)
 
 
-def _draw_sky(scene: Scene, ray: np.ndarray, rows: int, img: np.ndarray) -> None:
+def _sky(scene: Scene, ray: np.ndarray, rows: int) -> np.ndarray:
+    """The first `rows` rows of the sky, (rows, WIDTH) uint8: it depends on the rotation only, so
+    both cameras of the rig see the same sky."""
     tex = scene.sky.levels[0]
     n, e = tex.shape[0], scene.sky_extent
     to_texel = np.array([[n / (2 * e), 0, n / 2 - 0.5], [0, n / (2 * e), n / 2 - 0.5], [0, 0, 1]])
     pick = np.array([[1.0, 0, 0], [0, 0, 1.0], [0, -1.0, 0]])  # (r_x, r_z, -r_y)
     haze = int(tex[0, 0])
-    img[:rows] = cv2.warpPerspective(
+    return cv2.warpPerspective(
         tex, to_texel @ pick @ ray, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT, borderValue=haze
     )
 
 
-def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, img, inv_depth) -> None:
+def _ground_to_world(ray: np.ndarray, centre: np.ndarray, height: float) -> np.ndarray:
+    """(3, 3) homography from a pixel (u, v, 1) to the world point (x, z, 1) where its ray meets the
+    ground, `height` metres below the camera centre: x = C_x + height r_x / r_y (and z alike)."""
+    return np.stack([centre[0] * ray[1] + height * ray[0], centre[2] * ray[1] + height * ray[2], ray[1]])
+
+
+def _tiling(tex, level: int, centre: np.ndarray) -> np.ndarray:
+    """(3, 3) world (x, z, 1) -> texel of a texture tiling the x, z plane at mip `level` (texel
+    centres at (i + 0.5) texel on level 0, pyrDown's alignment below), shifted by whole tiles so
+    that the camera's surroundings map inside the tile: cv2 wraps much faster inside than outside."""
+    t = tex.levels[level]
+    f = 2.0**-level / tex.texel
+    off = -0.5 * 2.0**-level
+    u0, v0 = centre[0] * f + off, centre[2] * f + off
+    du = np.floor(u0 / t.shape[1]) * t.shape[1]
+    dv = np.floor(v0 / t.shape[0]) * t.shape[0]
+    return np.array([[f, 0.0, off - du], [0.0, f, off - dv], [0.0, 0.0, 1.0]])
+
+
+def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, img, inv_depth, motion=None) -> None:
+    """The ground from row `first` down. The pixel -> ground point map is a homography (H), so
+    the world-fixed tables and textures (road coordinates, grass, light) are each one
+    cv2.warpPerspective per band of rows; only the road texture, which lives in road coordinates,
+    needs a per-pixel remap."""
     g = scene.ground
     height = g.height - centre[1]
-    v = _YS[first:]
-    ry = (ray[1, 0] * _XS + ray[1, 2]).astype(np.float32) + np.float32(ray[1, 1]) * v
-    w = ry / np.float32(height)  # inverse depth, > 0 where the ray meets the ground ahead
-    valid = w > 0
-    z = 1.0 / np.maximum(w, np.float32(1e-6))
-    x = (ray[0, 0] * _XS + ray[0, 2]).astype(np.float32) + np.float32(ray[0, 1]) * v
-    x = x * z + np.float32(centre[0])
-    zz = (ray[2, 0] * _XS + ray[2, 2]).astype(np.float32) + np.float32(ray[2, 1]) * v
-    zz = zz * z + np.float32(centre[2])
-    s, d = cv2.split(
-        cv2.remap(
-            g.grid.sd,
-            (x - g.grid.x0) / g.grid.step,
-            (zz - g.grid.z0) / g.grid.step,
-            cv2.INTER_LINEAR,
-            borderMode=cv2.BORDER_CONSTANT,
-            borderValue=(0, 1e4, 0, 0),
-        )
-    )
-    on_strip = (d >= g.profile.lo) & (d <= g.profile.hi)
+    H = _ground_to_world(ray, centre, height)
+    # Inverse depth r_y(p) / height, affine in the pixel; the row's constant part in float64 (near
+    # the horizon it is a difference of nearly equal terms).
+    rows_c = ((ray[1, 1] * np.arange(first, HEIGHT) + ray[1, 2]) / height).astype(np.float32)[:, None]
+    w = np.float32(ray[1, 0] / height) * _XS + rows_c
+    valid = cv2.compare(w, 0.0, cv2.CMP_GT)  # inverse depth > 0: the ray meets the ground ahead
     # Mip levels by row: on a level camera a row of ground pixels lies at one depth, where a pixel
     # spans z / f across and z^2 / (f h) along the view; their geometric mean picks the level.
-    z_row = z[:, int(K[0, 2])].astype(np.float64)
+    z_row = 1.0 / np.maximum(w[:, int(K[0, 2])].astype(np.float64), 1e-6)
     span = np.sqrt(z_row / K[0, 0] * z_row**2 / (K[0, 0] * height))
+    if motion is not None:  # motion blur: the footprint grows by the blur along the motion (mean of a row)
+        cols = np.array([0.0, K[0, 2], WIDTH - 1.0])
+        v_rows = np.arange(first, HEIGHT, dtype=np.float64)[:, None]
+        X = np.stack([(cols - K[0, 2]) / K[0, 0] + 0 * v_rows, (v_rows - K[1, 2]) / K[1, 1] + 0 * cols,
+                      np.ones((len(v_rows), 3))], axis=-1) * z_row[:, None, None]  # fmt: skip
+        span *= np.sqrt(np.maximum(motion.blur_px(X).mean(axis=1), 1.0))
     keys = np.stack(
         [
             _level(span / g.strip.texel, len(g.strip.levels)),
@@ -95,22 +133,49 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
         ],
         axis=1,
     )
-    period = STRIP_PERIOD / STRIP_TEXEL
-    starts = np.flatnonzero(np.any(np.diff(keys, axis=0, prepend=-1), axis=1))
-    for a, b in zip(starts, np.append(starts[1:], len(keys)), strict=True):
-        ls, lt, lo = keys[a]
-        band = slice(a, b)
-        strip = g.strip.levels[ls]
-        f = np.float32(2.0**-ls)
-        su = _wrap(s[band] * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), period) * f
-        sv = np.clip((d[band] - np.float32(g.profile.lo)) / np.float32(STRIP_TEXEL) - 0.5, 0, None) * f
-        sv = np.minimum(sv, np.float32(strip.shape[0] - 1))
-        road = cv2.remap(strip, su, sv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        grass = _world_lookup(g.terrain, lt, x[band], zz[band])
-        light = _world_lookup(g.overlay, lo, x[band], zz[band])
-        grey = cv2.multiply(np.where(on_strip[band], road, grass), light, scale=1 / 128)
-        np.copyto(img[first + a : first + b], grey, where=valid[band])
-    inv_depth[first:] = np.where(valid, w, 0)
+    to_grid = np.array([[1 / g.grid.step, 0, -g.grid.x0 / g.grid.step], [0, 1 / g.grid.step, -g.grid.z0 / g.grid.step],
+                        [0, 0, 1]])  # fmt: skip
+    rows = HEIGHT - first
+    Hf = H @ np.array([[1.0, 0, 0], [0, 1, first], [0, 0, 1]])  # ground-row pixel -> world (x, z)
+    sd = cv2.warpPerspective(g.grid.sd, to_grid @ Hf, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT,
+                             borderValue=(0, 1e4, 0, 0))  # fmt: skip
+    s, d = cv2.split(sd)
+    on_strip = cv2.inRange(d, g.profile.lo, g.profile.hi)
+    su = _wrap(s * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), STRIP_PERIOD / STRIP_TEXEL)  # level-0 texels
+    sv = np.maximum((d - np.float32(g.profile.lo)) * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), 0)
+    grey = np.zeros((rows, WIDTH), np.uint8)
+    light = np.zeros((rows, WIDTH), np.uint8)
+    # Each texture in bands of rows of one mip level, and only over the rectangle where it shows.
+    road_px = cv2.bitwise_and(on_strip, valid)
+    grass_px = cv2.bitwise_and(cv2.bitwise_not(on_strip), valid)
+    for (a, b), (c0, c1), lv in _bands(keys[:, 0], cv2.boundingRect(road_px)):
+        strip = g.strip.levels[lv]
+        f = np.float32(2.0**-lv)
+        u, v = su[a:b, c0:c1] * f, np.minimum(sv[a:b, c0:c1] * f, np.float32(strip.shape[0] - 1))
+        road = cv2.remap(strip, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        cv2.copyTo(road, road_px[a:b, c0:c1], grey[a:b, c0:c1])
+    for out, tex, col, where in ((grey, g.terrain, 1, grass_px), (light, g.overlay, 2, valid)):
+        for (a, b), (c0, c1), lv in _bands(keys[:, col], cv2.boundingRect(where)):
+            Hb = _tiling(tex, lv, centre) @ Hf @ np.array([[1.0, 0, c0], [0, 1, a], [0, 0, 1]])
+            part = cv2.warpPerspective(tex.levels[lv], Hb, (c1 - c0, b - a), flags=_WARP, borderMode=cv2.BORDER_WRAP)
+            if out is grey:
+                cv2.copyTo(part, where[a:b, c0:c1], out[a:b, c0:c1])
+            else:
+                out[a:b, c0:c1] = part
+    cv2.copyTo(cv2.multiply(grey, light, scale=1 / 128), valid, img[first:])
+    inv_depth[first:] = cv2.max(w, 0.0)
+
+
+def _bands(levels: np.ndarray, rect: tuple[int, int, int, int]):
+    """((first, stop) rows, (first, stop) columns, level) of the runs of rows with one mip level
+    (levels: per row) inside a rectangle (x, y, w, h), as cv2.boundingRect gives it."""
+    x, y, w, h = rect
+    if w == 0:
+        return []
+    lv = levels[y : y + h]
+    starts = np.flatnonzero(np.diff(lv, prepend=-1))
+    stops = np.append(starts[1:], h)
+    return [((y + int(a), y + int(b)), (x, x + w), int(lv[a])) for a, b in zip(starts, stops, strict=True)]
 
 
 def _wrap(x: np.ndarray, n: float) -> np.ndarray:
@@ -120,16 +185,6 @@ def _wrap(x: np.ndarray, n: float) -> np.ndarray:
     np.floor(y, out=y)
     y *= np.float32(n)
     return np.subtract(x, y, out=y)
-
-
-def _world_lookup(tex, level: int, x: np.ndarray, z: np.ndarray) -> np.ndarray:
-    """Sample a texture tiling the world's x, z plane (texel centres at (i + 0.5) texel)."""
-    t = tex.levels[level]
-    f = np.float32(2.0**-level / tex.texel)
-    half = np.float32(0.5 * 2.0**-level)
-    u = _wrap(x * f - half, t.shape[1])
-    v = _wrap(z * f - half, t.shape[0])
-    return cv2.remap(t, u, v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
 
 
 def _clip_near(M: np.ndarray) -> np.ndarray | None:
@@ -154,8 +209,7 @@ def _shoelace(p: np.ndarray) -> np.ndarray:
     return 0.5 * np.abs(np.sum(x * np.roll(y, -1, axis=-1) - np.roll(x, -1, axis=-1) * y, axis=-1))
 
 
-def _draw_quads(scene: Scene, R_c_w: np.ndarray, t_c_w: np.ndarray, centre: np.ndarray, img, inv_depth) -> None:
-    q = scene.quads
+def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, motion: Motion | None = None):
     if not len(q):
         return
     # M = [R e1, R e2, R O + t] per quad: camera coordinates are M (a, b, 1).
@@ -206,6 +260,8 @@ def _draw_quads(scene: Scene, R_c_w: np.ndarray, t_c_w: np.ndarray, centre: np.n
     uv = q.uv[idx]
     du, dv = uv[:, 2] - uv[:, 0], uv[:, 3] - uv[:, 1]
     texels = np.abs(du * dv) * visible_uv[idx] / np.maximum(screen[idx], 1e-9)
+    if motion is not None:  # motion blur: a pixel sees `blur` pixels' worth of the surface along the motion
+        texels *= np.maximum(motion.blur_px(M[idx] @ np.array([0.5, 0.5, 1.0])), 1.0)
     n_levels = np.array([len(scene.textures[t].levels) for t in q.texture[idx]])
     levels = np.minimum(_level(np.sqrt(texels), 99), n_levels - 1)
     f = 2.0**-levels
@@ -217,69 +273,220 @@ def _draw_quads(scene: Scene, R_c_w: np.ndarray, t_c_w: np.ndarray, centre: np.n
     shift = np.zeros((len(idx), 3, 3))
     shift[:, 0, 0] = shift[:, 1, 1] = shift[:, 2, 2] = 1
     shift[:, 0, 2], shift[:, 1, 2] = box[:, 0], box[:, 1]
-    warp = to_texel @ G @ shift  # bounding-box pixel -> texel of the chosen level
-    mask_warp = _TO_MASK @ G @ shift  # bounding-box pixel -> (2a - 0.5, 2b - 0.5)
+    Gb = G @ shift  # bounding-box pixel -> (a/z, b/z, 1/z)
+    warp = to_texel @ Gb  # bounding-box pixel -> texel of the chosen level
+    # On the quad iff 0 <= a < 1 and 0 <= b < 1 where 1/z > 0 (which the depth test checks, the
+    # z-buffer being >= 0). With 1/z > 0 these are four linear inequalities in the pixel,
+    # l(x, y) = G_0 p >= 0, (G_2 - G_0) p > 0, G_1 p >= 0, (G_2 - G_1) p > 0: on each row an
+    # interval of x, exactly the pixel centres inside the quad's outline.
+    lines = np.stack([Gb[:, 0], Gb[:, 2] - Gb[:, 0], Gb[:, 1], Gb[:, 2] - Gb[:, 1]], axis=1)  # (n, 4, 3)
     w_max = (1.0 / nearest).astype(np.float32)
-    for k, i in enumerate(idx):
+
+    def draw(k: int) -> None:
+        i = idx[k]
         ax, ay, bx, by = box[k]
         zbuf = inv_depth[ay:by, ax:bx]
         if w_max[k] <= zbuf.min():
-            continue  # everything in its box is nearer: hidden
+            return  # everything in its box is nearer: hidden
+        j = slot[k]
+        if not has_rows[j]:
+            return
+        first = int(first_row[j])
+        lo, hi = span_lo[j, first : last_row[j] + 1, None], span_hi[j, first : last_row[j] + 1, None]
         g = G32[k]
-        W = (g[2, 0] * _XS[ax:bx] + g[2, 2]) + g[2, 1] * _YS[ay:by]  # 1/z on the quad's plane
-        # On the quad iff 0 <= a, b < 1: the nearest texel of a 2x2 mask spanning [-0.5, 1.5]^2 in
-        # (2a - 0.5, 2b - 0.5) is one of its own. Pixels whose ray meets the plane behind the
-        # camera have W < 0 and fail the depth test.
-        inside = cv2.warpPerspective(_MASK, mask_warp[k], (bx - ax, by - ay), flags=_NEAREST,
-                                     borderMode=cv2.BORDER_CONSTANT, borderValue=0)  # fmt: skip
-        mask = (W > zbuf) & inside.view(bool)
-        if not mask.any():
-            continue
+        W = (g[2, 0] * _XS[ax:bx] + g[2, 2]) + g[2, 1] * _YS[ay + first : ay + first + len(lo)]  # 1/z
+        zb = zbuf[first : first + len(lo)]
+        mask = (_IX[: bx - ax] >= lo) & (_IX[: bx - ax] <= hi) & (W > zb)
+        rx, ry, rw, rh = cv2.boundingRect(mask.view(np.uint8))
+        if rw == 0:
+            return
+        # Only the rectangle the quad shows in is textured.
+        mask, W = mask[ry : ry + rh, rx : rx + rw].view(np.uint8), W[ry : ry + rh, rx : rx + rw]
+        y0 = ay + first + ry
+        x0 = ax + rx
+        under = img[y0 : y0 + rh, x0 : x0 + rw]
+        zb = inv_depth[y0 : y0 + rh, x0 : x0 + rw]
         tex = scene.textures[q.texture[i]]
+        sub = warp[k] @ np.array([[1.0, 0, rx], [0, 1, first + ry], [0, 0, 1]])
         # BORDER_WRAP: walls, rails and barriers tile along u; elsewhere it only touches edge texels.
-        patch = cv2.warpPerspective(
-            tex.levels[levels[k]], warp[k], (bx - ax, by - ay), flags=_WARP, borderMode=cv2.BORDER_WRAP
-        )
+        patch = cv2.warpPerspective(tex.levels[levels[k]], sub, (rw, rh), flags=_WARP, borderMode=cv2.BORDER_WRAP)
         if blended[k]:
             patch, alpha = cv2.split(patch)
         if q.shade[i] != 1.0:
             patch = cv2.convertScaleAbs(patch, alpha=float(q.shade[i]))
         if not blended[k]:
-            np.copyto(img[ay:by, ax:bx], patch, where=mask)
-            np.copyto(zbuf, W, where=mask)
-            continue
+            cv2.copyTo(patch, mask, under)
+            cv2.copyTo(W, mask, zb)
+            return
         # Alpha as coverage: leaves, boards and posts get smooth (anti-aliased) outlines; the
         # surface takes over the depth where it covers more than half the pixel.
-        cover = np.where(mask, alpha, 0).astype(np.float32) * np.float32(1 / 255)
-        under = img[ay:by, ax:bx]
+        alpha = alpha * mask  # mask: 0 or 1
+        cover = alpha.astype(np.float32) * np.float32(1 / 255)
         under[...] = cv2.blendLinear(patch, under, cover, 1 - cover)
-        np.copyto(zbuf, W, where=cover >= 0.5)
+        # (cv2.threshold, not cv2.compare with a number: that reads a 1x1 array as a scalar too)
+        cv2.copyTo(W, cv2.threshold(alpha, 127, 255, cv2.THRESH_BINARY)[1], zb)
+
+    # Quads with small boxes (far away, thin) cost more in Python than in pixels: they are drawn
+    # together, pixel by pixel (_draw_small). Order: large opaque ones front to back, the small
+    # opaque ones (a z-buffer does not mind the order), the small blended ones back to front
+    # (before the large blended ones, which are mostly nearer: where a small blended quad lies in
+    # front of a large one, only their soft edges compose in the other order), the large blended
+    # ones back to front.
+    area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
+    small = area <= SMALL_BOX
+    ks = np.arange(len(idx))
+    slot = np.cumsum(~small) - 1  # k -> row of the large quads' span tables
+    has_rows, first_row, last_row, span_lo, span_hi = _row_spans(lines[~small], box[~small])
+    for k in ks[~small & ~blended]:
+        draw(k)
+    for sel in (ks[small & ~blended], ks[small & blended]):
+        if sel.size:
+            _draw_small(scene, q, idx[sel], box[sel], Gb[sel], warp[sel], levels[sel], img, inv_depth)
+    for k in ks[~small & blended]:
+        draw(k)
 
 
-def render_view(scene: Scene, T_w_c: np.ndarray, with_depth: bool = False):
-    """The grey image (HEIGHT, WIDTH) uint8 of a camera with intrinsics K at pose T_w_c (4, 4).
+def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_depth) -> None:
+    """Quads with small boxes, all at once and pixel by pixel: the same tests as the large ones
+    (inside the outline, nearer than the z-buffer), bilinear texels of the same mip levels.
+    Opaque ones: the nearest per pixel wins. Blended ones (back to front in `idx`): where several
+    cover one pixel they compose in their order, one layer at a time."""
+    w, h = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
+    area = w * h
+    owner = np.repeat(np.arange(len(idx)), area)
+    local = np.arange(owner.size) - np.repeat(np.cumsum(area) - area, area)
+    lx = (local % w[owner]).astype(np.float64)
+    ly = (local // w[owner]).astype(np.float64)
+    px = box[owner, 0] + lx.astype(np.int64)
+    py = box[owner, 1] + ly.astype(np.int64)
+    g = Gb[owner]  # (P, 3, 3)
+    A = g[:, 0, 0] * lx + g[:, 0, 1] * ly + g[:, 0, 2]  # a / z
+    B = g[:, 1, 0] * lx + g[:, 1, 1] * ly + g[:, 1, 2]  # b / z
+    W = g[:, 2, 0] * lx + g[:, 2, 1] * ly + g[:, 2, 2]  # 1 / z
+    # 0 <= a < 1, 0 <= b < 1 with 1/z > 0 (the z-buffer is >= 0); W in float32, as the large quads'.
+    W32 = W.astype(np.float32)
+    hit = (A >= 0) & (A < W) & (B >= 0) & (B < W) & (W32 > inv_depth[py, px])
+    if not hit.any():
+        return
+    owner, px, py, W32, lx, ly = owner[hit], px[hit], py[hit], W32[hit], lx[hit], ly[hit]
+    t = warp[owner]  # box pixel -> texel (homogeneous)
+    tw = t[:, 2, 0] * lx + t[:, 2, 1] * ly + t[:, 2, 2]
+    u = ((t[:, 0, 0] * lx + t[:, 0, 1] * ly + t[:, 0, 2]) / tw).astype(np.float32)
+    v = ((t[:, 1, 0] * lx + t[:, 1, 1] * ly + t[:, 1, 2]) / tw).astype(np.float32)
+    tex_id = q.texture[idx][owner]
+    level = levels[owner]
+    blended = scene.textures[int(tex_id[0])].alpha
+    grey = np.empty(owner.size, np.float32)
+    alpha = np.empty(owner.size, np.float32) if blended else None
+    key = tex_id.astype(np.int64) * 64 + level
+    order = np.argsort(key, kind="stable")
+    bounds = np.flatnonzero(np.diff(key[order], prepend=-1))
+    for a, b in zip(bounds, np.append(bounds[1:], order.size), strict=True):
+        sel = order[a:b]
+        src = scene.textures[int(tex_id[sel[0]])].levels[int(level[sel[0]])]
+        out = cv2.remap(src, u[sel][None, :], v[sel][None, :], cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+        if blended:
+            grey[sel], alpha[sel] = out[0, :, 0], out[0, :, 1]
+        else:
+            grey[sel] = out[0]
+    shade = q.shade[idx][owner]
+    value = np.clip(np.rint(grey * shade), 0, 255)  # as cv2.convertScaleAbs: rounded, saturated
+    pid = py * WIDTH + px
+    if not blended:
+        first = np.lexsort((-W32, pid))  # per pixel the nearest first
+        keep = first[np.flatnonzero(np.diff(pid[first], prepend=-1))]
+        img[py[keep], px[keep]] = value[keep]
+        inv_depth[py[keep], px[keep]] = W32[keep]
+        return
+    seq = np.lexsort((owner, pid))  # per pixel in drawing order (owner: back to front)
+    starts = np.flatnonzero(np.diff(pid[seq], prepend=-1))
+    rank = np.arange(seq.size) - np.repeat(starts, np.diff(np.append(starts, seq.size)))
+    for r in range(int(rank.max()) + 1):
+        layer = seq[rank == r]
+        lpx, lpy = px[layer], py[layer]
+        on = W32[layer] > inv_depth[lpy, lpx]  # earlier layers may have come nearer
+        layer, lpx, lpy = layer[on], lpx[on], lpy[on]
+        cover = alpha[layer] * np.float32(1 / 255)
+        under = img[lpy, lpx].astype(np.float32)
+        img[lpy, lpx] = np.clip(np.rint(value[layer] * cover + under * (1 - cover)), 0, 255)
+        solid = alpha[layer] >= 128
+        inv_depth[lpy[solid], lpx[solid]] = W32[layer][solid]
 
-    with_depth: also return the inverse depth 1/z (HEIGHT, WIDTH) float32 of every pixel (0: sky).
-    """
-    T_w_c = np.asarray(T_w_c, dtype=np.float64)
-    R_w_c, centre = T_w_c[:3, :3], T_w_c[:3, 3]
-    R_c_w = R_w_c.T
+
+def _row_spans(lines: np.ndarray, box: np.ndarray):
+    """Per box row y, the pixel centres x with l(x, y) = a x + b y + c >= 0 for all four lines of
+    each quad, (n, 4, 3) in box coordinates: (n,) any row, (n,) first and last such row, and
+    (n, rows) lowest and highest x (lowest > highest on rows without any)."""
+    n = len(lines)
+    if not n:
+        z = np.zeros((0, 0), np.int32)
+        return np.zeros(0, bool), np.zeros(0, int), np.zeros(0, int), z, z
+    h, w = box[:, 3] - box[:, 1], box[:, 2] - box[:, 0]
+    y = np.arange(int(h.max()), dtype=np.float64)
+    a = lines[:, :, 0:1]
+    rest = lines[:, :, 1:2] * y + lines[:, :, 2:3]  # (n, 4, rows): l = a x + rest
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -rest / a  # x where l = 0
+    lo = np.max(np.where(a > 0, bound, -np.inf), axis=1)
+    hi = np.min(np.where(a < 0, bound, np.inf), axis=1)
+    flat = np.any((a == 0) & (rest < 0), axis=1)  # a line parallel to the rows, the row outside it
+    lo = np.maximum(np.ceil(lo), 0)
+    hi = np.minimum(np.floor(hi), (w - 1)[:, None])
+    ok = (lo <= hi) & ~flat & (y < h[:, None])
+    has = ok.any(axis=1)
+    first = np.argmax(ok, axis=1)
+    last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+    lo = np.where(ok, lo, 1).astype(np.int32)
+    hi = np.where(ok, hi, 0).astype(np.int32)
+    return has, first, last, lo, hi
+
+
+def _views(scene: Scene, poses: dict[str, np.ndarray], quads: Quads | None, with_depth: bool, motion=None):
+    """Render cameras that share one rotation (a rectified rig): {camera: image or (image, 1/z)}."""
+    R_w_c = next(iter(poses.values()))[:3, :3]
     ray = R_w_c @ K_INV  # pixel (u, v, 1) -> world direction at unit camera depth
-    img = np.zeros((HEIGHT, WIDTH), np.uint8)
-    inv_depth = np.zeros((HEIGHT, WIDTH), np.float32)
     # Rows with some sky (ray pointing up or level) and rows with some ground (ray pointing down).
     ends = np.array([0.0, WIDTH - 1.0])
     ry = ray[1, 0] * ends[None, :] + ray[1, 1] * np.arange(HEIGHT)[:, None] + ray[1, 2]
     sky_rows = np.flatnonzero(ry.min(axis=1) <= 0)
     ground_rows = np.flatnonzero(ry.max(axis=1) > 0)
-    if sky_rows.size:
-        _draw_sky(scene, ray, int(sky_rows.max()) + 1, img)
-    if ground_rows.size:
-        _draw_ground(scene, ray, centre, int(ground_rows.min()), img, inv_depth)
-    _draw_quads(scene, R_c_w, -R_c_w @ centre, centre, img, inv_depth)
-    return (img, inv_depth) if with_depth else img
+    sky = _sky(scene, ray, int(sky_rows.max()) + 1) if sky_rows.size else None
+    quads = scene.quads if quads is None else quads
+    out = {}
+    for cam, T_w_c in poses.items():
+        centre = T_w_c[:3, 3]
+        img = np.zeros((HEIGHT, WIDTH), np.uint8)
+        inv_depth = np.zeros((HEIGHT, WIDTH), np.float32)
+        if sky is not None:
+            img[: len(sky)] = sky
+        if ground_rows.size:
+            _draw_ground(scene, ray, centre, int(ground_rows.min()), img, inv_depth, motion)
+        _draw_quads(scene, quads, R_w_c.T, -R_w_c.T @ centre, centre, img, inv_depth, motion)
+        out[cam] = (img, inv_depth) if with_depth else img
+    return out
 
 
-def render_stereo(scene: Scene, T_w_c0: np.ndarray, cameras=("image_0", "image_1")) -> dict[str, np.ndarray]:
-    """The images of the rig's cameras at the camera-0 pose T_w_c0: {camera: (HEIGHT, WIDTH) uint8}."""
-    return {cam: render_view(scene, np.asarray(T_w_c0) @ T_c0_camera(cam)) for cam in cameras}
+def render_view(
+    scene: Scene, T_w_c: np.ndarray, with_depth: bool = False, quads: Quads | None = None, motion: Motion | None = None
+):
+    """The grey image (HEIGHT, WIDTH) uint8 of a camera with intrinsics K at pose T_w_c (4, 4).
+
+    with_depth: also return the inverse depth 1/z (HEIGHT, WIDTH) float32 of every pixel (0: sky).
+    quads: what stands on the ground (default the scene's own; dataset.py adds the moving traffic).
+    motion: the camera's motion during the exposure, for motion blur (None: a still frame).
+    """
+    return _views(scene, {"view": np.asarray(T_w_c, dtype=np.float64)}, quads, with_depth, motion)["view"]
+
+
+def render_stereo(
+    scene: Scene,
+    T_w_c0: np.ndarray,
+    cameras=("image_0", "image_1"),
+    quads: Quads | None = None,
+    with_depth: bool = False,
+    motion: Motion | None = None,
+) -> dict:
+    """The images of the rig's cameras at the camera-0 pose T_w_c0: {camera: (HEIGHT, WIDTH) uint8}
+    (or (image, inverse depth) with_depth). The cameras share the rotation, hence the sky."""
+    T_w_c0 = np.asarray(T_w_c0, dtype=np.float64)
+    return _views(scene, {cam: T_w_c0 @ T_c0_camera(cam) for cam in cameras}, quads, with_depth, motion)
