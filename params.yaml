@@ -9,8 +9,19 @@ data:
     frames: 300              # per sequence, 10 Hz
     seed: 0
     highway: ['01']          # motorway sequences (21-25 m/s, as KITTI 01); the others drive in town
-    exposure: false          # slow random exposure drift
-    noise: 0.0               # Gaussian sensor noise, std in grey levels
+    # camera and world, calibrated against real KITTI (bench/bench_realism.py; README: data sources)
+    exposure: true           # slow auto-exposure drift
+    gain: 1.25               # exposure gain (bright sky and walls saturate)
+    noise: 0.9               # temporal read noise, std in grey levels
+    shot_noise: 0.012        # photon noise, variance per grey level
+    fixed_pattern: 0.5       # fixed-pattern noise per pixel (half per column), std in grey levels
+    vignetting: 0.2          # corners this much darker
+    blur: 0.6                # optical blur, Gaussian sigma in px
+    motion_blur: 2.0         # exposure time in ms (motion blur grows with speed); 0 = off
+    traffic: 1.0             # moving vehicles, both directions and pulling out; 0 = a static world
+    vegetation: 1.0          # amount of trees and hedges
+    shadows: 0.8             # darkness of cast shadows
+    png_compression: 0       # zlib level 0-9 (0: fastest, about 0.47 MB a frame)
     workers: 0               # rendering processes; 0 = one per core
   kitti:
     base_url: https://s3.eu-central-1.amazonaws.com/avg-kitti/   # the KITTI host, or a mirror

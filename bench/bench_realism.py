@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import pickle
 import time
 from pathlib import Path
 
@@ -32,6 +33,7 @@ def main() -> None:
     parser.add_argument("--figure", type=Path, default=Path("realism.png"))
     parser.add_argument("--json", type=Path, default=None, help="also write the table as JSON")
     parser.add_argument("--features", type=int, default=2000, help="SIFT features of the baselines")
+    parser.add_argument("--real-cache", type=Path, default=None, help="keep the real slice's measurement here")
     args = parser.parse_args()
 
     import cv2
@@ -71,19 +73,45 @@ def main() -> None:
     synthetic = FrameSet(f"synthetic {args.sequence}", left, right, seq.trajectory.poses, P["P0"], P["P1"])
     say(f"{synthetic.name}: rendered {n} frames ({s} stereo)")
 
-    m_real = measure(real, args.features, progress=say)
+    if args.real_cache is not None and args.real_cache.is_file():
+        m_real = pickle.loads(args.real_cache.read_bytes())  # the real frames do not change
+    else:
+        m_real = measure(real, args.features, progress=say)
+        if args.real_cache is not None:
+            args.real_cache.write_bytes(pickle.dumps(m_real))
     m_syn = measure(synthetic, args.features, progress=say)
     rows = realism_table(m_real, m_syn)
     print()
     for m in (m_real, m_syn):
         print(f"{m.name}: path {m.path_length:.0f} m ({m.stereo_path_length:.0f} m with stereo frames)")
     print(format_table(rows, "KITTI", "synthetic"))
+    _ground_truth_noise(args.kitti, args.real_sequence, len(real.right))
     met = [r.ok for r in rows if r.ok is not None]
     print(f"targets met: {sum(met)} of {len(met)}")
     draw_realism_figure(args.figure, [real, synthetic], [m_real, m_syn])
     print(f"figure: {args.figure}")
     if args.json:
         args.json.write_text(json.dumps(table_records(rows), indent=1, default=float) + "\n")
+
+
+def _ground_truth_noise(root: Path, sequence: str, frames: int) -> None:
+    """Per-frame RPE of the published trajectories of the real slice (README of ../shared/kitti): the
+    floor the ground truth's own noise sets, whatever the method."""
+    import numpy as np
+
+    from wganvo.data.kitti import read_poses
+    from wganvo.evaluation.kitti_metric import score_trajectory
+
+    gt_path = root / "poses" / f"{sequence}.txt"
+    for label, folder in (("ORB-SLAM2 stereo", "d"), ("LiDAR odometry", "c")):
+        path = root / "trajectories" / folder / f"{sequence}.txt"
+        if not (path.is_file() and gt_path.is_file()) or frames < 2:
+            continue
+        gt, est = read_poses(gt_path)[:frames], read_poses(path)[:frames]
+        score = score_trajectory(gt, est, align="none")
+        step = float(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).mean())
+        rpe = f"{100 * score.rpe_t / step:.2f} % of the step, {score.rpe_r:.4f} deg"
+        print(f"per-frame RPE of published {label} on these {frames} real frames: {rpe} (the ground truth's noise)")
 
 
 if __name__ == "__main__":

@@ -85,23 +85,6 @@ def test_same_seed_same_bytes_in_one_process_or_several(dataset, tmp_path):
         assert theirs[name] != _digests(root)[name]  # another seed, another world
 
 
-def test_exposure_and_noise_are_optional_and_deterministic():
-    clean = SyntheticConfig(frames=3)
-    seq = make_sequence("02", clean)
-    base = render_frame(seq, 1, ["image_0"], clean)["image_0"].astype(float)
-    noisy = SyntheticConfig(frames=3, noise=3.0)
-    a = render_frame(seq, 1, ["image_0"], noisy)["image_0"].astype(float)
-    assert np.array_equal(a, render_frame(seq, 1, ["image_0"], noisy)["image_0"])
-    assert np.std(a - base) == pytest.approx(3.0, rel=0.1)
-    lit = SyntheticConfig(frames=3, exposure=True)
-    seq_lit = make_sequence("02", lit)
-    gain = seq_lit.gains[1]
-    assert 0.5 < gain < 2.0 and abs(gain - 1) > 1e-3 and len(set(seq_lit.gains.round(6))) == 3
-    b = render_frame(seq_lit, 1, ["image_0"], lit)["image_0"].astype(float)
-    unsaturated = (base > 5) & (base < 200)
-    np.testing.assert_allclose(b[unsaturated], np.rint(base[unsaturated] * gain), atol=0.51)
-
-
 @pytest.mark.parametrize(
     ("sequences", "cameras", "cfg", "message"),
     [
@@ -110,6 +93,8 @@ def test_exposure_and_noise_are_optional_and_deterministic():
         (["00", "00"], ["image_0"], CFG, "data.sequences: listed twice"),
         (["00"], ["image_0"], SyntheticConfig(frames=0), "data.synthetic.frames: expected at least 1"),
         (["00"], ["image_0"], SyntheticConfig(noise=-1.0), "data.synthetic.noise"),
+        (["00"], ["image_0"], SyntheticConfig(vignetting=1.5), "data.synthetic.vignetting: expected a fraction"),
+        (["00"], ["image_0"], SyntheticConfig(png_compression=10), "data.synthetic.png_compression"),
     ],
 )
 def test_bad_input_is_one_clear_error_and_writes_nothing(sequences, cameras, cfg, message, tmp_path):

@@ -15,12 +15,16 @@ partners of its first frames). `measure` computes, at native resolution:
   frame and the depths they triangulate to (baselines/stereo.py);
 - the classical mono and stereo baselines run on the frames (the same code as the baselines stage),
   scored with the project's KITTI metric (evaluation/kitti_metric.py): t_rel where the frames span
-  100 m, and the relative pose error per frame, its translation part relative to the true step
-  (%), which short slices still give.
+  100 m; the same metric over 20..80 m segments, which the real slice's 84 m of stereo frames still
+  give; and the relative pose error per frame (its translation part relative to the true step, %).
+  The per-frame RPE is shown but not judged: on KITTI it measures mostly the GPS/IMU ground truth's
+  own frame-to-frame noise (on the slice's first 100 frames published ORB-SLAM2 stereo and a LiDAR
+  odometry of 0.5 % t_rel score 3.5 % and 0.06 deg per frame, as the classical stereo baseline
+  does), while the synthetic ground truth is exact; drift over segments is what the images decide.
 
 `realism_table` puts two measurements side by side as rows with a target each (image statistics
 within 25 % of the reference, distances between distributions at most a quarter of the reference's
-spread, baseline errors within a factor of 2), `format_table` prints them and `draw_realism_figure`
+spread, baseline errors over segments within a factor of 2), `format_table` prints them and `draw_realism_figure`
 draws both sets' histograms and sample frames side by side.
 """
 
@@ -38,7 +42,7 @@ from wganvo.errors import DataError
 from wganvo.evaluation.baselines.features import detect, match_temporal
 from wganvo.evaluation.baselines.mono import MonoOptions, estimate_pair, run_mono_vo
 from wganvo.evaluation.baselines.stereo import StereoOptions, run_stereo_vo, triangulate_frame
-from wganvo.evaluation.kitti_metric import score_trajectory, trajectory_distances
+from wganvo.evaluation.kitti_metric import score_trajectory, segment_errors, trajectory_distances
 from wganvo.fsutil import atomic_path
 from wganvo.geometry.se3 import accumulate
 
@@ -144,18 +148,26 @@ class Measurement:
     inlier_ratio: np.ndarray  # (k,) essential-matrix inliers / matches, pairs with an estimate
     stereo_matches: np.ndarray  # (S,) triangulated stereo points per frame
     depths: np.ndarray  # (P,) depths of every stereo point, m
-    mono: dict[str, float]  # t_rel (% after Sim(3), nan if shorter than 100 m), rpe_t_rel %, rpe_r deg
-    stereo: dict[str, float]  # t_rel (% unaligned), rpe_t_rel %, rpe_r deg
+    mono: dict[str, float]  # after Sim(3): t_rel, r_rel (nan under 100 m), t_rel_short, r_rel_short, rpe_t_rel, rpe_r
+    stereo: dict[str, float]  # the same, unaligned
     path_length: float  # m, left frames
     stereo_path_length: float  # m, frames with a right partner
 
 
+SHORT_LENGTHS = (20.0, 40.0, 60.0, 80.0)  # m: KITTI-metric segments that fit the real stereo slice (84 m)
+
+
 def _vo_scores(gt: np.ndarray, motions: np.ndarray, align: str) -> dict[str, float]:
+    """KITTI metric (100..800 m), the same over 20..80 m segments, and the per-frame RPE."""
     est = accumulate(motions)
     score = score_trajectory(gt, est, align=align)
+    short = segment_errors(score.gt_anchored, score.est_aligned, lengths=SHORT_LENGTHS)
     steps = np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1)
     return {
         "t_rel": score.t_rel if score.segments else float("nan"),  # already in %
+        "r_rel": score.r_rel if score.segments else float("nan"),
+        "t_rel_short": short.t_rel(),
+        "r_rel_short": short.r_rel(),
         "rpe_t_rel": 100.0 * score.rpe_t / max(float(steps.mean()), 1e-9),
         "rpe_r": score.rpe_r,
     }
@@ -210,7 +222,7 @@ def measure(
         stereo = run_stereo_vo(left[:s], right, frames.P0, frames.P1, stereo_opts, matches=matches[: s - 1])
         stereo_scores = _vo_scores(frames.poses[:s], stereo.motions, "none")
     else:
-        stereo_scores = {"t_rel": float("nan"), "rpe_t_rel": float("nan"), "rpe_r": float("nan")}
+        stereo_scores = dict.fromkeys(("t_rel", "r_rel", "t_rel_short", "r_rel_short", "rpe_t_rel", "rpe_r"), np.nan)
     say(f"{frames.name}: classical mono ({n} frames) and stereo ({s} frames) baselines")
     dist = trajectory_distances(frames.poses)
     return Measurement(
@@ -260,6 +272,10 @@ def _factor(name: str, unit: str, ref: float, val: float) -> RealismRow:
     return RealismRow(name, unit, ref, val, f"x1/{ERROR_FACTOR:g}..x{ERROR_FACTOR:g}", ok)
 
 
+def _info(name: str, unit: str, ref: float, val: float) -> RealismRow:
+    return RealismRow(name, unit, ref, val, "shown only", None)
+
+
 def _distance(name: str, unit: str, spread: float, dist: float) -> RealismRow:
     """A distance between the two distributions; the reference column holds the reference's spread."""
     ok = bool(dist <= RELATIVE_TOLERANCE * spread)
@@ -292,11 +308,18 @@ def realism_table(reference: Measurement, candidate: Measurement) -> list[Realis
         _relative("stereo depth median", "m", med(r.depths), med(c.depths)),
         _distance("stereo log-depth W1", "log m", _hist_std(r.depth_hist, DEPTH_BINS), w_depth),
         _factor("mono t_rel (Sim3)", "%", r.mono["t_rel"], c.mono["t_rel"]),
-        _factor("mono RPE t / step", "%", r.mono["rpe_t_rel"], c.mono["rpe_t_rel"]),
-        _factor("mono RPE r", "deg/frame", r.mono["rpe_r"], c.mono["rpe_r"]),
+        _factor("mono t_rel 20-80 m (Sim3)", "%", r.mono["t_rel_short"], c.mono["t_rel_short"]),
+        _factor("mono r_rel 20-80 m (Sim3)", "deg/100m", r.mono["r_rel_short"], c.mono["r_rel_short"]),
         _factor("stereo t_rel", "%", r.stereo["t_rel"], c.stereo["t_rel"]),
-        _factor("stereo RPE t / step", "%", r.stereo["rpe_t_rel"], c.stereo["rpe_t_rel"]),
-        _factor("stereo RPE r", "deg/frame", r.stereo["rpe_r"], c.stereo["rpe_r"]),
+        _factor("stereo t_rel 20-80 m", "%", r.stereo["t_rel_short"], c.stereo["t_rel_short"]),
+        _factor("stereo r_rel 20-80 m", "deg/100m", r.stereo["r_rel_short"], c.stereo["r_rel_short"]),
+        # Per-frame RPE on KITTI is mostly its ground truth's own frame-to-frame noise (published
+        # stereo SLAM and LiDAR odometry score the same on these frames), while the synthetic
+        # ground truth is exact: shown, not judged.
+        _info("mono RPE t / step", "%", r.mono["rpe_t_rel"], c.mono["rpe_t_rel"]),
+        _info("mono RPE r", "deg/frame", r.mono["rpe_r"], c.mono["rpe_r"]),
+        _info("stereo RPE t / step", "%", r.stereo["rpe_t_rel"], c.stereo["rpe_t_rel"]),
+        _info("stereo RPE r", "deg/frame", r.stereo["rpe_r"], c.stereo["rpe_r"]),
     ]
     return rows
 

@@ -1,12 +1,14 @@
 """The synthetic world: a procedurally rendered driving dataset in KITTI's layout and camera model.
 
 rig        the KITTI 00-02 stereo rig (K, baseline, calib.txt)
+sensor     what the camera does to the rendered image: blur, exposure, vignetting, noise
 motion     car-like trajectories on a flat road (and the road's centre path)
 road       the road's cross-section, its texture in road coordinates, road coordinates
 textures   mip-mapped textures and procedural noise
 materials  procedural surfaces: facades, walls, vegetation, vehicles, terrain, skyline, sky
 scene      the world of one sequence as data: ground, sky, textured quads
 layout     placing panels, boxes and trees along the road
+traffic    vehicles that move: oncoming, ahead, parked cars pulling out
 streets    town and motorway street types; build_scene
 render     exact pinhole rasterisation with a z-buffer
 dataset    sequences on disk in the KITTI layout, rendered in parallel

@@ -26,9 +26,9 @@ import numpy as np
 from wganvo.config import SyntheticConfig
 from wganvo.cores import resolve_workers
 from wganvo.data import kitti
-from wganvo.data.synthetic import rig
+from wganvo.data.synthetic import rig, sensor
 from wganvo.data.synthetic.motion import HIGHWAY, URBAN, Trajectory, make_trajectory
-from wganvo.data.synthetic.render import render_stereo
+from wganvo.data.synthetic.render import Motion, render_stereo
 from wganvo.data.synthetic.scene import Scene
 from wganvo.data.synthetic.streets import build_scene
 from wganvo.data.synthetic.textures import value_noise
@@ -47,6 +47,8 @@ class SyntheticSequence:
     trajectory: Trajectory
     scene: Scene
     gains: np.ndarray  # (N,) exposure gain per frame (all 1 without cfg.exposure)
+    velocity: np.ndarray | None = None  # (N, 3) camera-0 velocity in its own coordinates, m/s
+    angular: np.ndarray | None = None  # (N, 3) angular velocity in camera coordinates, rad/s
 
 
 def _rng(cfg: SyntheticConfig, sequence: str, *stream: int) -> np.random.Generator:
@@ -63,28 +65,53 @@ def make_sequence(sequence: str, cfg: SyntheticConfig) -> SyntheticSequence:
     """Trajectory, world and exposure of one sequence (about a second: textures and layout)."""
     _check_id(sequence, "sequence")
     trajectory = make_trajectory_for(sequence, cfg)
-    scene = build_scene(_rng(cfg, sequence, _STREAM_SCENE), trajectory)
+    scene = build_scene(_rng(cfg, sequence, _STREAM_SCENE), trajectory, cfg)
     n = len(trajectory.poses)
     gains = np.ones(n)
-    if cfg.exposure:  # slow auto-exposure drift, about +-25 %
+    if cfg.exposure:  # slow auto-exposure drift, about +-12 % (KITTI's exposure changes are gentle)
         drift = value_noise(_rng(cfg, sequence, _STREAM_EXPOSURE), (1, n + 64), 30.0)[0, :n]
-        gains = np.exp(0.25 * drift)
-    return SyntheticSequence(sequence, trajectory, scene, gains)
+        gains = np.exp(0.12 * drift)
+    velocity, angular = camera_motion(trajectory.poses)
+    return SyntheticSequence(sequence, trajectory, scene, gains, velocity, angular)
+
+
+def camera_motion(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3) velocity and (N, 3) angular velocity of the camera in its own coordinates at each frame
+    of (N, 4, 4) T_w_c, by central differences at FRAME_RATE (one-sided at the ends)."""
+    n = len(poses)
+    if n < 2:
+        return np.zeros((n, 3)), np.zeros((n, 3))
+    nxt = np.minimum(np.arange(n) + 1, n - 1)
+    prv = np.maximum(np.arange(n) - 1, 0)
+    dt = (nxt - prv) / rig.FRAME_RATE
+    R = poses[:, :3, :3]
+    velocity = np.einsum("nji,nj->ni", R, poses[nxt, :3, 3] - poses[prv, :3, 3]) / dt[:, None]
+    R_rel = np.transpose(R[prv], (0, 2, 1)) @ R[nxt]  # rotation over the interval, camera coordinates
+    angular = np.array([cv2.Rodrigues(r)[0].ravel() for r in R_rel]) / dt[:, None]
+    return velocity, angular
 
 
 def render_frame(seq: SyntheticSequence, index: int, cameras: Sequence[str], cfg: SyntheticConfig):
-    """{camera: (376, 1241) uint8} of frame `index`, with the configured exposure and noise."""
-    images = render_stereo(seq.scene, seq.trajectory.poses[index], cameras)
-    if not cfg.exposure and cfg.noise <= 0:
+    """{camera: (376, 1241) uint8} of frame `index`, as the configured camera records it (sensor.py)."""
+    motion = None
+    if cfg.motion_blur > 0 and seq.velocity is not None:
+        motion = Motion(seq.velocity[index], seq.angular[index], cfg.motion_blur * 1e-3)
+    images = render_stereo(seq.scene, seq.trajectory.poses[index], cameras, quads=seq.scene.quads_at(index), motion=motion)
+    if _ideal_camera(cfg):
         return images
     out = {}
     for cam, img in images.items():
-        x = img.astype(np.float32) * np.float32(seq.gains[index])
-        if cfg.noise > 0:
-            rng = _rng(cfg, seq.id, _STREAM_NOISE, index, rig.CAMERAS.index(cam))
-            x += rng.normal(0.0, cfg.noise, x.shape).astype(np.float32)
-        out[cam] = np.clip(np.rint(x), 0, 255).astype(np.uint8)
+        k = rig.CAMERAS.index(cam)
+        noise_seed = int(np.random.SeedSequence((cfg.seed, int(seq.id), _STREAM_NOISE, index, k)).generate_state(1)[0])
+        out[cam] = sensor.expose(img, float(seq.gains[index]), cfg, k, noise_seed & 0x7FFFFFFF)
     return out
+
+
+def _ideal_camera(cfg: SyntheticConfig) -> bool:
+    """No sensor effect at all: the rendered image is the frame."""
+    return not cfg.exposure and cfg.gain == 1 and not any(
+        (cfg.noise, cfg.shot_noise, cfg.fixed_pattern, cfg.vignetting, cfg.blur)
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -100,8 +127,13 @@ def write_sequence_files(out: Path, sequence: str, trajectory: Trajectory) -> No
     kitti.write_poses(kitti.poses_path(out, sequence), trajectory.poses)
 
 
-def _write_png(path: Path, image: np.ndarray) -> None:
-    ok, buf = cv2.imencode(".png", image)
+def _write_png(path: Path, image: np.ndarray, level: int) -> None:
+    # Level 0 with no row filter is the cheapest encoding (a copy and a checksum); libpng's default
+    # filter search and deflate cost more than rendering the frame at higher levels.
+    flags = [cv2.IMWRITE_PNG_COMPRESSION, level]
+    if level == 0:
+        flags += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_NONE]
+    ok, buf = cv2.imencode(".png", image, flags)
     if not ok:
         raise OSError(f"{path}: PNG encoding failed")
     path.write_bytes(buf.tobytes())
@@ -109,7 +141,7 @@ def _write_png(path: Path, image: np.ndarray) -> None:
 
 def _write_frame(out: Path, seq: SyntheticSequence, index: int, cameras, cfg) -> None:
     for cam, img in render_frame(seq, index, cameras, cfg).items():
-        _write_png(kitti.sequence_dir(out, seq.id) / cam / f"{index:06d}.png", img)
+        _write_png(kitti.sequence_dir(out, seq.id) / cam / f"{index:06d}.png", img, cfg.png_compression)
 
 
 # --------------------------------------------------------------------------------------------
@@ -179,8 +211,14 @@ def _check(sequences: Sequence[str], cameras: Sequence[str], cfg: SyntheticConfi
         raise ConfigError("data.cameras: empty (the synthetic world renders image_0 and image_1)")
     if cfg.frames < 1:
         raise ConfigError(f"data.synthetic.frames: expected at least 1, got {cfg.frames}")
-    if cfg.noise < 0:
-        raise ConfigError(f"data.synthetic.noise: expected >= 0, got {cfg.noise}")
+    for key in ("gain", "noise", "shot_noise", "fixed_pattern", "blur", "motion_blur", "traffic", "vegetation"):
+        if getattr(cfg, key) < 0:
+            raise ConfigError(f"data.synthetic.{key}: expected >= 0, got {getattr(cfg, key)}")
+    for key in ("vignetting", "shadows"):
+        if not 0 <= getattr(cfg, key) <= 1:
+            raise ConfigError(f"data.synthetic.{key}: expected a fraction in [0, 1], got {getattr(cfg, key)}")
+    if not 0 <= cfg.png_compression <= 9:
+        raise ConfigError(f"data.synthetic.png_compression: expected a zlib level 0-9, got {cfg.png_compression}")
     if cfg.workers < 0:
         raise ConfigError(f"data.synthetic.workers: expected >= 0 (0 = one per core), got {cfg.workers}")
 

@@ -28,6 +28,7 @@ class Layout:
         self.rng, self.path, self.grid, self.profile = rng, path, grid, profile
         self.textures: list[tx.Texture] = []
         self.rows: list[tuple] = []
+        self.parked: list[tuple[float, float, int, float]] = []  # (s, d, car, paint) of parked cars
         sun = rng.uniform(0, 2 * np.pi)
         self.sun = np.array([np.cos(sun), np.sin(sun)])  # horizontal direction to the sun in (x, z)
 
@@ -72,7 +73,7 @@ class Layout:
                 np.array([0.0, h1 - h0, 0.0]),
                 tex,
                 (u0, v0, u1, v1),
-                shade * (0.8 + 0.25 * lit),
+                shade * (0.4 + 0.85 * max(lit, 0.0)),  # skylight, and sunlight on walls facing the sun
                 one_sided,
             )
         )
@@ -144,8 +145,11 @@ class Layout:
         v: tuple[float, float],
         shade: float = 1.0,
         top: int | None = None,
+        end: int | None = None,
+        end_w: float = 0.0,
     ) -> bool:
-        """A box standing on the road plane (length 2 half[0] along the road, width 2 half[1])."""
+        """A box standing on the road plane (length 2 half[0] along the road, width 2 half[1]);
+        `end` (uv width end_w): another texture for its two ends."""
         (cx, cz), psi = self.path.frame(np.array(s), np.array(d)), float(self.path.at(s)[1])
         t = np.array([np.sin(psi), np.cos(psi)])
         r = np.array([np.cos(psi), -np.sin(psi)])
@@ -156,7 +160,8 @@ class Layout:
         for i in range(4):
             p, q = quad[i], quad[(i + 1) % 4]
             mid = 0.5 * (p + q)
-            self.add(p, q, h0, h1, tex, (0.0, v[0], uv_w, v[1]), c - mid, one_sided=True, shade=shade)
+            t_i, w_i = (end, end_w) if end is not None and i % 2 == 0 else (tex, uv_w)  # i = 0, 2: the ends
+            self.add(p, q, h0, h1, t_i, (0.0, v[0], w_i, v[1]), c - mid, one_sided=True, shade=shade)
         if top is not None:  # a roof, seen from above: e1 along the road, e2 across to the right
             o = c - half[0] * t - half[1] * r
             origin = np.array([o[0], CAMERA_HEIGHT - h1, o[1]])

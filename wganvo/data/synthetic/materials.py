@@ -51,7 +51,7 @@ def bricks(rng, shape, texel: float, base: float, periodic: bool = False) -> np.
 def facade(rng: np.random.Generator, width_m: float = 48.0, height_m: float = 24.0, texel: float = 0.025):
     """A building front, ground level at the bottom row: windows on floors, ledges, doors or shops."""
     h, w = int(height_m / texel), int(width_m / texel)
-    base = rng.uniform(85, 195)
+    base = rng.uniform(110, 235)  # plaster and paint, mostly light (KITTI's towns)
     kind = rng.choice(["plaster", "brick", "panels"], p=[0.5, 0.3, 0.2])
     if kind == "brick":
         img = bricks(rng, (h, w), texel, base * 0.8) + fractal(rng, (h, w), {64: 8, 256: 10})
@@ -217,7 +217,9 @@ def tree_crown(rng, size: int = 256) -> np.ndarray:
     clusters = value_noise(rng, (size, size), 10)
     leaves = value_noise(rng, (size, size), 3) + 0.6 * value_noise(rng, (size, size), 1)
     solid = (r < edge) & (leaves + clusters > -1.2 + 2.0 * np.clip(r / edge - 0.75, 0, 1))
-    grey = rng.uniform(45, 95) + 22 * leaves + 30 * clusters + 35 * (-yy - 0.3 * xx)
+    # Dark foliage with bright sunlit leaves: the strong local contrast that makes trees rich in features.
+    lit = np.clip(leaves + 0.5 * clusters - 0.2 + 0.8 * (-yy - 0.3 * xx), 0, None)
+    grey = rng.uniform(25, 60) + 14 * leaves + 18 * clusters + 70 * lit
     return np.dstack([to_u8(grey), np.where(solid, 255, 0).astype(np.uint8)])
 
 
@@ -270,12 +272,12 @@ def delineator(rng, w: int = 16, h: int = 100) -> np.ndarray:
     return to_u8(grey + fractal(rng, (h, w), {1: 4, 8: 6}) - 30 * np.linspace(0, 1, h)[:, None])
 
 
-def car_side(rng, texel: float = 0.01) -> np.ndarray:
-    """A parked car's flank, 4.2 x 1.45 m: body, windows with pillars, wheels."""
+def car_side(rng, texel: float = 0.01, body: float | None = None) -> np.ndarray:
+    """A car's flank, 4.2 x 1.45 m: body, windows with pillars, wheels."""
     h, w = int(1.45 / texel), int(4.2 / texel)
     y = (h - np.arange(h)[:, None]) * texel  # height above the road
     x = np.arange(w)[None, :] * texel
-    body = rng.uniform(30, 210)
+    body = rng.uniform(30, 210) if body is None else body
     grey = body + 20 * np.exp(-(((y - 0.85) / 0.04) ** 2)) + fractal(rng, (h, w), {1: 4, 6: 4, 60: 8})
     window = (y > 0.95) & (y < 1.32) & (x > 1.1) & (x < 3.5) & (abs(x - 2.3) > 0.05)
     grey = np.where(window, 45 + 40 * (y - 0.95) + fractal(rng, (h, w), {1: 3, 20: 10}), grey)
@@ -285,6 +287,22 @@ def car_side(rng, texel: float = 0.01) -> np.ndarray:
         r = np.hypot(x - cx, y - 0.32)
         grey = np.where(r < 0.32, np.where(r < 0.2, 120 + 40 * np.cos(8 * np.arctan2(y - 0.32, x - cx)), 25), grey)
     grey = np.where((abs(x - 2.3) < 0.006) & (y > 0.3) & (y < 0.95), body - 50, grey)  # door gap
+    return to_u8(grey)
+
+
+def car_end(rng, body: float, texel: float = 0.01) -> np.ndarray:
+    """A car's back (or front), 1.76 x 1.45 m: window, lights, number plate, bumper, shadow below."""
+    h, w = int(1.45 / texel), int(1.76 / texel)
+    y = (h - np.arange(h)[:, None]) * texel  # height above the road
+    x = (np.arange(w)[None, :] + 0.5) * texel - 0.88  # from the middle
+    grey = body + fractal(rng, (h, w), {1: 4, 6: 4, 40: 6}) + 0 * x
+    grey = np.where((y > 0.95) & (y < 1.33) & (abs(x) < 0.72 - 0.3 * (y - 0.95)), 40 + 50 * (y - 0.95), grey)
+    for cx in (-0.68, 0.68):  # lights
+        grey = np.where((abs(x - cx) < 0.14) & (abs(y - 0.82) < 0.07), rng.choice([35.0, 230.0]), grey)
+    grey = np.where((abs(x) < 0.26) & (abs(y - 0.55) < 0.06), 225.0, grey)  # plate
+    grey = np.where((abs(x) < 0.2) & (abs(y - 0.55) < 0.03) & (np.sin(x * 160) > 0), 30.0, grey)  # lettering
+    grey = np.where((y > 0.3) & (y < 0.42), body * 0.5, grey)  # bumper
+    grey = np.where(y < 0.3, np.where(abs(x) > 0.6, 25.0, 15.0), grey)  # wheels and the shadow beneath
     return to_u8(grey)
 
 
@@ -308,12 +326,14 @@ def terrain(rng, size: int = 1024) -> np.ndarray:
     return to_u8(95 + g)
 
 
-def overlay(rng, size: int = 1024) -> np.ndarray:
-    """World-fixed light on the ground, 128 = unchanged: gentle tone and blotchy tree shadows."""
+def overlay(rng, size: int = 1024, shadows: float = 0.45, cover: float = 0.35) -> np.ndarray:
+    """World-fixed light on the ground, 128 = unchanged: gentle tone and blotchy tree shadows on
+    about `cover` of it, `shadows` darker than the sunlit ground (hard-edged, as under a clear sky)."""
     tone = 0.1 * value_noise(rng, (size, size), 256, periodic=True)
     blot = value_noise(rng, (size, size), 32, periodic=True) + 0.4 * value_noise(rng, (size, size), 8, True)
-    shadow = np.clip((blot - 0.55) * 4, 0, 1)
-    gain = (1 + tone) * (1 - 0.45 * shadow)
+    blot += 0.15 * value_noise(rng, (size, size), 2, True)  # leaf-sized holes in the shadows
+    shadow = np.clip((blot - 0.7 + cover) * 8, 0, 1)
+    gain = (1 + tone) * (1 - shadows * shadow)
     return to_u8(128 * gain)
 
 
@@ -344,7 +364,7 @@ def sky(rng, size: int = 1024, extent: float = 64.0) -> np.ndarray:
     c = (np.arange(size) + 0.5) / size * 2 * extent - extent
     r = np.hypot(c[None, :], c[:, None])
     elevation = np.arctan2(1.0, r)
-    base = 232 - 70 * np.sin(elevation)
+    base = 246 - 70 * np.sin(elevation)  # bright haze: at the camera's gain (1.25) it saturates, as KITTI's
     clouds = np.clip(value_noise(rng, (size, size), 48) + 0.5 * value_noise(rng, (size, size), 16), 0, None)
     fade = np.clip(1.5 * np.sin(elevation) * 4, 0, 1)  # clouds thin out into the haze
     return to_u8(base + 45 * clouds * fade)

@@ -43,6 +43,7 @@ class RoadProfile:
     kerb: tuple[float, float]  # d of the left and right road edges
     roadside: tuple[float, float]  # d where roadside structure may start, left (< 0) and right (> 0)
     parking: tuple[float, ...] = ()  # d of the centres of parking lanes
+    lanes: tuple[tuple[float, int], ...] = ()  # traffic lanes: (d of the centre, +1 along s or -1 oncoming)
 
     @property
     def lo(self) -> float:
@@ -82,7 +83,8 @@ def urban_profile(rng: np.random.Generator) -> RoadProfile:
         markings += [Marking(lane / 2 + 0.1, 0.12), Marking(-lane / 2 - n_left * lane - 0.1, 0.12)]
     parking = tuple(d for d, on in ((right - 1.1, park_r), (left + 1.1, park_l)) if on)
     roadside = (left - kerb - walk_l, right + kerb + walk_r)
-    return RoadProfile(bands, tuple(markings), (left, right), roadside, parking)
+    lanes = ((0.0, 1),) + tuple((-k * lane, -1) for k in range(1, n_left + 1))
+    return RoadProfile(bands, tuple(markings), (left, right), roadside, parking, lanes)
 
 
 def highway_profile(rng: np.random.Generator) -> RoadProfile:
@@ -104,7 +106,9 @@ def highway_profile(rng: np.random.Generator) -> RoadProfile:
     markings = [Marking(right, 0.25), Marking(left, 0.2), Marking(med0 - 0.75, 0.2), Marking(far, 0.25)]
     markings += [Marking(left + k * lane, 0.15, **dash) for k in (1, 2)]
     markings += [Marking(far + k * lane, 0.15, **dash) for k in (1, 2)]
-    return RoadProfile(bands, tuple(markings), (left, right), (far - 2.5, right + 2.5))
+    lanes = tuple((k * lane, 1) for k in range(ours - 2, ours + 1))
+    lanes += tuple((med0 - 0.75 - lane / 2 - k * lane, -1) for k in range(3))
+    return RoadProfile(bands, tuple(markings), (left, right), (far - 2.5, right + 2.5), (), lanes)
 
 
 # --------------------------------------------------------------------------------------------
@@ -117,7 +121,7 @@ def _material(rng, name: str, shape: tuple[int, int], pn) -> np.ndarray:
     col = np.arange(w)[None, :] * STRIP_TEXEL
     row = np.arange(h)[:, None] * STRIP_TEXEL
     if name == "asphalt":
-        return 100 + 9 * pn(1) + 6 * pn(2) + 5 * pn(4) + 6 * pn(50) + 9 * pn(300)
+        return 88 + 9 * pn(1) + 6 * pn(2) + 5 * pn(4) + 6 * pn(50) + 9 * pn(300)
     if name == "kerb":
         joint = (col % 1.0) < 0.03
         return np.where(joint, 110, 170 + 6 * pn(1) + 6 * pn(4) - 25 * (row > 0.6 * h * STRIP_TEXEL))

@@ -39,6 +39,9 @@ class Quads:
         return np.stack([o, o + e1, o + e1 + e2, o + e2], axis=1)
 
 
+_FIELDS = ("origin", "e1", "e2", "texture", "uv", "shade", "one_sided")
+
+
 @dataclass(frozen=True)
 class Ground:
     """The road plane y = height: road texture in road coordinates, grass and light in world x, z."""
@@ -58,4 +61,12 @@ class Scene:
     sky: tx.Texture  # on the plane one unit above the camera, [-sky_extent, sky_extent]^2
     sky_extent: float
     textures: tuple[tx.Texture, ...]
-    quads: Quads
+    quads: Quads  # the static world
+    traffic: object = None  # traffic.Traffic: vehicles that move (None: none)
+
+    def quads_at(self, frame: int) -> Quads:
+        """Everything standing on the ground at `frame`: the static quads and the traffic's."""
+        if self.traffic is None or not len(self.traffic):
+            return self.quads
+        moving = self.traffic.quads(frame)
+        return Quads(*(np.concatenate([getattr(self.quads, f), getattr(moving, f)]) for f in _FIELDS))

@@ -10,17 +10,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from wganvo.config import SyntheticConfig
 from wganvo.data.synthetic import materials as mat
 from wganvo.data.synthetic import textures as tx
 from wganvo.data.synthetic.layout import Layout
 from wganvo.data.synthetic.motion import Trajectory
 from wganvo.data.synthetic.road import highway_profile, road_grid, strip_texture, urban_profile
 from wganvo.data.synthetic.scene import Ground, Scene
+from wganvo.data.synthetic.traffic import CarTextures, plan_traffic
 
 FACADE_TEXEL = 0.025  # m
 
 
-def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
+def _urban(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTextures) -> None:
     rng, prof = lay.rng, lay.profile
     styles = [mat.facade(rng, 40.0, 24.0, FACADE_TEXEL) for _ in range(5)]
     facade_tex = [lay.texture(img, FACADE_TEXEL) for img in styles]
@@ -31,8 +33,6 @@ def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
     bark = lay.texture(mat.bark(rng), 0.01)
     pole = lay.texture(mat.pole(rng), 0.015)
     signs = [lay.texture(mat.sign(rng), 0.01) for _ in range(3)]
-    car_side = [lay.texture(mat.car_side(rng), 0.01) for _ in range(3)]
-    car_top = lay.texture(mat.car_top(rng), 0.02)
     dense = rng.uniform(0.4, 0.9)  # town centre (1) to suburb
     fh, fw = styles[0].shape
     for side in (-1.0, 1.0):
@@ -40,7 +40,8 @@ def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
         s = s_lo + rng.uniform(0, 10)
         while s < s_hi:
             length = rng.uniform(8.0, 30.0)
-            kind = rng.choice(["building", "gap", "wall", "trees"], p=[dense, 0.9 - dense, 0.05, 0.05])
+            p_kind = np.array([dense, 0.9 - dense, 0.05, 0.15 * vegetation])
+            kind = rng.choice(["building", "gap", "wall", "trees"], p=p_kind / p_kind.sum())
             if kind == "building":
                 d = side * (edge + rng.uniform(0.3, 6.0) * (1.2 - dense))
                 height = rng.uniform(5.0, 23.0) if rng.random() < dense else rng.uniform(5.0, 9.0)
@@ -58,7 +59,8 @@ def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
                             lay.add(p, q, 0.0, height, facade_tex[k], uv, away, shade=shade * 0.9)
             elif kind in ("gap", "wall"):
                 d = side * (edge + rng.uniform(0.0, 0.6))
-                which = rng.choice(["wall", "fence", "hedge", "none"], p=[0.3, 0.3, 0.25, 0.15])
+                p_which = np.array([0.3, 0.3, 0.25 + 0.3 * vegetation, 0.15])
+                which = rng.choice(["wall", "fence", "hedge", "none"], p=p_which / p_which.sum())
                 if kind == "wall" or which == "wall":
                     hw = rng.uniform(1.0, 2.6)
                     t = walls[int(rng.integers(2))]
@@ -91,15 +93,15 @@ def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
         kerb = abs(prof.kerb[0 if side < 0 else 1])
         for sp in np.arange(s_lo + rng.uniform(0, 20), s_hi, rng.uniform(22.0, 40.0)):
             lay.box(sp, side * (kerb + 0.6), (0.09, 0.09), 0.0, rng.uniform(5.5, 8.0), pole, 16, (0, 512))
-        if rng.random() < 0.55 and edge - kerb > 2.2:
-            for st in np.arange(s_lo + rng.uniform(0, 10), s_hi, rng.uniform(8.0, 14.0)):
+        if rng.random() < min(0.9, 0.75 * vegetation) and edge - kerb > 2.2:  # an avenue of street trees
+            for st in np.arange(s_lo + rng.uniform(0, 10), s_hi, rng.uniform(7.0, 12.0)):
                 if rng.random() < 0.85:
                     lay.tree(
                         st,
                         side * (kerb + rng.uniform(1.0, 1.6)),
                         crowns[int(rng.integers(3))],
                         bark,
-                        rng.uniform(2.5, 4.0),
+                        rng.uniform(3.5, 6.5),
                     )
         for sg in np.arange(s_lo + rng.uniform(10, 60), s_hi, rng.uniform(50.0, 110.0)):
             d = side * (kerb + 0.4)
@@ -107,24 +109,29 @@ def _urban(lay: Layout, s_lo: float, s_hi: float) -> None:
                 t = signs[int(rng.integers(3))]
                 p, q = lay.xz(sg, d - 0.35), lay.xz(sg, d + 0.35)
                 lay.add(p, q, 2.1, 2.8, t, (0, 0, 64, 64), lay.xz(sg + 1, d) - lay.xz(sg, d))
-    for d in prof.parking:  # parked cars
+    for d in prof.parking:  # parked cars (traffic.plan_traffic lets some of them pull out)
         for sc in np.arange(s_lo + rng.uniform(0, 6), s_hi, rng.uniform(5.5, 7.5)):
             if rng.random() < 0.7:
-                lay.box(
-                    sc,
-                    d,
-                    (2.1, 0.88),
-                    0.0,
-                    1.45,
-                    car_side[int(rng.integers(3))],
-                    420,
-                    (0, 145),
-                    shade=rng.uniform(0.7, 1.2),
-                    top=car_top,
-                )
+                lay.parked.append((float(sc), float(d), int(rng.integers(len(cars.sides))), rng.uniform(0.7, 1.2)))
 
 
-def _highway(lay: Layout, s_lo: float, s_hi: float) -> None:
+def _car_textures(lay: Layout) -> CarTextures:
+    """Three paints of car, each with its flank and its ends, and a roof."""
+    sides, ends = [], []
+    for _ in range(3):
+        body = lay.rng.uniform(30, 210)
+        sides.append(lay.texture(mat.car_side(lay.rng, body=body), 0.01))
+        ends.append(lay.texture(mat.car_end(lay.rng, body), 0.01))
+    return CarTextures(tuple(sides), tuple(ends), lay.texture(mat.car_top(lay.rng), 0.02))
+
+
+def _park(lay: Layout, cars: CarTextures, parked) -> None:
+    for sc, d, k, paint in parked:
+        lay.box(sc, d, (2.1, 0.88), 0.0, 1.45, cars.sides[k], 420, (0, 145), shade=paint, top=cars.top,
+                end=cars.ends[k], end_w=176)  # fmt: skip
+
+
+def _highway(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTextures) -> None:
     rng, prof = lay.rng, lay.profile
     rail = lay.texture(mat.guard_rail(rng), 0.02, wrap="x")
     barrier = lay.texture(mat.barrier(rng, height_m=4.0), 0.025, wrap="x")
@@ -147,7 +154,8 @@ def _highway(lay: Layout, s_lo: float, s_hi: float) -> None:
         s = s_lo
         while s < s_hi:
             length = rng.uniform(40.0, 150.0)
-            kind = rng.choice(["trees", "barrier", "open"], p=[0.5, 0.25, 0.25])
+            p_kind = np.array([0.5 * vegetation, 0.25, 0.25])
+            kind = rng.choice(["trees", "barrier", "open"], p=p_kind / p_kind.sum())
             if kind == "trees":
                 for st in np.arange(s, s + length, rng.uniform(4.0, 8.0)):
                     d = side * (edge + rng.uniform(4.0, 18.0))
@@ -221,8 +229,11 @@ def _ring(lay: Layout, urban: bool) -> None:
         )
 
 
-def build_scene(rng: np.random.Generator, trajectory: Trajectory) -> Scene:
-    """The world around a trajectory: road, roadside structure for its whole length, ring, sky."""
+def build_scene(rng: np.random.Generator, trajectory: Trajectory, cfg: SyntheticConfig | None = None) -> Scene:
+    """The world around a trajectory: road, roadside structure for its whole length, ring, sky.
+
+    cfg: the world's switches (vegetation, shadows); the defaults of SyntheticConfig if None."""
+    cfg = cfg or SyntheticConfig()
     path = trajectory.path
     highway = trajectory.style == "highway"
     profile = highway_profile(rng) if highway else urban_profile(rng)
@@ -232,11 +243,17 @@ def build_scene(rng: np.random.Generator, trajectory: Trajectory) -> Scene:
         profile=profile,
         strip=strip_texture(rng, profile),
         terrain=tx.make_texture(mat.terrain(rng), 0.04, wrap="xy"),
-        overlay=tx.make_texture(mat.overlay(rng), 0.125, wrap="xy"),
+        overlay=tx.make_texture(mat.overlay(rng, shadows=cfg.shadows, cover=0.1 if highway else 0.45), 0.125, wrap="xy"),
     )
     lay = Layout(rng, path, grid, profile)
     s_lo, s_hi = float(path.s[0]) + 5.0, float(path.s[-1]) - 5.0
-    (_highway if highway else _urban)(lay, s_lo, s_hi)
+    cars = _car_textures(lay)
+    (_highway if highway else _urban)(lay, s_lo, s_hi, cfg.vegetation, cars)
+    # Traffic draws from its own generator, so that the static world does not depend on it.
+    traffic, parked = plan_traffic(
+        np.random.default_rng(int(rng.integers(2**63))), trajectory, profile, lay.parked, cars, lay.sun, cfg.traffic
+    )
+    _park(lay, cars, parked)
     _ring(lay, urban=not highway)
     extent = 64.0
     return Scene(
@@ -246,4 +263,5 @@ def build_scene(rng: np.random.Generator, trajectory: Trajectory) -> Scene:
         sky_extent=extent,
         textures=tuple(lay.textures),
         quads=lay.quads(),
+        traffic=traffic,
     )
