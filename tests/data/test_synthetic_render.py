@@ -153,3 +153,31 @@ def test_motion_blur_softens_what_moves_fast_in_the_image_and_only_that():
     u = lambda P: rig.FX * P[..., :2] / P[..., 2:]  # noqa: E731
     expected = np.linalg.norm(u(X - 0.002 * np.array([0.0, 0.0, 10.0])) - u(X), axis=1)
     np.testing.assert_allclose(m.blur_px(X), expected, rtol=0.01)
+
+
+def test_row_spans_are_exactly_the_pixel_centres_inside_the_quad():
+    from wganvo.data.synthetic.render import _row_spans
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        # A random quad in front of the camera, its box-local G = (K M)^-1 @ shift.
+        M = np.column_stack([rng.normal(0, 3, 3), rng.normal(0, 3, 3), [rng.normal(0, 2), rng.normal(0, 1), 12.0]])
+        G = np.linalg.inv(rig.K @ M)
+        box = np.array([[100, 50, 400, 300]])
+        shift = np.array([[1.0, 0, 100], [0, 1, 50], [0, 0, 1]])
+        Gb = G @ shift
+        lines = np.stack([Gb[0], Gb[2] - Gb[0], Gb[1], Gb[2] - Gb[1]])[None]
+        start, has, first, last, lo, hi = _row_spans(lines, box)
+        y, x = np.mgrid[0:250, 0:300].astype(float)
+        h = np.einsum("ij,jhw->ihw", Gb, np.stack([x, y, np.ones_like(x)]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = h[0] / h[2], h[1] / h[2]
+        inside = (h[2] > 0) & (a >= 0) & (a < 1) & (b >= 0) & (b < 1)
+        spans = (x >= lo[:, None]) & (x <= hi[:, None])
+        # Where the quad's plane is behind the camera (1/z <= 0) the depth test rejects the pixel.
+        ahead = h[2] > 0
+        assert np.array_equal(spans & ahead, inside)
+        assert has[0] == inside.any()
+        if inside.any():
+            rows = np.flatnonzero(inside.any(axis=1))
+            assert (first[0], last[0]) == (rows[0], rows[-1])

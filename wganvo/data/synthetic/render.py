@@ -4,24 +4,27 @@ Pixel centres are at integer coordinates (OpenCV's convention, geometry/projecti
 camera-to-world pose T_w_c = [R | C], a pixel p = (u, v, 1) looks along the world direction
 r(p) = R K^-1 p, scaled so that a step of r is a step of one metre in camera depth.
 
-- Sky: directions at infinity, so only R matters. The sky is painted on the plane one unit above
-  the camera, reached along r at (r_x, r_z) / (-r_y): a homography of the pixel.
+- Sky: directions at infinity, so only R matters (both cameras of the rig share it). The sky is
+  painted on the plane one unit above the camera, reached along r at (r_x, r_z) / (-r_y): a
+  homography of the pixel.
 - Ground, the plane y = h: the pixel's ray reaches it at depth z = (h - C_y) / r_y(p) where
-  r_y > 0, every pixel on its own. The point's road coordinates come from a world-fixed table,
-  its texture from the road texture (in s, d), the grass (in x, z) and a world-fixed light layer.
+  r_y > 0, at the world point (x, z) = C + (h - C_y) r / r_y: a homography of the pixel too. So
+  the world-fixed road-coordinate table, grass and light layer are each one cv2.warpPerspective
+  (per band of rows of one mip level); the road texture, in road coordinates (s, d), is a remap.
 - Quads X = O + a e1 + b e2: in camera coordinates X_c = M (a, b, 1) with M = [R^T e1, R^T e2,
   R^T (O - C)]. A pixel sees the quad's plane at depth z where z p = K M (a, b, 1), so
   G = (K M)^-1 gives G p = (a / z, b / z, 1 / z): (a, b) is a homography of the pixel and 1/z an
-  affine function of it. The pixel is on the quad iff 0 <= a, b < 1 (the nearest texel of a 2x2
-  mask warped by that homography) and 1/z > 0, and the quad is nearest iff 1/z beats the z-buffer
-  (which stores inverse depth, 0 for the sky). Texture coordinates, affine in (a, b), are then a
-  homography of the pixel too, which cv2.warpPerspective samples (bilinear) over the quad's
-  bounding box only, from the mip level whose texels are about a pixel in size. Opaque quads are
-  drawn front to back (hidden ones cost one comparison); quads with alpha (leaves, fences, rails,
-  signs) then back to front, their alpha blended as coverage so that their outlines are smooth.
+  affine function of it. The pixel is on the quad iff 0 <= a, b < 1 and 1/z > 0: four linear
+  inequalities in the pixel, so on each row an interval of pixel centres (_row_spans); and the
+  quad is nearest iff 1/z beats the z-buffer (which stores inverse depth, 0 for the sky).
+  Texture coordinates, affine in (a, b), are then a homography of the pixel too, which
+  cv2.warpPerspective samples (bilinear) over the rectangle where the quad shows, from the mip
+  level whose texels are about a pixel in size (or, with motion blur, about the pixel's motion
+  during the exposure: the surface's texture is blurred by it, its outline is not). Quads are
+  drawn front to back (hidden ones cost one comparison); textures with alpha (leaves, fences,
+  rails, signs) are cut-outs (alpha >= 128). Quads with small boxes are drawn all at once.
 
-Nothing is approximated in the geometry: every pixel shows the surface point its ray meets first
-(blended with what lies behind where an alpha texture covers it partly).
+Nothing is approximated in the geometry: every pixel shows the surface point its ray meets first.
 """
 
 from __future__ import annotations
@@ -248,13 +251,14 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     idx = np.flatnonzero(keep)
     if not idx.size:
         return
-    # Opaque quads front to back, so that hidden ones are rejected by one comparison (1/z is affine
-    # in the pixel, so its largest value on a quad is at a corner, or on the near plane where
-    # clipped); then quads with alpha back to front, blended over what they cover.
+    # Front to back, so that hidden quads are rejected by one comparison (1/z is affine in the
+    # pixel, so its largest value on a quad is at a corner, or on the near plane where clipped).
+    # Textures with alpha (leaves, fences, rails, signs) are cut-outs: a pixel shows the surface
+    # where alpha >= 128, as an opaque one (the sensor's optical blur then softens the outlines).
     nearest = np.maximum(z[idx].min(axis=1), NEAR)
-    blended = np.array([scene.textures[t].alpha for t in q.texture[idx]], dtype=bool)
-    order = np.lexsort((np.where(blended, -nearest, nearest), blended))
-    idx, nearest, blended = idx[order], nearest[order], blended[order]
+    order = np.argsort(nearest, kind="stable")
+    idx, nearest = idx[order], nearest[order]
+    cutout = np.array([scene.textures[t].alpha for t in q.texture[idx]], dtype=bool)
     G = np.linalg.inv(K @ M[idx])  # pixel -> (a/z, b/z, 1/z)
     G32 = G.astype(np.float32)
     uv = q.uv[idx]
@@ -292,7 +296,8 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
         if not has_rows[j]:
             return
         first = int(first_row[j])
-        lo, hi = span_lo[j, first : last_row[j] + 1, None], span_hi[j, first : last_row[j] + 1, None]
+        r0, r1 = row_start[j] + first, row_start[j] + last_row[j] + 1
+        lo, hi = span_lo[r0:r1, None], span_hi[r0:r1, None]
         g = G32[k]
         W = (g[2, 0] * _XS[ax:bx] + g[2, 2]) + g[2, 1] * _YS[ay + first : ay + first + len(lo)]  # 1/z
         zb = zbuf[first : first + len(lo)]
@@ -310,47 +315,33 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
         sub = warp[k] @ np.array([[1.0, 0, rx], [0, 1, first + ry], [0, 0, 1]])
         # BORDER_WRAP: walls, rails and barriers tile along u; elsewhere it only touches edge texels.
         patch = cv2.warpPerspective(tex.levels[levels[k]], sub, (rw, rh), flags=_WARP, borderMode=cv2.BORDER_WRAP)
-        if blended[k]:
+        if cutout[k]:
             patch, alpha = cv2.split(patch)
+            # (cv2.threshold, not cv2.compare with a number: that reads a 1x1 array as a scalar)
+            mask = cv2.bitwise_and(mask, cv2.threshold(alpha, 127, 1, cv2.THRESH_BINARY)[1])
         if q.shade[i] != 1.0:
             patch = cv2.convertScaleAbs(patch, alpha=float(q.shade[i]))
-        if not blended[k]:
-            cv2.copyTo(patch, mask, under)
-            cv2.copyTo(W, mask, zb)
-            return
-        # Alpha as coverage: leaves, boards and posts get smooth (anti-aliased) outlines; the
-        # surface takes over the depth where it covers more than half the pixel.
-        alpha = alpha * mask  # mask: 0 or 1
-        cover = alpha.astype(np.float32) * np.float32(1 / 255)
-        under[...] = cv2.blendLinear(patch, under, cover, 1 - cover)
-        # (cv2.threshold, not cv2.compare with a number: that reads a 1x1 array as a scalar too)
-        cv2.copyTo(W, cv2.threshold(alpha, 127, 255, cv2.THRESH_BINARY)[1], zb)
+        cv2.copyTo(patch, mask, under)
+        cv2.copyTo(W, mask, zb)
 
     # Quads with small boxes (far away, thin) cost more in Python than in pixels: they are drawn
-    # together, pixel by pixel (_draw_small). Order: large opaque ones front to back, the small
-    # opaque ones (a z-buffer does not mind the order), the small blended ones back to front
-    # (before the large blended ones, which are mostly nearer: where a small blended quad lies in
-    # front of a large one, only their soft edges compose in the other order), the large blended
-    # ones back to front.
+    # together, pixel by pixel (_draw_small), after the large ones (a z-buffer does not mind the order).
     area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
     small = area <= SMALL_BOX
     ks = np.arange(len(idx))
     slot = np.cumsum(~small) - 1  # k -> row of the large quads' span tables
-    has_rows, first_row, last_row, span_lo, span_hi = _row_spans(lines[~small], box[~small])
-    for k in ks[~small & ~blended]:
+    row_start, has_rows, first_row, last_row, span_lo, span_hi = _row_spans(lines[~small], box[~small])
+    for k in ks[~small]:
         draw(k)
-    for sel in (ks[small & ~blended], ks[small & blended]):
-        if sel.size:
-            _draw_small(scene, q, idx[sel], box[sel], Gb[sel], warp[sel], levels[sel], img, inv_depth)
-    for k in ks[~small & blended]:
-        draw(k)
+    sel = ks[small]
+    if sel.size:
+        _draw_small(scene, q, idx[sel], box[sel], Gb[sel], warp[sel], levels[sel], img, inv_depth)
 
 
 def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_depth) -> None:
     """Quads with small boxes, all at once and pixel by pixel: the same tests as the large ones
-    (inside the outline, nearer than the z-buffer), bilinear texels of the same mip levels.
-    Opaque ones: the nearest per pixel wins. Blended ones (back to front in `idx`): where several
-    cover one pixel they compose in their order, one layer at a time."""
+    (inside the outline, alpha >= 128 for cut-outs, nearer than the z-buffer), bilinear texels of
+    the same mip levels; where several cover a pixel the nearest wins."""
     w, h = box[:, 2] - box[:, 0], box[:, 3] - box[:, 1]
     area = w * h
     owner = np.repeat(np.arange(len(idx)), area)
@@ -375,70 +366,62 @@ def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_dep
     v = ((t[:, 1, 0] * lx + t[:, 1, 1] * ly + t[:, 1, 2]) / tw).astype(np.float32)
     tex_id = q.texture[idx][owner]
     level = levels[owner]
-    blended = scene.textures[int(tex_id[0])].alpha
     grey = np.empty(owner.size, np.float32)
-    alpha = np.empty(owner.size, np.float32) if blended else None
+    solid = np.ones(owner.size, bool)
     key = tex_id.astype(np.int64) * 64 + level
     order = np.argsort(key, kind="stable")
     bounds = np.flatnonzero(np.diff(key[order], prepend=-1))
     for a, b in zip(bounds, np.append(bounds[1:], order.size), strict=True):
         sel = order[a:b]
-        src = scene.textures[int(tex_id[sel[0]])].levels[int(level[sel[0]])]
-        out = cv2.remap(src, u[sel][None, :], v[sel][None, :], cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
-        if blended:
-            grey[sel], alpha[sel] = out[0, :, 0], out[0, :, 1]
+        tex = scene.textures[int(tex_id[sel[0]])]
+        out = cv2.remap(tex.levels[int(level[sel[0]])], u[sel][None, :], v[sel][None, :], cv2.INTER_LINEAR,
+                        borderMode=cv2.BORDER_WRAP)  # fmt: skip
+        if tex.alpha:
+            grey[sel], solid[sel] = out[0, :, 0], out[0, :, 1] >= 128
         else:
             grey[sel] = out[0]
-    shade = q.shade[idx][owner]
-    value = np.clip(np.rint(grey * shade), 0, 255)  # as cv2.convertScaleAbs: rounded, saturated
-    pid = py * WIDTH + px
-    if not blended:
-        first = np.lexsort((-W32, pid))  # per pixel the nearest first
-        keep = first[np.flatnonzero(np.diff(pid[first], prepend=-1))]
-        img[py[keep], px[keep]] = value[keep]
-        inv_depth[py[keep], px[keep]] = W32[keep]
-        return
-    seq = np.lexsort((owner, pid))  # per pixel in drawing order (owner: back to front)
-    starts = np.flatnonzero(np.diff(pid[seq], prepend=-1))
-    rank = np.arange(seq.size) - np.repeat(starts, np.diff(np.append(starts, seq.size)))
-    for r in range(int(rank.max()) + 1):
-        layer = seq[rank == r]
-        lpx, lpy = px[layer], py[layer]
-        on = W32[layer] > inv_depth[lpy, lpx]  # earlier layers may have come nearer
-        layer, lpx, lpy = layer[on], lpx[on], lpy[on]
-        cover = alpha[layer] * np.float32(1 / 255)
-        under = img[lpy, lpx].astype(np.float32)
-        img[lpy, lpx] = np.clip(np.rint(value[layer] * cover + under * (1 - cover)), 0, 255)
-        solid = alpha[layer] >= 128
-        inv_depth[lpy[solid], lpx[solid]] = W32[layer][solid]
+    value = np.clip(np.rint(grey * q.shade[idx][owner]), 0, 255)  # as cv2.convertScaleAbs: rounded, saturated
+    pid = (py * WIDTH + px)[solid]
+    W32, value, px, py = W32[solid], value[solid], px[solid], py[solid]
+    first = np.lexsort((-W32, pid))  # per pixel the nearest first
+    keep = first[np.flatnonzero(np.diff(pid[first], prepend=-1))]
+    img[py[keep], px[keep]] = value[keep]
+    inv_depth[py[keep], px[keep]] = W32[keep]
 
 
 def _row_spans(lines: np.ndarray, box: np.ndarray):
     """Per box row y, the pixel centres x with l(x, y) = a x + b y + c >= 0 for all four lines of
-    each quad, (n, 4, 3) in box coordinates: (n,) any row, (n,) first and last such row, and
-    (n, rows) lowest and highest x (lowest > highest on rows without any)."""
-    n = len(lines)
-    if not n:
-        z = np.zeros((0, 0), np.int32)
-        return np.zeros(0, bool), np.zeros(0, int), np.zeros(0, int), z, z
+    each quad, (n, 4, 3) in box coordinates. Rows of all quads are laid end to end: returns (n,)
+    the offset of each quad's first row, (n,) any row, (n,) its first and last such row, and
+    (rows,) lowest and highest x (lowest > highest on rows without any)."""
     h, w = box[:, 3] - box[:, 1], box[:, 2] - box[:, 0]
-    y = np.arange(int(h.max()), dtype=np.float64)
-    a = lines[:, :, 0:1]
-    rest = lines[:, :, 1:2] * y + lines[:, :, 2:3]  # (n, 4, rows): l = a x + rest
+    start = np.cumsum(h) - h
+    owner = np.repeat(np.arange(len(lines)), h)
+    y = (np.arange(owner.size) - start[owner]).astype(np.float64)
+    L = lines[owner]  # (rows, 4, 3)
+    a = L[:, :, 0]
+    rest = L[:, :, 1] * y[:, None] + L[:, :, 2]  # l = a x + rest
     with np.errstate(divide="ignore", invalid="ignore"):
         bound = -rest / a  # x where l = 0
     lo = np.max(np.where(a > 0, bound, -np.inf), axis=1)
     hi = np.min(np.where(a < 0, bound, np.inf), axis=1)
     flat = np.any((a == 0) & (rest < 0), axis=1)  # a line parallel to the rows, the row outside it
     lo = np.maximum(np.ceil(lo), 0)
-    hi = np.minimum(np.floor(hi), (w - 1)[:, None])
-    ok = (lo <= hi) & ~flat & (y < h[:, None])
-    has = ok.any(axis=1)
-    first = np.argmax(ok, axis=1)
-    last = ok.shape[1] - 1 - np.argmax(ok[:, ::-1], axis=1)
+    hi = np.minimum(np.floor(hi), w[owner] - 1)
+    ok = (lo <= hi) & ~flat
+    has = np.add.reduceat(ok, start) > 0 if len(start) else np.zeros(0, bool)
+    idx_ok = np.flatnonzero(ok)
+    first = np.zeros(len(lines), np.int64)
+    last = np.zeros(len(lines), np.int64)
+    if idx_ok.size:
+        q_ok = owner[idx_ok]
+        first_pos = np.flatnonzero(np.diff(q_ok, prepend=-1))
+        last_pos = np.append(first_pos[1:], idx_ok.size) - 1
+        first[q_ok[first_pos]] = idx_ok[first_pos] - start[q_ok[first_pos]]
+        last[q_ok[last_pos]] = idx_ok[last_pos] - start[q_ok[last_pos]]
     lo = np.where(ok, lo, 1).astype(np.int32)
     hi = np.where(ok, hi, 0).astype(np.int32)
-    return has, first, last, lo, hi
+    return start, has, first, last, lo, hi
 
 
 def _views(scene: Scene, poses: dict[str, np.ndarray], quads: Quads | None, with_depth: bool, motion=None):

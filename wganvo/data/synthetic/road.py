@@ -203,8 +203,9 @@ class RoadGrid:
 
 
 def road_grid(path: RoadPath, margin: float = 150.0, step: float = 0.5) -> RoadGrid:
-    """Tabulate road coordinates around the path: nearest path cell (distance transform), then
-    two Newton steps onto the path's tangent for the exact foot point."""
+    """Tabulate road coordinates around the path: the nearest path sample (a distance transform on
+    samples step / 2 apart), one Newton step onto its tangent to the nearest sample (PATH_STEP
+    apart; from a start that close one step is enough), then the foot point on that tangent."""
     lo = path.xz.min(axis=0) - margin
     hi = path.xz.max(axis=0) + margin
     cols, rows = (np.ceil((hi - lo) / step).astype(int) + 1).tolist()
@@ -216,15 +217,18 @@ def road_grid(path: RoadPath, margin: float = 150.0, step: float = 0.5) -> RoadG
     index_of_label = np.zeros(labels.max() + 1, np.int64)
     index_of_label[labels[cells[:, 1], cells[:, 0]]] = np.arange(len(path.s))[sub]
     k = index_of_label[labels]
-    gx = lo[0] + np.arange(cols)[None, :] * step
-    gz = lo[1] + np.arange(rows)[:, None] * step
-    for _ in range(3):
-        psi = path.heading[k]
-        dx, dz = gx - path.xz[k, 0], gz - path.xz[k, 1]
-        s = path.s[k] + dx * np.sin(psi) + dz * np.cos(psi)
-        k = np.clip(np.rint((s - path.s[0]) / PATH_STEP).astype(np.int64), 0, len(path.s) - 1)
-    psi = path.heading[k]
-    dx, dz = gx - path.xz[k, 0], gz - path.xz[k, 1]
-    s = path.s[k] + dx * np.sin(psi) + dz * np.cos(psi)
-    d = dx * np.cos(psi) - dz * np.sin(psi)
-    return RoadGrid(np.dstack([s, d]).astype(np.float32), float(lo[0]), float(lo[1]), step)
+    # Newton steps onto the tangent, in float32 (the table is float32) with the path's sines and
+    # cosines looked up rather than evaluated per cell.
+    f32 = np.float32
+    px, pz, ps = (a.astype(f32) for a in (path.xz[:, 0], path.xz[:, 1], path.s))
+    sin_h, cos_h = np.sin(path.heading).astype(f32), np.cos(path.heading).astype(f32)
+    gx = (lo[0] + np.arange(cols)[None, :] * step).astype(f32)
+    gz = (lo[1] + np.arange(rows)[:, None] * step).astype(f32)
+    inv_step, s_first = f32(1 / PATH_STEP), f32(path.s[0])
+    s = ps[k] + (gx - px[k]) * sin_h[k] + (gz - pz[k]) * cos_h[k]
+    k = np.clip(np.rint((s - s_first) * inv_step), 0, len(path.s) - 1).astype(np.int32)
+    dx, dz = gx - px[k], gz - pz[k]
+    sk, ck = sin_h[k], cos_h[k]
+    s = ps[k] + dx * sk + dz * ck
+    d = dx * ck - dz * sk
+    return RoadGrid(np.dstack([s, d]), float(lo[0]), float(lo[1]), step)
