@@ -181,3 +181,22 @@ def test_row_spans_are_exactly_the_pixel_centres_inside_the_quad():
         if inside.any():
             rows = np.flatnonzero(inside.any(axis=1))
             assert (first[0], last[0]) == (rows[0], rows[-1])
+
+
+def test_many_small_quads_of_one_texture_are_drawn_like_large_ones():
+    # Hundreds of small quads sharing a texture: more texels than one cv2.remap row may hold.
+    from wganvo.data.synthetic.render import _remap_points
+
+    rng = np.random.default_rng(5)
+    tex = (rng.random((64, 64)) * 255).astype(np.uint8)
+    u, v = (rng.random(70000) * 63).astype(np.float32), (rng.random(70000) * 63).astype(np.float32)
+    expected = cv2.remap(tex, u.reshape(70, 1000), v.reshape(70, 1000), cv2.INTER_LINEAR).ravel()
+    assert np.array_equal(_remap_points(tex, u, v), expected)
+    board = make_texture((rng.random((64, 64)) * 200 + 30).astype(np.uint8), 1.0)
+    xs, ys = np.meshgrid(np.arange(-12.0, 12.0, 0.4), np.arange(-3.0, 1.5, 0.4))
+    n = xs.size  # 720 quads of about 8 x 8 pixels: some 50,000 pixels of one texture
+    origin = np.stack([xs.ravel(), ys.ravel(), np.full(n, 30.0)], axis=1)
+    small = _quads(origin, [[0.35, 0, 0]] * n, [[0, 0.35, 0]] * n, [0] * n, [[0, 0, 64, 64]] * n)
+    image, inv_depth = render_view(_scene_with(small, [board]), np.eye(4), with_depth=True)
+    centres = project(rig.K, origin + [0.175, 0.175, 0.0]).round().astype(int)
+    assert np.allclose(inv_depth[centres[:, 1], centres[:, 0]], 1 / 30.0, rtol=1e-5)  # every one drawn

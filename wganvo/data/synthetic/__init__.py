@@ -1,5 +1,7 @@
 """The synthetic world: a procedurally rendered driving dataset in KITTI's layout and camera model.
 
+Not a static world: traffic moves through it (traffic.py); the camera poses are exact all the same.
+
 rig        the KITTI 00-02 stereo rig (K, baseline, calib.txt)
 sensor     what the camera does to the rendered image: blur, exposure, vignetting, noise
 motion     car-like trajectories on a flat road (and the road's centre path)

@@ -6,9 +6,17 @@
     <out>/poses/XX.txt                      T_w_c0 of every frame: exactly the poses rendered
 
 Everything follows from `SyntheticConfig.seed` and the sequence id: the trajectory, the world and
-the per-frame exposure and noise each draw from their own stream, `SeedSequence((seed, id, k))`,
-so a sequence renders to the same bytes whichever process renders which frame. Sequences named in
-`cfg.highway` drive on a motorway at 21-25 m/s (as KITTI 01 does); the others in town.
+its traffic, the per-frame exposure and noise each draw from their own stream,
+`SeedSequence((seed, id, k))`, so a sequence renders to the same bytes whichever process renders
+which frame. Sequences named in `cfg.highway` drive on a motorway at 21-25 m/s (as KITTI 01
+does); the others in town.
+
+The world is not static: vehicles drive in both directions and parked cars pull out (traffic.py),
+as in real KITTI. The camera's trajectory is planned before any of them and the vehicles keep
+clear of it, so poses/XX.txt are still exactly the poses each frame was rendered from; a method
+that assumes a static world sees the vehicles as outliers. A frame is what the configured camera
+records of the rendering (sensor.py: optical and motion blur, exposure, vignetting, noise), with
+the defaults calibrated against the real KITTI slice (bench/bench_realism.py).
 """
 
 from __future__ import annotations

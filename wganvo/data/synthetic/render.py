@@ -374,12 +374,11 @@ def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_dep
     for a, b in zip(bounds, np.append(bounds[1:], order.size), strict=True):
         sel = order[a:b]
         tex = scene.textures[int(tex_id[sel[0]])]
-        out = cv2.remap(tex.levels[int(level[sel[0]])], u[sel][None, :], v[sel][None, :], cv2.INTER_LINEAR,
-                        borderMode=cv2.BORDER_WRAP)  # fmt: skip
+        out = _remap_points(tex.levels[int(level[sel[0]])], u[sel], v[sel])
         if tex.alpha:
-            grey[sel], solid[sel] = out[0, :, 0], out[0, :, 1] >= 128
+            grey[sel], solid[sel] = out[:, 0], out[:, 1] >= 128
         else:
-            grey[sel] = out[0]
+            grey[sel] = out
     value = np.clip(np.rint(grey * q.shade[idx][owner]), 0, 255)  # as cv2.convertScaleAbs: rounded, saturated
     pid = (py * WIDTH + px)[solid]
     W32, value, px, py = W32[solid], value[solid], px[solid], py[solid]
@@ -387,6 +386,19 @@ def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_dep
     keep = first[np.flatnonzero(np.diff(pid[first], prepend=-1))]
     img[py[keep], px[keep]] = value[keep]
     inv_depth[py[keep], px[keep]] = W32[keep]
+
+
+def _remap_points(src: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Bilinear texels of src at n points (u, v) float32: (n,) or (n, channels). cv2.remap wants
+    maps under 32767 wide, so the points go in rows of at most 4096."""
+    n = len(u)
+    cols = min(n, 4096)
+    rows = -(-n // cols)
+    pad = rows * cols - n
+    mu = np.pad(u, (0, pad)).reshape(rows, cols)
+    mv = np.pad(v, (0, pad)).reshape(rows, cols)
+    out = cv2.remap(src, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    return out.reshape(rows * cols, *out.shape[2:])[:n]
 
 
 def _row_spans(lines: np.ndarray, box: np.ndarray):

@@ -55,16 +55,16 @@ def expose(image: np.ndarray, gain: float, cfg: SyntheticConfig, camera: int, no
         x = cv2.GaussianBlur(x, (0, 0), cfg.blur)
     scale = float(gain * cfg.gain)
     x = cv2.multiply(x, vignette(cfg.vignetting), scale=scale) if cfg.vignetting > 0 else x * np.float32(scale)
-    if cfg.fixed_pattern > 0:
-        x += fixed_pattern(cfg.seed, camera, cfg.fixed_pattern)
     if cfg.noise > 0 or cfg.shot_noise > 0:
         n = np.empty_like(x)
         cv2.setRNGSeed(noise_seed)
         cv2.randn(n, 0.0, 1.0)
-        if cfg.shot_noise > 0:
-            sigma = cv2.sqrt(np.maximum(x, 0) * np.float32(cfg.shot_noise) + np.float32(cfg.noise**2))
-            x += n * sigma
+        if cfg.shot_noise > 0:  # x >= 0 here: the variance shot * x + read^2 in one pass
+            n *= cv2.sqrt(cv2.addWeighted(x, cfg.shot_noise, x, 0.0, cfg.noise**2))
         else:
-            x += n * np.float32(cfg.noise)
+            n *= np.float32(cfg.noise)
+        x += n
+    if cfg.fixed_pattern > 0:
+        x += fixed_pattern(cfg.seed, camera, cfg.fixed_pattern)
     np.clip(x, 0, 255, out=x)
     return cv2.convertScaleAbs(x)  # rounds to nearest (non-negative now, so abs changes nothing)
