@@ -38,15 +38,14 @@ def main() -> None:
 
     import cv2
 
-    from wganvo.config import SyntheticConfig, load_section, replace
-    from wganvo.data.synthetic import make_sequence, render_frame
+    from wganvo.config import SyntheticConfig, load_section
     from wganvo.evaluation.realism import (
-        FrameSet,
         draw_realism_figure,
         format_table,
         kitti_frames,
         measure,
         realism_table,
+        synthetic_frames,
         table_records,
     )
 
@@ -58,19 +57,7 @@ def main() -> None:
 
     cfg = load_section("data", args.params).synthetic if args.params.is_file() else SyntheticConfig()
     n, s = len(real.left), len(real.right)
-    cfg = replace(cfg, frames=n)
-    seq = make_sequence(args.sequence, cfg)
-    left, right = [], []
-    for i in range(n):
-        cams = ["image_0", "image_1"] if i < s else ["image_0"]
-        images = render_frame(seq, i, cams, cfg)
-        left.append(images["image_0"])
-        if i < s:
-            right.append(images["image_1"])
-    from wganvo.data.synthetic import rig
-
-    P = rig.calibration()
-    synthetic = FrameSet(f"synthetic {args.sequence}", left, right, seq.trajectory.poses, P["P0"], P["P1"])
+    synthetic = synthetic_frames(cfg, args.sequence, n, s)
     say(f"{synthetic.name}: rendered {n} frames ({s} stereo)")
 
     if args.real_cache is not None and args.real_cache.is_file():

@@ -16,6 +16,7 @@ from wganvo.evaluation.realism import (
     measure,
     noise_sigma,
     realism_table,
+    synthetic_frames,
     table_records,
 )
 
@@ -67,3 +68,16 @@ def test_real_kitti_slice_measures_as_kitti_does(shared_kitti, tmp_path):
     path = draw_realism_figure(tmp_path / "realism.png", [frames, dim], [m, m_dim], samples=2)
     figure = cv2.imread(str(path))
     assert figure is not None and figure.shape[1] > 1000
+
+
+def test_synthetic_frames_are_the_rendered_sequence_with_its_ground_truth():
+    from wganvo.config import SyntheticConfig
+    from wganvo.data.synthetic import make_sequence, render_frame
+
+    cfg = SyntheticConfig(frames=4)
+    fs = synthetic_frames(cfg, "03", frames=4, stereo_frames=2)
+    assert len(fs.left) == 4 and len(fs.right) == 2 and fs.poses.shape == (4, 4, 4)
+    seq = make_sequence("03", cfg)
+    assert np.array_equal(fs.poses, seq.trajectory.poses)
+    assert np.array_equal(fs.right[1], render_frame(seq, 1, ["image_1"], cfg)["image_1"])
+    assert fs.P1[0, 3] == pytest.approx(-718.856 * 0.537)

@@ -93,6 +93,24 @@ def kitti_frames(root: str | Path, sequence: str, frames: int | None = None, nam
     )
 
 
+def synthetic_frames(cfg, sequence: str, frames: int, stereo_frames: int, name: str = "") -> FrameSet:
+    """`frames` left frames of a synthetic sequence rendered in memory (data.synthetic config `cfg`),
+    the first `stereo_frames` with their right frame: the synthetic counterpart of a real slice."""
+    from wganvo.config import replace
+    from wganvo.data.synthetic import make_sequence, render_frame, rig
+
+    cfg = replace(cfg, frames=frames)
+    seq = make_sequence(sequence, cfg)
+    left, right = [], []
+    for i in range(frames):
+        images = render_frame(seq, i, ["image_0", "image_1"] if i < stereo_frames else ["image_0"], cfg)
+        left.append(images["image_0"])
+        if i < stereo_frames:
+            right.append(images["image_1"])
+    P = rig.calibration()
+    return FrameSet(name or f"synthetic {sequence}", left, right, seq.trajectory.poses, P["P0"], P["P1"])
+
+
 def _read(path: Path) -> np.ndarray:
     image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
     if image is None:
@@ -417,6 +435,7 @@ __all__ = [
     "kitti_frames",
     "measure",
     "noise_sigma",
+    "synthetic_frames",
     "realism_table",
     "table_records",
 ]
