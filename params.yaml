@@ -11,8 +11,8 @@ data:
     highway: ['01']          # motorway sequences (21-25 m/s, as KITTI 01); the others drive in town
     # camera and world, calibrated against real KITTI (bench/bench_realism.py; README: data sources)
     exposure: true           # slow auto-exposure drift
-    gain: 1.25               # exposure gain (bright sky and walls saturate)
-    noise: 0.9               # temporal read noise, std in grey levels
+    gain: 1.4                # exposure gain (bright sky and walls saturate)
+    noise: 1.0               # temporal read noise, std in grey levels
     shot_noise: 0.012        # photon noise, variance per grey level
     fixed_pattern: 0.5       # fixed-pattern noise per pixel (half per column), std in grey levels
     vignetting: 0.2          # corners this much darker

@@ -43,8 +43,8 @@ class SyntheticConfig:
     highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
     # The camera (data/synthetic/sensor.py), calibrated against the real KITTI slice (bench/bench_realism.py).
     exposure: bool = True  # slow auto-exposure drift between frames (about +-25 %)
-    gain: float = 1.25  # exposure gain of the rendered brightness (bright sky and walls saturate, as KITTI's)
-    noise: float = 0.9  # std of the temporal read noise, grey levels
+    gain: float = 1.4  # exposure gain of the rendered brightness (bright sky and walls saturate, as KITTI's)
+    noise: float = 1.0  # std of the temporal read noise, grey levels
     shot_noise: float = 0.012  # photon noise: variance per grey level of signal
     fixed_pattern: float = 0.5  # std of each pixel's fixed offset (and half of it per column), grey levels
     vignetting: float = 0.2  # how much darker the image corners are (fraction)

@@ -123,11 +123,20 @@ def _read(path: Path) -> np.ndarray:
 
 
 def noise_sigma(image: np.ndarray) -> float:
-    """Noise standard deviation (grey levels) of one grey image: median |HH| / 0.6745 of 2x2 Haar blocks."""
+    """Noise standard deviation (grey levels) of one grey uint8 image: median |HH| / 0.6745 of 2x2
+    Haar blocks. |HH| of integer grey levels takes the values k / 2, so the median is interpolated
+    within its quantisation bin [k / 2 - 1/4, k / 2 + 1/4) (a plain median would move in steps of
+    0.74 grey levels of sigma)."""
     h, w = (image.shape[0] // 2) * 2, (image.shape[1] // 2) * 2
-    x = image[:h, :w].astype(np.float32)
-    hh = 0.5 * (x[0::2, 0::2] - x[0::2, 1::2] - x[1::2, 0::2] + x[1::2, 1::2])
-    return float(np.median(np.abs(hh)) / 0.6745)
+    x = image[:h, :w].astype(np.int32)
+    twice = np.abs(x[0::2, 0::2] - x[0::2, 1::2] - x[1::2, 0::2] + x[1::2, 1::2])  # 2 |HH|, integers
+    counts = np.bincount(twice.ravel())
+    cdf = np.cumsum(counts) / twice.size
+    k = int(np.searchsorted(cdf, 0.5))
+    below = cdf[k - 1] if k else 0.0
+    frac = (0.5 - below) / max(cdf[k] - below, 1e-12)
+    median = (k - 0.5 + frac) / 2 if k else frac / 4  # bin of value 0 is [0, 1/4)
+    return float(median / 0.6745)
 
 
 def gradient_magnitude(image: np.ndarray) -> np.ndarray:

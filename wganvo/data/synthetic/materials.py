@@ -364,7 +364,7 @@ def sky(rng, size: int = 1024, extent: float = 64.0) -> np.ndarray:
     c = (np.arange(size) + 0.5) / size * 2 * extent - extent
     r = np.hypot(c[None, :], c[:, None])
     elevation = np.arctan2(1.0, r)
-    base = 246 - 70 * np.sin(elevation)  # bright haze: at the camera's gain (1.25) it saturates, as KITTI's
+    base = 246 - 70 * np.sin(elevation)  # bright haze: at the camera's gain (1.4) it saturates, as KITTI's
     clouds = np.clip(value_noise(rng, (size, size), 48) + 0.5 * value_noise(rng, (size, size), 16), 0, None)
     fade = np.clip(1.5 * np.sin(elevation) * 4, 0, 1)  # clouds thin out into the haze
     return to_u8(base + 45 * clouds * fade)
