@@ -82,12 +82,14 @@ def main() -> None:
 
 
 def _ground_truth_noise(root: Path, sequence: str, frames: int) -> None:
-    """Per-frame RPE of the published trajectories of the real slice (README of ../shared/kitti): the
-    floor the ground truth's own noise sets, whatever the method."""
+    """Per-frame RPE and 20-80 m errors of the published trajectories of the real slice (README of
+    ../shared/kitti): stereo SLAM and LiDAR odometry that score 0.5-0.7 % over the whole sequence,
+    so on these frames what they show is mostly the ground truth's own error."""
     import numpy as np
 
     from wganvo.data.kitti import read_poses
-    from wganvo.evaluation.kitti_metric import score_trajectory
+    from wganvo.evaluation.kitti_metric import score_trajectory, segment_errors
+    from wganvo.evaluation.realism import SHORT_LENGTHS
 
     gt_path = root / "poses" / f"{sequence}.txt"
     for label, folder in (("ORB-SLAM2 stereo", "d"), ("LiDAR odometry", "c")):
@@ -96,9 +98,12 @@ def _ground_truth_noise(root: Path, sequence: str, frames: int) -> None:
             continue
         gt, est = read_poses(gt_path)[:frames], read_poses(path)[:frames]
         score = score_trajectory(gt, est, align="none")
+        short = segment_errors(score.gt_anchored, score.est_aligned, lengths=SHORT_LENGTHS)
         step = float(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1).mean())
-        rpe = f"{100 * score.rpe_t / step:.2f} % of the step, {score.rpe_r:.4f} deg"
-        print(f"per-frame RPE of published {label} on these {frames} real frames: {rpe} (the ground truth's noise)")
+        print(
+            f"published {label} on these {frames} real frames: RPE {100 * score.rpe_t / step:.2f} % of the step, "
+            f"{score.rpe_r:.4f} deg; 20-80 m t_rel {short.t_rel():.2f} %, r_rel {short.r_rel():.2f} deg/100m"
+        )
 
 
 if __name__ == "__main__":

@@ -51,7 +51,7 @@ def bricks(rng, shape, texel: float, base: float, periodic: bool = False) -> np.
 def facade(rng: np.random.Generator, width_m: float = 48.0, height_m: float = 24.0, texel: float = 0.025):
     """A building front, ground level at the bottom row: windows on floors, ledges, doors or shops."""
     h, w = int(height_m / texel), int(width_m / texel)
-    base = rng.uniform(110, 235)  # plaster and paint, mostly light (KITTI's towns)
+    base = rng.uniform(100, 220)  # plaster and paint, mostly light (KITTI's towns)
     kind = rng.choice(["plaster", "brick", "panels"], p=[0.5, 0.3, 0.2])
     if kind == "brick":
         img = bricks(rng, (h, w), texel, base * 0.8) + fractal(rng, (h, w), {64: 8, 256: 10})

@@ -217,10 +217,10 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
         return
     # M = [R e1, R e2, R O + t] per quad: camera coordinates are M (a, b, 1).
     M = np.stack([q.e1 @ R_c_w.T, q.e2 @ R_c_w.T, q.origin @ R_c_w.T + t_c_w], axis=2)
-    normal = np.cross(q.e1, q.e2)
+    normal = q.normal  # view-independent: computed once per set of quads
     side = np.einsum("nj,nj->n", q.origin - centre, normal)  # > 0: the camera sees the front
     front = side > 0
-    edge_on = np.abs(side) <= 1e-6 * np.linalg.norm(normal, axis=1)  # the camera in the plane: no area
+    edge_on = np.abs(side) <= 1e-6 * q.normal_length  # the camera in the plane: no area
     square = np.array([[0.0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]])
     cam = np.einsum("nij,kj->nki", M, square)  # (N, 4, 3) corners
     z = cam[..., 2]
@@ -258,7 +258,7 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     nearest = np.maximum(z[idx].min(axis=1), NEAR)
     order = np.argsort(nearest, kind="stable")
     idx, nearest = idx[order], nearest[order]
-    cutout = np.array([scene.textures[t].alpha for t in q.texture[idx]], dtype=bool)
+    cutout = scene.texture_alpha[q.texture[idx]]
     G = np.linalg.inv(K @ M[idx])  # pixel -> (a/z, b/z, 1/z)
     G32 = G.astype(np.float32)
     uv = q.uv[idx]
@@ -266,7 +266,7 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     texels = np.abs(du * dv) * visible_uv[idx] / np.maximum(screen[idx], 1e-9)
     if motion is not None:  # motion blur: a pixel sees `blur` pixels' worth of the surface along the motion
         texels *= np.maximum(motion.blur_px(M[idx] @ np.array([0.5, 0.5, 1.0])), 1.0)
-    n_levels = np.array([len(scene.textures[t].levels) for t in q.texture[idx]])
+    n_levels = scene.texture_levels[q.texture[idx]]
     levels = np.minimum(_level(np.sqrt(texels), 99), n_levels - 1)
     f = 2.0**-levels
     to_texel = np.zeros((len(idx), 3, 3))

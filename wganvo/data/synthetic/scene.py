@@ -8,6 +8,7 @@ is drawn only from the front. streets.py builds scenes; render.py draws them.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,15 @@ class Quads:
 
     def __len__(self) -> int:
         return len(self.texture)
+
+    @functools.cached_property
+    def normal(self) -> np.ndarray:
+        """(N, 3) e1 x e2 (the renderer needs it for every view)."""
+        return np.cross(self.e1, self.e2)
+
+    @functools.cached_property
+    def normal_length(self) -> np.ndarray:
+        return np.linalg.norm(self.normal, axis=1)
 
     @property
     def corners(self) -> np.ndarray:
@@ -63,6 +73,16 @@ class Scene:
     textures: tuple[tx.Texture, ...]
     quads: Quads  # the static world
     traffic: object = None  # traffic.Traffic: vehicles that move (None: none)
+
+    @functools.cached_property
+    def texture_alpha(self) -> np.ndarray:
+        """(T,) bool: which textures have alpha (cut-outs)."""
+        return np.array([t.alpha for t in self.textures], bool)
+
+    @functools.cached_property
+    def texture_levels(self) -> np.ndarray:
+        """(T,) number of mip levels of each texture."""
+        return np.array([len(t.levels) for t in self.textures], np.int64)
 
     def quads_at(self, frame: int) -> Quads:
         """Everything standing on the ground at `frame`: the static quads and the traffic's."""

@@ -71,6 +71,11 @@ def _urban(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTe
                     th, texel = lay.textures[t].shape[0], (0.02 if which == "fence" else 0.025)
                     hf = th * texel * rng.uniform(0.6, 1.0)  # squeezed a little: lower fences and hedges
                     lay.panels(s, s + length, d, 0.0, hf, t, (0, th), 0.0, texel)
+                for st in np.arange(s + rng.uniform(1, 5), s + length - 1, rng.uniform(5, 9)):  # front gardens
+                    if rng.random() < 0.5 * vegetation:
+                        size = rng.uniform(3.0, 7.0)
+                        lay.tree(st, side * (edge + rng.uniform(1.0, 3.0) + size / 2), crowns[int(rng.integers(3))],
+                                 bark, size)  # fmt: skip
                 if rng.random() < 0.6:  # a building further back
                     db = side * (edge + rng.uniform(8.0, 25.0))
                     k = int(rng.integers(len(facade_tex)))
@@ -93,12 +98,12 @@ def _urban(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTe
         kerb = abs(prof.kerb[0 if side < 0 else 1])
         for sp in np.arange(s_lo + rng.uniform(0, 20), s_hi, rng.uniform(22.0, 40.0)):
             lay.box(sp, side * (kerb + 0.6), (0.09, 0.09), 0.0, rng.uniform(5.5, 8.0), pole, 16, (0, 512))
-        if rng.random() < min(0.9, 0.75 * vegetation) and edge - kerb > 2.2:  # an avenue of street trees
+        if rng.random() < min(0.9, 0.75 * vegetation) and edge - kerb > 1.7:  # an avenue of street trees
             for st in np.arange(s_lo + rng.uniform(0, 10), s_hi, rng.uniform(7.0, 12.0)):
                 if rng.random() < 0.85:
                     lay.tree(
                         st,
-                        side * (kerb + rng.uniform(1.0, 1.6)),
+                        side * (kerb + rng.uniform(0.8, min(1.6, edge - kerb - 0.6))),
                         crowns[int(rng.integers(3))],
                         bark,
                         rng.uniform(3.5, 6.5),

@@ -160,10 +160,10 @@ def plan_traffic(
             spacing = 160.0 / max(density, 1e-9)
             speeds = (18.0, 30.0)
         if ours:
-            if highway or rng.random() >= 0.5 * density:
+            if highway or rng.random() >= 0.3 * density:
                 continue
             v = rng.uniform(8.0, 13.0)
-            s0 = float(np.max(cam - v * t)) + rng.uniform(MIN_GAP + 3.0, 45.0)  # always ahead
+            s0 = float(np.max(cam - v * t)) + rng.uniform(MIN_GAP + 8.0, 50.0)  # always ahead
             add(s0 + v * t, np.full(n, d_lane), 0.0)
             continue
         if density <= 0:
@@ -180,7 +180,7 @@ def plan_traffic(
         if rng.random() >= 0.12 * density:
             stay.append((s_car, d_car, k, paint))
             continue
-        t0 = rng.uniform(0.0, t[-1] + 1.0)
+        t0 = rng.uniform(0.0, max(t[-1] - PULL_OUT, 0.0))  # in the sequence, with time to steer out
         ramp = _smoothstep((t - t0) / PULL_OUT)
         run = np.maximum(t - t0, 0.0)
         v_max, accel = rng.uniform(9.0, 13.0), 2.0
