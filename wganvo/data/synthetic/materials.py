@@ -295,7 +295,7 @@ def car_end(rng, body: float, texel: float = 0.01) -> np.ndarray:
     h, w = int(1.45 / texel), int(1.76 / texel)
     y = (h - np.arange(h)[:, None]) * texel  # height above the road
     x = (np.arange(w)[None, :] + 0.5) * texel - 0.88  # from the middle
-    grey = body + fractal(rng, (h, w), {1: 4, 6: 4, 40: 6}) + 0 * x
+    grey = body + fractal(rng, (h, w), {1: 4, 6: 4, 40: 6})
     grey = np.where((y > 0.95) & (y < 1.33) & (abs(x) < 0.72 - 0.3 * (y - 0.95)), 40 + 50 * (y - 0.95), grey)
     for cx in (-0.68, 0.68):  # lights
         grey = np.where((abs(x - cx) < 0.14) & (abs(y - 0.82) < 0.07), rng.choice([35.0, 230.0]), grey)

@@ -123,10 +123,9 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
     z_row = 1.0 / np.maximum(w[:, int(K[0, 2])].astype(np.float64), 1e-6)
     span = np.sqrt(z_row / K[0, 0] * z_row**2 / (K[0, 0] * height))
     if motion is not None:  # motion blur: the footprint grows by the blur along the motion (mean of a row)
-        cols = np.array([0.0, K[0, 2], WIDTH - 1.0])
-        v_rows = np.arange(first, HEIGHT, dtype=np.float64)[:, None]
-        X = np.stack([(cols - K[0, 2]) / K[0, 0] + 0 * v_rows, (v_rows - K[1, 2]) / K[1, 1] + 0 * cols,
-                      np.ones((len(v_rows), 3))], axis=-1) * z_row[:, None, None]  # fmt: skip
+        cols = np.array([0.0, K[0, 2], WIDTH - 1.0])  # the row's ends and middle
+        x_n, y_n = np.meshgrid((cols - K[0, 2]) / K[0, 0], (np.arange(first, HEIGHT) - K[1, 2]) / K[1, 1])
+        X = np.stack([x_n, y_n, np.ones_like(x_n)], axis=-1) * z_row[:, None, None]  # (rows, 3, 3) on the ground
         span *= np.sqrt(np.maximum(motion.blur_px(X).mean(axis=1), 1.0))
     keys = np.stack(
         [
