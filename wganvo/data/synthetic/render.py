@@ -117,7 +117,10 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
     # the horizon it is a difference of nearly equal terms).
     rows_c = ((ray[1, 1] * np.arange(first, HEIGHT) + ray[1, 2]) / height).astype(np.float32)[:, None]
     w = np.float32(ray[1, 0] / height) * _XS + rows_c
-    valid = cv2.compare(w, 0.0, cv2.CMP_GT)  # inverse depth > 0: the ray meets the ground ahead
+    # Where the ray meets the ground ahead (inverse depth > 0) and no quad was drawn: every quad
+    # stands on or above the ground, so along a ray it comes before the ground (_views draws the
+    # quads first, and the ground only where they left the z-buffer at 0).
+    valid = cv2.bitwise_and(cv2.compare(w, 0.0, cv2.CMP_GT), cv2.compare(inv_depth[first:], 0.0, cv2.CMP_EQ))
     # Mip levels by row: on a level camera a row of ground pixels lies at one depth, where a pixel
     # spans z / f across and z^2 / (f h) along the view; their geometric mean picks the level.
     z_row = 1.0 / np.maximum(w[:, int(K[0, 2])].astype(np.float64), 1e-6)
@@ -165,7 +168,7 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
             else:
                 out[a:b, c0:c1] = part
     cv2.copyTo(cv2.multiply(grey, light, scale=1 / 128), valid, img[first:])
-    inv_depth[first:] = cv2.max(w, 0.0)
+    cv2.copyTo(w, valid, inv_depth[first:])
 
 
 def _bands(levels: np.ndarray, rect: tuple[int, int, int, int]):
@@ -453,9 +456,9 @@ def _views(scene: Scene, poses: dict[str, np.ndarray], quads: Quads | None, with
         inv_depth = np.zeros((HEIGHT, WIDTH), np.float32)
         if sky is not None:
             img[: len(sky)] = sky
-        if ground_rows.size:
-            _draw_ground(scene, ray, centre, int(ground_rows.min()), img, inv_depth, motion)
         _draw_quads(scene, quads, R_w_c.T, -R_w_c.T @ centre, centre, img, inv_depth, motion)
+        if ground_rows.size:  # after the quads: only the ground they leave uncovered is textured
+            _draw_ground(scene, ray, centre, int(ground_rows.min()), img, inv_depth, motion)
         out[cam] = (img, inv_depth) if with_depth else img
     return out
 
