@@ -73,7 +73,9 @@ def test_frames_show_the_traffic_and_stay_deterministic():
     cfg = dataclasses.replace(CFG, noise=0.0, shot_noise=0.0, fixed_pattern=0.0)
     frames = [k for k in range(0, 120, 20)]
     differs = [
-        np.mean(render_frame(seq, k, ["image_0"], cfg)["image_0"] != render_frame(quiet, k, ["image_0"], cfg)["image_0"])
+        np.mean(
+            render_frame(seq, k, ["image_0"], cfg)["image_0"] != render_frame(quiet, k, ["image_0"], cfg)["image_0"]
+        )
         for k in frames
     ]
     assert max(differs) > 0.01  # somewhere a vehicle covers a good part of the image

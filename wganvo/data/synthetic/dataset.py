@@ -104,7 +104,9 @@ def render_frame(seq: SyntheticSequence, index: int, cameras: Sequence[str], cfg
     motion = None
     if cfg.motion_blur > 0 and seq.velocity is not None:
         motion = Motion(seq.velocity[index], seq.angular[index], cfg.motion_blur * 1e-3)
-    images = render_stereo(seq.scene, seq.trajectory.poses[index], cameras, quads=seq.scene.quads_at(index), motion=motion)
+    images = render_stereo(
+        seq.scene, seq.trajectory.poses[index], cameras, quads=seq.scene.quads_at(index), motion=motion
+    )
     if _ideal_camera(cfg):
         return images
     out = {}
@@ -117,8 +119,10 @@ def render_frame(seq: SyntheticSequence, index: int, cameras: Sequence[str], cfg
 
 def _ideal_camera(cfg: SyntheticConfig) -> bool:
     """No sensor effect at all: the rendered image is the frame."""
-    return not cfg.exposure and cfg.gain == 1 and not any(
-        (cfg.noise, cfg.shot_noise, cfg.fixed_pattern, cfg.vignetting, cfg.blur)
+    return (
+        not cfg.exposure
+        and cfg.gain == 1
+        and not any((cfg.noise, cfg.shot_noise, cfg.fixed_pattern, cfg.vignetting, cfg.blur))
     )
 
 

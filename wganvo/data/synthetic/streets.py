@@ -248,7 +248,9 @@ def build_scene(rng: np.random.Generator, trajectory: Trajectory, cfg: Synthetic
         profile=profile,
         strip=strip_texture(rng, profile),
         terrain=tx.make_texture(mat.terrain(rng), 0.04, wrap="xy"),
-        overlay=tx.make_texture(mat.overlay(rng, shadows=cfg.shadows, cover=0.1 if highway else 0.45), 0.125, wrap="xy"),
+        overlay=tx.make_texture(
+            mat.overlay(rng, shadows=cfg.shadows, cover=0.1 if highway else 0.45), 0.125, wrap="xy"
+        ),
     )
     lay = Layout(rng, path, grid, profile)
     s_lo, s_hi = float(path.s[0]) + 5.0, float(path.s[-1]) - 5.0
