@@ -12,6 +12,7 @@ import pytest
 from wganvo.config import SyntheticConfig
 from wganvo.data.synthetic import make_sequence, render_stereo, render_view, rig
 from wganvo.data.synthetic.motion import camera_rotation
+from wganvo.data.synthetic.render import Motion
 from wganvo.data.synthetic.scene import Quads
 from wganvo.data.synthetic.textures import make_texture
 from wganvo.geometry.projection import project
@@ -133,3 +134,69 @@ def test_one_sided_quads_are_not_drawn_from_behind():
     centre = project(rig.K, np.array([[0.0, 0.0, 8.0]]))[0].round().astype(int)
     assert render_view(_scene_with(front, [tex]), np.eye(4))[centre[1], centre[0]] == 250
     assert render_view(_scene_with(back, [tex]), np.eye(4))[centre[1], centre[0]] != 250
+
+
+def test_motion_blur_softens_what_moves_fast_in_the_image_and_only_that():
+    seq = _town()
+    T = seq.trajectory.poses[10]
+    still = render_view(seq.scene, T)
+    assert np.array_equal(render_view(seq.scene, T, motion=Motion(np.zeros(3), np.zeros(3), 0.01)), still)
+    fast = render_view(seq.scene, T, motion=Motion(np.array([0.0, 0.0, 15.0]), np.zeros(3), 0.01))
+    detail = lambda img: np.abs(cv2.Laplacian(img, cv2.CV_32F))  # noqa: E731
+    centre = (slice(150, 220), slice(560, 660))  # near the focus of expansion: little image motion
+    corner = (slice(300, 376), slice(0, 200))  # the near road at the edge: several pixels of motion
+    assert detail(fast)[corner].mean() < 0.8 * detail(still)[corner].mean()
+    assert detail(fast)[centre].mean() > 0.9 * detail(still)[centre].mean()
+    # The image motion of a point is its projection's rate times the exposure.
+    X = np.array([[2.0, 1.0, 10.0]])
+    m = Motion(np.array([0.0, 0.0, 10.0]), np.zeros(3), 0.002)
+    u = lambda P: rig.FX * P[..., :2] / P[..., 2:]  # noqa: E731
+    expected = np.linalg.norm(u(X - 0.002 * np.array([0.0, 0.0, 10.0])) - u(X), axis=1)
+    np.testing.assert_allclose(m.blur_px(X), expected, rtol=0.01)
+
+
+def test_row_spans_are_exactly_the_pixel_centres_inside_the_quad():
+    from wganvo.data.synthetic.render import _row_spans
+
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        # A random quad in front of the camera, its box-local G = (K M)^-1 @ shift.
+        M = np.column_stack([rng.normal(0, 3, 3), rng.normal(0, 3, 3), [rng.normal(0, 2), rng.normal(0, 1), 12.0]])
+        G = np.linalg.inv(rig.K @ M)
+        box = np.array([[100, 50, 400, 300]])
+        shift = np.array([[1.0, 0, 100], [0, 1, 50], [0, 0, 1]])
+        Gb = G @ shift
+        lines = np.stack([Gb[0], Gb[2] - Gb[0], Gb[1], Gb[2] - Gb[1]])[None]
+        start, has, first, last, lo, hi = _row_spans(lines, box)
+        y, x = np.mgrid[0:250, 0:300].astype(float)
+        h = np.einsum("ij,jhw->ihw", Gb, np.stack([x, y, np.ones_like(x)]))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            a, b = h[0] / h[2], h[1] / h[2]
+        inside = (h[2] > 0) & (a >= 0) & (a < 1) & (b >= 0) & (b < 1)
+        spans = (x >= lo[:, None]) & (x <= hi[:, None])
+        # Where the quad's plane is behind the camera (1/z <= 0) the depth test rejects the pixel.
+        ahead = h[2] > 0
+        assert np.array_equal(spans & ahead, inside)
+        assert has[0] == inside.any()
+        if inside.any():
+            rows = np.flatnonzero(inside.any(axis=1))
+            assert (first[0], last[0]) == (rows[0], rows[-1])
+
+
+def test_many_small_quads_of_one_texture_are_drawn_like_large_ones():
+    # Hundreds of small quads sharing a texture: more texels than one cv2.remap row may hold.
+    from wganvo.data.synthetic.render import _remap_points
+
+    rng = np.random.default_rng(5)
+    tex = (rng.random((64, 64)) * 255).astype(np.uint8)
+    u, v = (rng.random(70000) * 63).astype(np.float32), (rng.random(70000) * 63).astype(np.float32)
+    expected = cv2.remap(tex, u.reshape(70, 1000), v.reshape(70, 1000), cv2.INTER_LINEAR).ravel()
+    assert np.array_equal(_remap_points(tex, u, v), expected)
+    board = make_texture((rng.random((64, 64)) * 200 + 30).astype(np.uint8), 1.0)
+    xs, ys = np.meshgrid(np.arange(-12.0, 12.0, 0.4), np.arange(-3.0, 1.5, 0.4))
+    n = xs.size  # 720 quads of about 8 x 8 pixels: some 50,000 pixels of one texture
+    origin = np.stack([xs.ravel(), ys.ravel(), np.full(n, 30.0)], axis=1)
+    small = _quads(origin, [[0.35, 0, 0]] * n, [[0, 0.35, 0]] * n, [0] * n, [[0, 0, 64, 64]] * n)
+    image, inv_depth = render_view(_scene_with(small, [board]), np.eye(4), with_depth=True)
+    centres = project(rig.K, origin + [0.175, 0.175, 0.0]).round().astype(int)
+    assert np.allclose(inv_depth[centres[:, 1], centres[:, 0]], 1 / 30.0, rtol=1e-5)  # every one drawn
