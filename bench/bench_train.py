@@ -1,46 +1,66 @@
-"""Training speed: is the memory-mapped input pipeline a bottleneck, and how fast does each step run?
+"""Training speed against the machine's own dense rate: how near the hardware's limit does each step run?
 
-    python bench/bench_train.py [--params params.yaml] [--frames data/frames] [--steps 30]
+    python bench/bench_train.py [--params params.yaml] [--frames data/frames] [--rounds 5] [--seconds 1.5]
+                                [--config KEY=VALUE,...] ... [--only pretrain,pose,simultaneous] [--pipeline]
 
-1. The same training step (pose regression, and a WGAN-GP critic step) fed from the memory-mapped
-   PairDataset (gather + host-to-device copy every step, as training runs) and fed from batches
-   already on the device; prints both times and their ratio (the aim: within 10%).
-2. Iterations per second of the profile in --params: pretrain (n_critic critic steps and one
-   generator step), finetune pose steps (wganvo / only_vo) and simultaneous steps.
+For every iteration kind of the profile in --params (model, train, pretrain and finetune sections, read
+with `wganvo.config.load_params`), run through the variants' own iteration functions:
 
-Without --frames (or when it holds no tables), a temporary set of 4 random sequences x 150 frames
-(and mirrors) is written first. Uses the model and train sections of --params (width, batch,
-device, channels_last, bf16, prefetch).
+    pretrain      wgan_gp_iteration: n_critic critic steps (each with the gradient penalty's double
+                  backward), then a generator step
+    pose          pose_iteration: one supervised step (wganvo_L_beta and only_vo_L_beta train the same)
+    simultaneous  simultaneous_iteration: one critic step on L_WGAN-GP + L_pose, a generator step every
+                  n_critic-th
+
+it prints iterations/s (wall, and the process's CPU seconds per iteration beside it: the machine may be
+shared), the FLOPs of one iteration (counted by torch.utils.flop_counter.FlopCounterMode, the double
+backward included; a simultaneous iteration is the mean over n_critic of them), the GFLOP/s they make,
+and that as a fraction of the machine's dense rate measured in the same rounds: the best of a 2048^3
+fp32 matmul and a large 5x5 stride-2 convolution (the paper-width critic's second layer, batch 32),
+each on all the CPUs this process may use. Everything is timed in interleaved rounds (reference,
+config A, config B, ..., then again) and the medians are printed, so contention hits all alike.
+
+Each --config is a set of train.* overrides (e.g. `--config threads=1 --config threads=2,channels_last=true`);
+without one, the params as they are. --pipeline adds, per kind, the same iteration fed from batches
+already in memory: the input pipeline's share. Without --frames (or when it holds no tables), a
+temporary set of 4 random sequences x 150 frames (and mirrors) is written first. Set
+ONEDNN_MAX_CPU_ISA=AVX512_CORE ATEN_CPU_CAPABILITY=avx512 to emulate a CPU without bf16 instructions.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import statistics
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
-
-import numpy as np
-import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from wganvo.config import load_section  # noqa: E402
+import wganvo.training  # noqa: E402, F401  before torch: OpenMP's wait policy, as training sets it (threads.py)
+
+# isort: split
+import numpy as np  # noqa: E402
+import torch  # noqa: E402
+from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
+
+from wganvo.config import Params, TrainConfig, load_params, replace  # noqa: E402
 from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
-from wganvo.models import Critic, Generator  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
-from wganvo.training.device import prepare_module, resolve_device, to_device  # noqa: E402
+from wganvo.training.device import resolve_device  # noqa: E402
+from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
-from wganvo.training.steps import (  # noqa: E402
-    PoseObjective,
-    StepModules,
-    critic_step,
-    generator_step,
-    pose_step,
-    simultaneous_step,
-)
+from wganvo.training.job import PRETRAIN, Outputs, TrainData, TrainJob  # noqa: E402
+from wganvo.training.scaffold import step_modules  # noqa: E402
+from wganvo.training.steps import StepModules  # noqa: E402
+from wganvo.training.variants import Variant, variant_for  # noqa: E402
+
+KINDS = {"pretrain": PRETRAIN, "pose": "only_vo_L_beta", "simultaneous": "simultaneous_L_beta"}
 
 
 def random_tables(folder: Path, sequences: int = 4, frames: int = 150) -> list[Path]:
@@ -63,119 +83,240 @@ def random_tables(folder: Path, sequences: int = 4, frames: int = 150) -> list[P
     return paths
 
 
-def timed(fn, steps: int, device: torch.device) -> float:
-    """Seconds per call of fn, after two warm-up calls."""
-    for _ in range(2):
+class ResidentFeed:
+    """A Feed stand-in cycling through a few batches already on the device (uint8, converted per call
+    exactly as the memory-mapped path converts them): the same iteration without the input pipeline."""
+
+    def __init__(self, feed: Feed, n: int = 8):
+        pbs = [feed.dataset.batch(next(feed.sampler)) for _ in range(n)]
+        self.batches = [batch_to_device(pb, feed.device, feed.channels_last) for pb in pbs]
+        self.images = [torch.from_numpy(pb.images).to(feed.device) for pb in pbs]
+        if feed.channels_last:
+            self.images = [i.contiguous(memory_format=torch.channels_last) for i in self.images]
+        self.k = 0
+
+    def next_batch(self) -> Batch:
+        self.k = (self.k + 1) % len(self.batches)
+        b = self.batches[self.k]
+        return Batch(x=images_to_input(self.images[self.k]), t=b.t, q=b.q, K=b.K, points=b.points, mask=b.mask)
+
+
+@dataclass
+class Runner:
+    """One iteration kind under one config: the variant's modules, its StepModules and a feed."""
+
+    train: TrainConfig
+    variant: Variant
+    m: StepModules
+    feed: Feed
+    step: int = 0
+
+    def threads(self) -> contextlib.AbstractContextManager:
+        return _threads(self.train.threads or DEFAULT_THREADS)
+
+    def iterate(self, feed=None) -> None:
+        self.step += 1
+        out = self.variant.iteration(self.step, self.m, feed or self.feed)
+        for v in out.values():  # the loop checks losses in batches; a host read here ends the step's work
+            v.item()
+
+
+DEFAULT_THREADS = torch.get_num_threads()
+
+
+@contextlib.contextmanager
+def _threads(n: int):
+    before = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
+
+
+def build(params: Params, train: TrainConfig, kind: str, dataset: PairDataset, frames: Path, tmp: Path) -> Runner:
+    run = KINDS[kind]
+    job = TrainJob(
+        fold="99", run=run, data=TrainData(frames, None, ("99",)), out=Outputs(tmp / "model.pt", tmp / "ckpt"),
+        model=params.model, train=train, pretrain=params.pretrain, finetune=params.finetune,
+        tracking=params.tracking,
+    )  # fmt: skip
+    device = resolve_device(train.device)
+    ctx = DistContext(rank=0, world_size=1, local_rank=0, device=device)
+    torch.manual_seed(train.seed)
+    variant = variant_for(job)(job, ctx)
+    variant.start_fresh(dataset)
+    sampler = BatchSampler(len(dataset), train.batch, train.seed)
+    feed = Feed(dataset, sampler, device, train.channels_last, train.prefetch)
+    return Runner(train, variant, step_modules(variant, ctx, train, params.model.z_dim), feed)
+
+
+def timed(fn, n: int) -> tuple[float, float]:
+    """(wall, CPU) seconds per call of fn over n calls."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(n):
         fn()
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    t0 = time.perf_counter()
-    for _ in range(steps):
-        fn()
-    if device.type == "cuda":
-        torch.cuda.synchronize()
-    return (time.perf_counter() - t0) / steps
+    return (time.perf_counter() - w0) / n, (time.process_time() - c0) / n
+
+
+class _NoModules:
+    """FlopCounterMode's per-module tracker, replaced by one that counts everything as 'Global': its
+    backward hooks break autograd.grad on a leaf, which the gradient penalty is."""
+
+    parents = frozenset({"Global"})
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *args):
+        return None
+
+
+def count_flops(runner: Runner, kind: str, n_critic: int) -> float:
+    n = n_critic if kind == "simultaneous" else 1  # a generator step every n_critic-th
+    counter = FlopCounterMode(display=False)
+    counter.mod_tracker = _NoModules()
+    with counter:
+        for _ in range(n):
+            runner.iterate()
+    return counter.get_total_flops() / n
+
+
+class Reference:
+    """The machine's dense fp32 rate: a large matmul and a large convolution on all its CPUs."""
+
+    def __init__(self, device: torch.device):
+        self.device = device
+        self.threads = len(os.sched_getaffinity(0)) if device.type == "cpu" else DEFAULT_THREADS
+        g = torch.Generator().manual_seed(0)
+        self.a = torch.randn(2048, 2048, generator=g).to(device)
+        self.b = torch.randn(2048, 2048, generator=g).to(device)
+        self.x = torch.randn(32, 64, 48, 64, generator=g).to(device)
+        self.w = torch.randn(128, 64, 5, 5, generator=g).to(device)
+        self.mm_flops = 2 * 2048**3
+        self.conv_flops = 2 * 32 * 128 * 24 * 32 * 64 * 25
+        self.rates: dict[str, list[float]] = {"matmul": [], "conv": []}
+        self.measure(1)  # warm-up: oneDNN builds its kernels
+
+    def _sync(self) -> None:
+        if self.device.type == "cuda":
+            torch.cuda.synchronize()
+
+    @torch.inference_mode()
+    def measure(self, n: int = 3) -> None:
+        with _threads(self.threads):
+            for name, fn, flops in (
+                ("matmul", lambda: torch.mm(self.a, self.b), self.mm_flops),
+                ("conv", lambda: torch.nn.functional.conv2d(self.x, self.w, stride=2, padding=2), self.conv_flops),
+            ):
+                fn()
+                self._sync()
+                wall, _ = timed(lambda fn=fn: (fn(), self._sync()), n)
+                self.rates[name].append(flops / wall)
+
+    def rate(self) -> float:
+        return max(statistics.median(v) for v in self.rates.values())
+
+
+def parse_config(text: str) -> dict[str, object]:
+    out: dict[str, object] = {}
+    for item in filter(None, text.split(",")):
+        key, _, value = item.partition("=")
+        key = key.strip().removeprefix("train.")
+        low = value.strip().lower()
+        out[key] = low == "true" if low in ("true", "false") else int(value) if value.strip().isdigit() else value
+    return out
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--frames", default="data/frames")
-    ap.add_argument("--steps", type=int, default=30)
+    ap.add_argument("--rounds", type=int, default=5)
+    ap.add_argument("--seconds", type=float, default=1.5, help="about this long per measurement")
+    ap.add_argument("--config", action="append", default=[], help="train.* overrides, KEY=VALUE,...")
+    ap.add_argument("--only", default=",".join(KINDS), help="iteration kinds, comma-separated")
+    ap.add_argument("--pipeline", action="store_true", help="also time each kind fed from memory")
     args = ap.parse_args()
-    model_cfg = load_section("model", args.params)
-    train = load_section("train", args.params)
-    pretrain = load_section("pretrain", args.params)
-    finetune = load_section("finetune", args.params)
-    device = resolve_device(train.device)
-    if train.threads > 0:
-        torch.set_num_threads(train.threads)
+    params = load_params(args.params)
+    kinds = [k for k in args.only.split(",") if k]
+    configs = [parse_config(c) for c in args.config] or [{}]
+    trains = [replace(params.train, **c) for c in configs]
+    labels = [",".join(f"{k}={v}" for k, v in c.items()) or "params" for c in configs]
 
-    tmp = None
+    tmp = tempfile.TemporaryDirectory()
     tables = sorted(Path(args.frames).glob("*.arrow")) if Path(args.frames).is_dir() else []
+    source = args.frames
     if not tables:
-        tmp = tempfile.TemporaryDirectory()
-        tables = random_tables(Path(tmp.name))
+        tables, source = random_tables(Path(tmp.name)), "random"
     dataset = PairDataset(tables)
-    print(f"device {device}, torch threads {torch.get_num_threads()}, width {model_cfg.width}, batch {train.batch}, "
-          f"{len(dataset)} pairs from {len(tables)} tables ({'random' if tmp else args.frames})")  # fmt: skip
+    device = resolve_device(params.train.device)
+    ref = Reference(device)
+    print(f"device {device} ({_cpu_name() if device.type == 'cpu' else torch.cuda.get_device_name()}), torch "
+          f"{torch.__version__}, ATen {torch.backends.cpu.get_cpu_capability()}, ONEDNN_MAX_CPU_ISA "
+          f"{os.environ.get('ONEDNN_MAX_CPU_ISA', '-')}; width {params.model.width}, batch {params.train.batch}, "
+          f"n_critic {params.pretrain.n_critic}; {len(dataset)} pairs from {len(tables)} tables ({source}); "
+          f"OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}")  # fmt: skip
 
-    torch.manual_seed(0)
-    critic = prepare_module(Critic(model_cfg), device, train)
-    generator = prepare_module(Generator(model_cfg), device, train)
-    m = StepModules(
-        critic=critic,
-        critic_plain=critic,
-        generator=generator,
-        opt_critic=torch.optim.Adam(critic.value_parameters(), lr=1e-4, betas=(0.0, 0.9)),
-        opt_generator=torch.optim.Adam(generator.parameters(), lr=1e-4, betas=(0.0, 0.9)),
-        opt_pose=torch.optim.Adam(critic.pose_parameters(), lr=1e-4),
-        z_dim=model_cfg.z_dim,
-        device=device,
-        bf16=train.bf16,
-        channels_last=train.channels_last,
+    runners = {}
+    for label, train in zip(labels, trains, strict=True):
+        for kind in kinds:
+            r = build(params, train, kind, dataset, Path(tmp.name), Path(tmp.name) / f"{label}-{kind}")
+            with r.threads():
+                w0 = time.perf_counter()
+                r.iterate()  # compiles, builds oneDNN kernels
+                first = time.perf_counter() - w0
+                wall, _ = timed(r.iterate, 2)
+            n = max(2, round(args.seconds / wall))
+            if kind == "simultaneous":
+                n = max(params.pretrain.n_critic, n - n % params.pretrain.n_critic)
+            runners[label, kind] = (r, n, ResidentFeed(r.feed) if args.pipeline else None, first)
+    flops = {}
+    for kind in kinds:  # counted in eager fp32 (the switches change the kernels, not the work)
+        r = build(params, replace(params.train, compile=False, bf16=False), kind, dataset, Path(tmp.name),
+                  Path(tmp.name) / f"flops-{kind}")  # fmt: skip
+        flops[kind] = count_flops(r, kind, params.pretrain.n_critic)
+        r.feed.close()
+
+    times: dict[tuple[str, str, str], list[tuple[float, float]]] = {}
+    for _ in range(args.rounds):
+        ref.measure()
+        for (label, kind), (r, n, resident, _) in runners.items():
+            with r.threads():
+                times.setdefault((label, kind, "feed"), []).append(timed(r.iterate, n))
+                if resident is not None:
+                    times.setdefault((label, kind, "memory"), []).append(timed(lambda r=r, f=resident: r.iterate(f), n))
+
+    rate = ref.rate()
+    mm, conv = (statistics.median(ref.rates[k]) / 1e9 for k in ("matmul", "conv"))
+    print(f"machine's dense fp32 rate ({ref.threads} threads, medians of {args.rounds} rounds): matmul 2048^3 "
+          f"{mm:.0f} GFLOP/s, conv 5x5/2 64->128 at 48x64 (batch 32) {conv:.0f} GFLOP/s: {rate / 1e9:.0f}")  # fmt: skip
+    print(
+        f"{'config':34s} {'kind':13s} {'threads':>7s} {'it/s':>8s} {'wall ms':>8s} {'cpu ms':>8s} "
+        f"{'GFLOP/it':>8s} {'GFLOP/s':>8s} {'of rate':>7s}  first (s)" + ("  in memory ms" if args.pipeline else "")
     )
-    objective = PoseObjective("L_beta", finetune.beta)
-    feed = Feed(dataset, BatchSampler(len(dataset), train.batch, 0), device, train.channels_last, train.prefetch)
-    # The same kind of batches, as tensors already in (device) memory: uint8 images like the
-    # tables', converted to [-1, 1] inside the step exactly as the memory-mapped path does.
-    sampler = BatchSampler(len(dataset), train.batch, 1)
-    resident = []
-    for _ in range(8):
-        pb = dataset.batch(next(sampler))
-        images = to_device(torch.from_numpy(pb.images), device, train.channels_last)
-        resident.append((images, batch_to_device(pb, device, train.channels_last)))
-    k = [0]
+    for (label, kind), (r, _, _, first) in runners.items():
+        samples = times[label, kind, "feed"]
+        wall = statistics.median(s[0] for s in samples)
+        cpu = statistics.median(s[1] for s in samples)
+        achieved = flops[kind] / wall
+        line = (f"{label:34s} {kind:13s} {r.train.threads or DEFAULT_THREADS:7d} {1 / wall:8.2f} {wall * 1e3:8.1f} "
+                f"{cpu * 1e3:8.1f} {flops[kind] / 1e9:8.3f} {achieved / 1e9:8.1f} {achieved / rate:7.1%}  "
+                f"{first:6.1f}")  # fmt: skip
+        if args.pipeline:
+            line += f"  {statistics.median(s[0] for s in times[label, kind, 'memory']) * 1e3:8.1f}"
+        print(line)
+    for r, *_ in runners.values():
+        r.feed.close()
+    tmp.cleanup()
 
-    def from_memory() -> Batch:
-        k[0] = (k[0] + 1) % len(resident)
-        images, b = resident[k[0]]
-        return Batch(x=images_to_input(images), t=b.t, q=b.q, K=b.K, points=b.points, mask=b.mask)
 
-    print("\n1. input pipeline: the same step fed from the memory map vs from tensors in memory")
-    rounds = 5
-    for name, step in (
-        ("pose step", lambda b: pose_step(m, b, objective)),
-        ("critic step (WGAN-GP)", lambda b: critic_step(m, b, pretrain.gp_lambda)),
-    ):
-        n = max(3, (args.steps if name == "pose step" else args.steps // 3) // rounds)
-        mapped, memory = [], []
-        for _ in range(rounds):  # interleaved, so both see the same machine load
-            mapped.append(timed(lambda step=step: step(feed.next_batch()), n, device))
-            memory.append(timed(lambda step=step: step(from_memory()), n, device))
-        gather = timed(lambda: feed.next_batch(), args.steps, device)
-        a, b = float(np.median(mapped)), float(np.median(memory))
-        print(f"   {name:22s} memory-mapped {a * 1e3:7.1f} ms   in memory {b * 1e3:7.1f} ms   "
-              f"ratio {a / b:.3f}   (gather + copy + convert alone {gather * 1e3:.2f} ms)")  # fmt: skip
-
-    print("\n2. iterations per second of this profile")
-    share = train.batch
-
-    def gan_iteration():
-        for _ in range(pretrain.n_critic):
-            critic_step(m, feed.next_batch(), pretrain.gp_lambda)
-        generator_step(m, share)
-
-    it = 1 / timed(gan_iteration, max(3, args.steps // 10), device)
-    print(f"   pretrain        {it:8.2f} it/s  ({pretrain.iterations} iterations: {pretrain.iterations / it:6.0f} s)")
-    it = 1 / timed(lambda: pose_step(m, feed.next_batch(), objective), args.steps, device)
-    n_wganvo, n_vo = finetune.iterations["wganvo_L_beta"], finetune.iterations["only_vo_L_beta"]
-    print(f"   finetune pose   {it:8.2f} it/s  (wganvo_L_beta {n_wganvo}: {n_wganvo / it:6.0f} s, "
-          f"only_vo_L_beta {n_vo}: {n_vo / it:6.0f} s)")  # fmt: skip
-    count = [0]
-
-    def simultaneous():
-        count[0] += 1
-        simultaneous_step(m, feed.next_batch(), objective, pretrain.gp_lambda)
-        if count[0] % pretrain.n_critic == 0:
-            generator_step(m, share)
-
-    it = 1 / timed(simultaneous, max(5, args.steps // 3), device)
-    n = finetune.iterations["simultaneous_L_beta"]
-    print(f"   simultaneous    {it:8.2f} it/s  ({n} iterations: {n / it:6.0f} s)")
-    feed.close()
-    if tmp is not None:
-        tmp.cleanup()
+def _cpu_name() -> str:
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return f"{line.split(':', 1)[1].strip()}, {os.cpu_count()} CPUs"
+    return "CPU"
 
 
 if __name__ == "__main__":

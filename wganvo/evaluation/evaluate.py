@@ -14,6 +14,10 @@
 
 from __future__ import annotations
 
+# isort: off
+import wganvo.training  # noqa: F401  first: it sets OpenMP's wait policy before torch loads (training/threads.py)
+
+# isort: on
 import time
 from dataclasses import dataclass
 from pathlib import Path

@@ -81,7 +81,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     state.extra["mlflow_run_id"] = getattr(run, "run_id", None)
     logger = History(run, state.extra.setdefault("history", []))
     try:
-        m = _step_modules(variant, ctx, job.train, job.model.z_dim)
+        m = step_modules(variant, ctx, job.train, job.model.z_dim)
         schedule = variant.schedule()
         sample = None
         if variant.generator is not None:
@@ -131,7 +131,7 @@ def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> Non
         )
 
 
-def _step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
+def step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
     """The modules as the steps run them: DDP-wrapped and compiled where asked, the plain critic beside."""
     critic, generator = variant.modules["critic"], variant.generator
     return StepModules(
