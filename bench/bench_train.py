@@ -41,7 +41,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import wganvo.training  # noqa: E402, F401  before torch: OpenMP's wait policy, as training sets it (threads.py)
+import wganvo.training  # noqa: E402, F401  before torch: OpenMP's wait policy, as training sets it (wganvo/training/__init__.py)
 
 # isort: split
 import numpy as np  # noqa: E402

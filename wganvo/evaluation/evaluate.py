@@ -15,7 +15,7 @@
 from __future__ import annotations
 
 # isort: off
-import wganvo.training  # noqa: F401  first: it sets OpenMP's wait policy before torch loads (training/threads.py)
+import wganvo.training  # noqa: F401  first: it sets OpenMP's wait policy before torch loads (wganvo/training/__init__.py)
 
 # isort: on
 import time

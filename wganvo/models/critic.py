@@ -22,7 +22,16 @@ from torch import nn
 
 from wganvo.config import ModelConfig
 from wganvo.geometry.torch_ops import normalize_quaternion
-from wganvo.models.layers import CRITIC_CHANNELS, KERNEL, POSE_HIDDEN, ChannelLayerNorm, init_weights, scaled
+from wganvo.models.layers import (
+    CRITIC_CHANNELS,
+    KERNEL,
+    POSE_HIDDEN,
+    ChannelLayerNorm,
+    ElementLayerNorm,
+    LeakyReLU,
+    init_weights,
+    scaled,
+)
 
 IMAGE_SIZE = (96, 128)  # height, width (paper, Sec. 4.1)
 FEATURE_SIZE = (3, 4)  # 96 x 128 halved five times
@@ -54,8 +63,9 @@ class Critic(nn.Module):
             h, w = h // 2, w // 2
             layers.append(nn.Conv2d(c_in, c_out, KERNEL, stride=2, padding=2))
             if k > 0:  # no normalisation on the first layer (DCGAN, WGAN-GP)
-                layers.append(nn.LayerNorm([c_out, h, w]) if cfg.layer_norm == "element" else ChannelLayerNorm(c_out))
-            layers.append(nn.LeakyReLU(0.2, inplace=True))
+                element = cfg.layer_norm == "element"
+                layers.append(ElementLayerNorm([c_out, h, w]) if element else ChannelLayerNorm(c_out))
+            layers.append(LeakyReLU(0.2, inplace=True))
             c_in = c_out
         assert (h, w) == FEATURE_SIZE
         self.trunk = nn.Sequential(*layers)

@@ -1,8 +1,9 @@
 """The WGANVO generator: a noise vector to a whole pair of consecutive frames (paper, Sec. 3, Fig. 2).
 
 z (z_dim, standard normal) -> Linear -> 512 x 6 x 8, BatchNorm, ReLU -> four 5x5 stride-2 transposed
-convolutions: to 256, 128 and 64 channels (each with BatchNorm, ReLU), then to 2 x 96 x 128, tanh. The two output channels are frame i and frame j, in [-1, 1] like the critic's
-input. Channel counts scale with `ModelConfig.width` (1.0 = the paper).
+convolutions: to 256, 128 and 64 channels (each with BatchNorm, ReLU), then to 2 x 96 x 128, tanh.
+The two output channels are frame i and frame j, in [-1, 1] like the critic's input. Channel counts
+scale with `ModelConfig.width` (1.0 = the paper).
 """
 
 from __future__ import annotations
@@ -43,5 +44,7 @@ class Generator(nn.Module):
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         B, Z = z.shape
         h = self.project(z).view(B, self.base_channels, *BASE_SIZE)  # (B, 512w, 6, 8)
+        if self.blocks[0].weight.is_contiguous(memory_format=torch.channels_last):
+            h = h.contiguous(memory_format=torch.channels_last)  # NHWC weights (train.channels_last): NHWC throughout
         h = torch.relu(self.project_norm(h))
         return torch.tanh(self.blocks(h))  # (B, 2, 96, 128)

@@ -18,6 +18,41 @@ def scaled(channels: int, width: float) -> int:
     return max(1, int(round(channels * width)))
 
 
+def is_channels_last(x: torch.Tensor) -> bool:
+    """True for a 4-d tensor stored NHWC (train.channels_last) and not also NCHW-contiguous."""
+    return x.dim() == 4 and not x.is_contiguous() and x.is_contiguous(memory_format=torch.channels_last)
+
+
+def _nhwc_layer_norm(x: torch.Tensor, weight: torch.Tensor | None, bias: torch.Tensor | None, eps: float):
+    """Layer norm over (C, H, W) of an NHWC tensor, computed on its (B, H, W, C) view so the result
+    stays NHWC: `F.layer_norm` on the NCHW shape would copy the tensor into NCHW order and back (the
+    per-sample statistics are the same; only the order of the sums differs)."""
+    B, C, H, W = x.shape
+    w = None if weight is None else weight.permute(1, 2, 0)  # (C, H, W) -> (H, W, C)
+    b = None if bias is None else bias.permute(1, 2, 0)
+    return F.layer_norm(x.permute(0, 2, 3, 1), (H, W, C), w, b, eps).permute(0, 3, 1, 2)
+
+
+class ElementLayerNorm(nn.LayerNorm):
+    """`nn.LayerNorm([C, H, W])` (a gain and bias per element) that keeps an NHWC input NHWC; an
+    NCHW input takes nn.LayerNorm's own path."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if is_channels_last(x):
+            return _nhwc_layer_norm(x, self.weight, self.bias, self.eps)
+        return super().forward(x)
+
+
+class LeakyReLU(nn.LeakyReLU):
+    """`nn.LeakyReLU`, in place only on a tensor that is not a view. The NHWC layer norm returns a
+    permuted view of its result; an in-place op on a view makes autograd rebuild the gradient of the
+    whole base with copies in the other layout (a 1.5M-element activation gradient then costs 16 ms
+    instead of 0.5). Out of place gives the same values, bit for bit."""
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return F.leaky_relu(x, self.negative_slope, inplace=self.inplace and not x._is_view())
+
+
 class ChannelLayerNorm(nn.Module):
     """Layer norm over (C, H, W) per sample with a gain and bias per channel, (B, C, H, W) -> same.
 
@@ -34,7 +69,10 @@ class ChannelLayerNorm(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         B, C, H, W = x.shape
-        x = F.layer_norm(x, (C, H, W), eps=self.eps)
+        if is_channels_last(x):
+            x = _nhwc_layer_norm(x, None, None, self.eps)
+        else:
+            x = F.layer_norm(x, (C, H, W), eps=self.eps)
         return x * self.weight[:, None, None] + self.bias[:, None, None]
 
 
