@@ -52,7 +52,7 @@ from wganvo.config import Params, TrainConfig, load_params, replace  # noqa: E40
 from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
-from wganvo.training.device import resolve_device  # noqa: E402
+from wganvo.training.device import check_switches, resolve_device  # noqa: E402
 from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
 from wganvo.training.job import PRETRAIN, Outputs, TrainData, TrainJob  # noqa: E402
@@ -143,6 +143,7 @@ def build(params: Params, train: TrainConfig, kind: str, dataset: PairDataset, f
     )  # fmt: skip
     device = resolve_device(train.device)
     ctx = DistContext(rank=0, world_size=1, local_rank=0, device=device)
+    check_switches(train, device)
     torch.manual_seed(train.seed)
     variant = variant_for(job)(job, ctx)
     variant.start_fresh(dataset)

@@ -14,6 +14,7 @@ from tests.training.conftest import tiny_configs, tiny_job, with_steps
 from wganvo.config import replace
 from wganvo.errors import ConfigError, TrainingError
 from wganvo.models import load_gan, load_pose_model
+from wganvo.training.device import native_bf16
 from wganvo.training.scaffold import train
 
 
@@ -202,15 +203,24 @@ def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store):
 
 
 def test_speed_switches_train_the_same_network(world, tmp_path, store):
-    """channels_last and a prefetching thread change nothing; bf16 autocast trains (torch.compile
-    works the same way but takes ~15 s to compile on the CPU, so it is not run here)."""
+    """channels_last, fused Adam and a prefetching thread change nothing but the last bits; bf16
+    autocast trains where the CPU has bf16 instructions (torch.compile works the same way but takes
+    ~15 s to compile on the CPU, so it is not run here)."""
     base = tiny_configs()["train"]
     _, plain = _finetune(world, tmp_path, "simultaneous_L_beta", "plain")
     _, fast = _finetune(world, tmp_path, "simultaneous_L_beta", "fast",
-                        train=replace(base, channels_last=True, prefetch=2))  # fmt: skip
+                        train=replace(base, channels_last=True, prefetch=2, fused_adam=True))  # fmt: skip
     assert fast.metrics["pose_loss"] == pytest.approx(plain.metrics["pose_loss"], rel=1e-4)
-    _, half = _finetune(world, tmp_path, "simultaneous_L_beta", "bf16", train=replace(base, bf16=True))
-    assert np.isfinite(half.metrics["pose_loss"])
+    if native_bf16(torch.device("cpu")):
+        _, half = _finetune(world, tmp_path, "simultaneous_L_beta", "bf16", train=replace(base, bf16=True))
+        assert np.isfinite(half.metrics["pose_loss"])
+
+
+def test_bf16_is_refused_on_a_cpu_without_bf16_instructions(world, tmp_path, store, monkeypatch):
+    monkeypatch.setenv("ONEDNN_MAX_CPU_ISA", "AVX512_CORE")  # the kernels oneDNN may use: no bf16
+    assert not native_bf16(torch.device("cpu"))
+    with pytest.raises(ConfigError, match=r"train.bf16: this CPU has no bf16 instructions"):
+        _finetune(world, tmp_path, "only_vo_L_beta", "bf16", train=replace(tiny_configs()["train"], bf16=True))
 
 
 def test_checkpoints_of_other_data_are_not_resumed(world, tmp_path, store):

@@ -2,7 +2,9 @@
 
 - `device`: auto (CUDA when present), cpu, cuda;
 - `channels_last`: NHWC memory layout for the convolutions (faster with cuDNN on tensor cores);
-- `bf16`: bfloat16 autocast for the forward passes (CUDA, or CPUs with AVX-512 bf16);
+- `bf16`: bfloat16 autocast for the forward passes (CUDA, or CPUs with AVX-512 bf16 or AMX; refused
+  on a CPU without them, where bf16 is emulated: 29 GFLOP/s against fp32's 118 on such a Xeon);
+- `fused_adam`: Adam's fused kernel (variants.adam);
 - `compile`: torch.compile of the critic and the generator;
 - on CUDA, batches are copied from pinned host memory with non_blocking copies.
 """
@@ -10,6 +12,7 @@
 from __future__ import annotations
 
 import contextlib
+import os
 
 import torch
 
@@ -28,6 +31,28 @@ def resolve_device(name: str, local_rank: int = 0) -> torch.device:
     if name == "cpu":
         return torch.device("cpu")
     raise ConfigError(f"train.device: expected 'auto', 'cpu' or 'cuda', got {name!r}")
+
+
+def native_bf16(device: torch.device) -> bool:
+    """Whether `device` computes in bf16 natively: a CUDA device that supports it, or a CPU with
+    AVX512_BF16 or AMX that oneDNN may use (ONEDNN_MAX_CPU_ISA, when set, caps the instruction set)."""
+    if device.type == "cuda":
+        return torch.cuda.is_bf16_supported()
+    if device.type != "cpu":
+        return False
+    isa = os.environ.get("ONEDNN_MAX_CPU_ISA", "ALL").upper()
+    if isa != "ALL" and not any(k in isa for k in ("BF16", "FP16", "AMX", "AVX10")):
+        return False
+    return bool(torch.cpu._is_avx512_bf16_supported() or torch.cpu._is_amx_tile_supported())
+
+
+def check_switches(cfg: TrainConfig, device: torch.device) -> None:
+    """Refuse a switch the device cannot use well: bf16 autocast without native bf16."""
+    if cfg.bf16 and not native_bf16(device):
+        raise ConfigError(
+            f"train.bf16: this {device.type.upper()} has no bf16 instructions (AVX512_BF16 or AMX on a CPU): "
+            "autocast would emulate bf16, several times slower than float32; set train.bf16: false"
+        )
 
 
 def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager:

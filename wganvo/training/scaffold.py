@@ -34,7 +34,7 @@ from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
-from wganvo.training.device import maybe_compile
+from wganvo.training.device import check_switches, maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
@@ -117,7 +117,9 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
 def _join(train: TrainConfig) -> DistContext:
     if train.threads > 0:
         torch.set_num_threads(train.threads)
-    return init_distributed(train.device)
+    ctx = init_distributed(train.device)
+    check_switches(train, ctx.device)
+    return ctx
 
 
 def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> None:

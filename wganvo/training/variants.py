@@ -108,8 +108,14 @@ def _set_lr(opt: torch.optim.Optimizer, lr: float) -> None:
         group["lr"] = lr
 
 
-def adam(params, lr: float, betas: Sequence[float]) -> torch.optim.Adam:
-    return torch.optim.Adam(params, lr=lr, betas=(float(betas[0]), float(betas[1])))
+def adam(params, lr: float, betas: Sequence[float], fused: bool = False) -> torch.optim.Adam:
+    """Adam; `fused` (train.fused_adam) updates each tensor in one kernel, about 3x faster on the CPU
+    profile's 270k parameters, with results that differ in the last bits. Otherwise the for-each
+    implementation, which gives bitwise the for-loop's results (torch's CPU default) in fewer calls."""
+    betas = (float(betas[0]), float(betas[1]))
+    if fused:
+        return torch.optim.Adam(params, lr=lr, betas=betas, fused=True)
+    return torch.optim.Adam(params, lr=lr, betas=betas, foreach=True)
 
 
 # --------------------------------------------------------------------------------------------
@@ -158,8 +164,8 @@ class Pretrain(Variant):
         generator = prepare_module(Generator(job.model), ctx.device, job.train)
         self.modules = {"critic": critic, "generator": generator}
         self.optimizers = {
-            "critic": adam(critic.value_parameters(), p.lr, p.betas),
-            "generator": adam(generator.parameters(), p.lr, p.betas),
+            "critic": adam(critic.value_parameters(), p.lr, p.betas, job.train.fused_adam),
+            "generator": adam(generator.parameters(), p.lr, p.betas, job.train.fused_adam),
         }
 
     def schedule(self) -> Schedule:
@@ -193,7 +199,8 @@ class PoseRegression(Variant):
             critic, self.pretrained = load_pretrained(job.pretrained, job.model, job.fold)
         critic = prepare_module(critic, ctx.device, job.train)
         self.modules = {"critic": critic}
-        self.optimizers = {"pose": adam(critic.pose_parameters(), job.finetune.lr, job.finetune.betas)}
+        fused = job.train.fused_adam
+        self.optimizers = {"pose": adam(critic.pose_parameters(), job.finetune.lr, job.finetune.betas, fused)}
 
     def config(self) -> dict[str, Any]:
         if not self.pretrained:
@@ -234,9 +241,9 @@ class Simultaneous(PoseRegression):
         generator = prepare_module(Generator(job.model), ctx.device, job.train)
         self.modules["generator"] = generator
         self.optimizers = {
-            "critic": adam(critic.value_parameters(), p.lr, p.betas),
-            "generator": adam(generator.parameters(), p.lr, p.betas),
-            "pose": adam(critic.pose_head.parameters(), f.lr, f.betas),
+            "critic": adam(critic.value_parameters(), p.lr, p.betas, job.train.fused_adam),
+            "generator": adam(generator.parameters(), p.lr, p.betas, job.train.fused_adam),
+            "pose": adam(critic.pose_head.parameters(), f.lr, f.betas, job.train.fused_adam),
         }
 
     def schedule(self) -> Schedule:
