@@ -84,24 +84,24 @@ Beta = Annotated[float, Range(0.0, 1.0, open_high=True)]  # an Adam beta
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    frames: int = 300  # frames per sequence, 10 Hz (sized for the 20-minute budget of the CPU profile)
-    seed: int = 0  # with the sequence id, determines trajectory, world, exposure and noise
+    frames: Count = 300  # frames per sequence, 10 Hz (sized for the 20-minute budget of the CPU profile)
+    seed: Seed = 0  # with the sequence id, determines trajectory, world, exposure and noise
     highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
     # The camera (data/synthetic/sensor.py), calibrated against the real KITTI slice (bench/bench_realism.py).
     exposure: bool = True  # slow auto-exposure drift between frames (about +-25 %)
-    gain: float = 1.4  # exposure gain of the rendered brightness (bright sky and walls saturate, as KITTI's)
-    noise: float = 1.0  # std of the temporal read noise, grey levels
-    shot_noise: float = 0.012  # photon noise: variance per grey level of signal
-    fixed_pattern: float = 0.5  # std of each pixel's fixed offset (and half of it per column), grey levels
-    vignetting: float = 0.2  # how much darker the image corners are (fraction)
-    blur: float = 0.6  # optical blur, Gaussian sigma in pixels
-    motion_blur: float = 2.0  # exposure time, ms: surfaces blur by their image motion in it (0: off)
+    gain: NonNegative = 1.4  # exposure gain of the rendered brightness (bright sky and walls saturate, as KITTI's)
+    noise: NonNegative = 1.0  # std of the temporal read noise, grey levels
+    shot_noise: NonNegative = 0.012  # photon noise: variance per grey level of signal
+    fixed_pattern: NonNegative = 0.5  # std of each pixel's fixed offset (and half of it per column), grey levels
+    vignetting: Probability = 0.2  # how much darker the image corners are (fraction)
+    blur: NonNegative = 0.6  # optical blur, Gaussian sigma in pixels
+    motion_blur: NonNegative = 2.0  # exposure time, ms: surfaces blur by their image motion in it (0: off)
     # The world (streets.py, traffic.py).
-    traffic: float = 1.0  # moving vehicles (both directions, parked cars pulling out) per unit; 0: a static world
-    vegetation: float = 1.0  # amount of trees and hedges (1: as calibrated, 0: none)
-    shadows: float = 0.8  # darkness of cast shadows on the ground (0: none, 1: black)
-    png_compression: int = 0  # PNG zlib level 0-9: 0 writes fastest (about 0.47 MB a frame), 9 smallest
-    workers: int = 0  # processes; 0 = one per core
+    traffic: NonNegative = 1.0  # moving vehicles (both directions, parked cars pulling out) per unit; 0: a static world
+    vegetation: NonNegative = 1.0  # amount of trees and hedges (1: as calibrated, 0: none)
+    shadows: Probability = 0.8  # darkness of cast shadows on the ground (0: none, 1: black)
+    png_compression: Annotated[int, Range(0, 9)] = 0  # PNG zlib level: 0 fastest (0.47 MB a frame), 9 smallest
+    workers: Workers = 0  # processes; 0 = one per core
 
 
 @dataclass(frozen=True)

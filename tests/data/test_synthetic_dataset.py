@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import re
 from pathlib import Path
 
 import cv2
@@ -88,17 +89,17 @@ def test_same_seed_same_bytes_in_one_process_or_several(dataset, tmp_path):
 @pytest.mark.parametrize(
     ("sequences", "cameras", "cfg", "message"),
     [
-        (["00"], ["image_2"], CFG, "data.cameras: the synthetic world renders image_0 and image_1 only"),
-        (["8"], ["image_0"], CFG, "data.sequences: expected a two-digit sequence id"),
-        (["00", "00"], ["image_0"], CFG, "data.sequences: listed twice"),
-        (["00"], ["image_0"], SyntheticConfig(frames=0), "data.synthetic.frames: expected at least 1"),
+        (["00"], ["image_2"], CFG, "data.cameras: the synthetic source renders image_0 and image_1 only"),
+        (["8"], ["image_0"], CFG, "data.sequences[0]: expected a two-digit sequence id"),
+        (["00", "00"], ["image_0"], CFG, "data.sequences: '00' is listed twice"),
+        (["00"], ["image_0"], SyntheticConfig(frames=0), "data.synthetic.frames: 0 is out of range (allowed: >= 1)"),
         (["00"], ["image_0"], SyntheticConfig(noise=-1.0), "data.synthetic.noise"),
-        (["00"], ["image_0"], SyntheticConfig(vignetting=1.5), "data.synthetic.vignetting: expected a fraction"),
+        (["00"], ["image_0"], SyntheticConfig(vignetting=1.5), "data.synthetic.vignetting: 1.5 is out of range"),
         (["00"], ["image_0"], SyntheticConfig(png_compression=10), "data.synthetic.png_compression"),
     ],
 )
 def test_bad_input_is_one_clear_error_and_writes_nothing(sequences, cameras, cfg, message, tmp_path):
-    with pytest.raises(ConfigError, match=message):
+    with pytest.raises(ConfigError, match=re.escape(message)):
         render_dataset(tmp_path, sequences, cameras, cfg)
     assert list(tmp_path.iterdir()) == []
 

@@ -22,7 +22,6 @@ the defaults calibrated against the real KITTI slice (bench/bench_realism.py).
 from __future__ import annotations
 
 import os
-import re
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -31,7 +30,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from wganvo.config import SyntheticConfig
+from wganvo.config import DataConfig, SyntheticConfig, from_dict, sequence_id, to_dict
 from wganvo.cores import resolve_workers
 from wganvo.data import kitti
 from wganvo.data.synthetic import rig, sensor
@@ -43,7 +42,6 @@ from wganvo.data.synthetic.textures import value_noise
 from wganvo.errors import ConfigError
 from wganvo.progress import ProgressFn
 
-_ID = re.compile(r"^\d{2}$")
 _STREAM_MOTION, _STREAM_SCENE, _STREAM_EXPOSURE, _STREAM_NOISE = range(4)
 
 
@@ -71,7 +69,7 @@ def make_trajectory_for(sequence: str, cfg: SyntheticConfig) -> Trajectory:
 
 def make_sequence(sequence: str, cfg: SyntheticConfig) -> SyntheticSequence:
     """Trajectory, world and exposure of one sequence (about a second: textures and layout)."""
-    _check_id(sequence, "sequence")
+    sequence_id(sequence, "sequence")
     trajectory = make_trajectory_for(sequence, cfg)
     scene = build_scene(_rng(cfg, sequence, _STREAM_SCENE), trajectory, cfg)
     n = len(trajectory.poses)
@@ -202,37 +200,11 @@ def plan_chunks(sequences: Sequence[str], frames: int, workers: int) -> list[tup
     return tasks
 
 
-def _check_id(sequence, what: str) -> None:
-    if not isinstance(sequence, str) or not _ID.match(sequence):
-        raise ConfigError(f"{what}: expected a two-digit sequence id such as '08', got {sequence!r}")
-
-
 def _check(sequences: Sequence[str], cameras: Sequence[str], cfg: SyntheticConfig) -> None:
-    for s in sequences:
-        _check_id(s, "data.sequences")
-    if len(set(sequences)) != len(sequences):
-        raise ConfigError(
-            f"data.sequences: listed twice: {sorted(s for s in set(sequences) if sequences.count(s) > 1)}"
-        )
-    for cam in cameras:
-        if cam not in rig.CAMERAS:
-            raise ConfigError(
-                f"data.cameras: the synthetic world renders {' and '.join(rig.CAMERAS)} only, not {cam!r}"
-            )
-    if not cameras:
-        raise ConfigError("data.cameras: empty (the synthetic world renders image_0 and image_1)")
-    if cfg.frames < 1:
-        raise ConfigError(f"data.synthetic.frames: expected at least 1, got {cfg.frames}")
-    for key in ("gain", "noise", "shot_noise", "fixed_pattern", "blur", "motion_blur", "traffic", "vegetation"):
-        if getattr(cfg, key) < 0:
-            raise ConfigError(f"data.synthetic.{key}: expected >= 0, got {getattr(cfg, key)}")
-    for key in ("vignetting", "shadows"):
-        if not 0 <= getattr(cfg, key) <= 1:
-            raise ConfigError(f"data.synthetic.{key}: expected a fraction in [0, 1], got {getattr(cfg, key)}")
-    if not 0 <= cfg.png_compression <= 9:
-        raise ConfigError(f"data.synthetic.png_compression: expected a zlib level 0-9, got {cfg.png_compression}")
-    if cfg.workers < 0:
-        raise ConfigError(f"data.synthetic.workers: expected >= 0 (0 = one per core), got {cfg.workers}")
+    """What the params loader checks (wganvo.config: the one home of the data section's rules),
+    for callers that pass the pieces directly."""
+    data = {"source": "synthetic", "sequences": list(sequences), "cameras": list(cameras), "synthetic": to_dict(cfg)}
+    from_dict(DataConfig, data, "data")
 
 
 def render_dataset(
