@@ -178,6 +178,7 @@ stages:
         - wganvo/fsutil.py
         - wganvo/geometry
         - wganvo/models
+        - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
         - wganvo/tracking.py
@@ -231,6 +232,7 @@ stages:
       - wganvo/fsutil.py
       - wganvo/geometry
       - wganvo/models
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
       - wganvo/tracking.py
@@ -309,6 +311,7 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
       - wganvo/tracking.py
@@ -485,6 +488,7 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
       - wganvo/tracking.py

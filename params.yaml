@@ -75,6 +75,7 @@ train:
   compile: false             # torch.compile the critic and the generator
   prefetch: 0                # batches gathered ahead in a background thread
   threads: 0                 # torch CPU threads; 0 = torch's default
+  portable: false            # true: the same bits on every x86 CPU with AVX2 (README: Reproducibility)
   keep_checkpoints: 2        # newest checkpoints kept per run
 
 pretrain:

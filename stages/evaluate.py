@@ -31,12 +31,19 @@ def main(
     import time
 
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict
+    from wganvo.numerics import pin
+
+    p = load_params(params)
+    threads = pin(p.train.portable, p.train.threads)  # before torch loads: the same kernels as training
+    import torch
+
+    if threads:
+        torch.set_num_threads(threads)
     from wganvo.data.identity import table_identity
     from wganvo.evaluation import record
     from wganvo.evaluation.evaluate import evaluate_model, open_evaluation, write_outputs
     from wganvo.training.device import resolve_device
 
-    p = load_params(params)
     cfg = p.evaluate
     torch_device = resolve_device(replace(p.train, device=device).device)
     critic, _, table = open_evaluation(model, frames, fold, torch_device, cross)

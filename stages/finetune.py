@@ -43,11 +43,16 @@ def main(
     fresh: FreshOption = False,
 ) -> None:
     check_ids(fold=fold, run=run)
+    from wganvo.config import load_params, replace
+    from wganvo.numerics import pin
+
+    p = load_params(params)
+    p = replace(p, train=replace(p.train, threads=pin(p.train.portable, p.train.threads)))  # before torch loads
     from wganvo.training.job import Outputs, TrainJob
     from wganvo.training.scaffold import train
 
     job = TrainJob.from_params(
-        params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
+        p, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
         out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, device=device,
         resume=resume, fresh=fresh,
     )  # fmt: skip

@@ -37,11 +37,16 @@ def main(
     fresh: FreshOption = False,
 ) -> None:
     check_ids(fold=fold)
+    from wganvo.config import load_params, replace
+    from wganvo.numerics import pin
+
+    p = load_params(params)
+    p = replace(p, train=replace(p.train, threads=pin(p.train.portable, p.train.threads)))  # before torch loads
     from wganvo.training.job import PRETRAIN, Outputs, TrainJob
     from wganvo.training.scaffold import train
 
     job = TrainJob.from_params(
-        params, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples, curves=curves),
+        p, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples, curves=curves),
         iterations=iterations, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()
