@@ -29,6 +29,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
     params:
       - data.source
       - data.sequences
@@ -67,6 +68,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/calib.txt
         - data/raw/poses
@@ -100,6 +102,7 @@ stages:
         - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/frames/${item}.arrow
       params:
         - mirror.paper_translation
@@ -134,6 +137,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
@@ -181,6 +185,7 @@ stages:
         - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - wganvo/tracking.py
         - wganvo/training
         - data/frames
@@ -235,6 +240,7 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training
       - data/frames
@@ -314,6 +320,7 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
@@ -385,6 +392,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - wganvo/tracking.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
@@ -443,6 +451,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
       params:
         - cross
         - preprocess
@@ -491,6 +500,7 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
@@ -547,6 +557,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - data/cross/raw/${item.seq}
       - data/frames
@@ -603,6 +614,7 @@ stages:
       - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - eval
       - data/raw/poses

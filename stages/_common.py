@@ -43,21 +43,29 @@ def stage(fn: F) -> F:
     """Run a command body; the project's own errors become one line on stderr and a non-zero exit.
 
     Bad input and bad config exit with 2; other project errors (a NaN loss, say) with 1. Anything
-    else keeps its traceback: that is a bug, and the traceback is what a bug report needs.
+    else keeps its traceback: that is a bug, and the traceback is what a bug report needs. Every
+    run appends its wall and CPU time to the project's timing log (wganvo.timings).
     """
 
     @functools.wraps(fn)
     def wrapper(*args: Any, **kwargs: Any) -> Any:
         from wganvo.errors import ConfigError, DataError, WganvoError
+        from wganvo.timings import record_stage
 
+        ok = False
         try:
-            return fn(*args, **kwargs)
+            out = fn(*args, **kwargs)
+            ok = True
+            return out
         except (ConfigError, DataError) as e:
             raise fail(str(e), 2) from None
         except WganvoError as e:
             raise fail(str(e), 1) from None
         except KeyboardInterrupt:
             raise fail("interrupted", 130) from None
+        finally:
+            with contextlib.suppress(Exception):  # the timing log never fails a stage
+                record_stage(fn.__module__.rsplit(".", 1)[-1], ok)
 
     return wrapper  # type: ignore[return-value]
 

@@ -36,6 +36,7 @@ COMMANDS = {
     "kitti-eval": "stages.kitti_eval",
     "profile": "stages.profile",
     "infer": "stages.infer",
+    "timings": "stages.timings",
 }
 
 for _name, _module in COMMANDS.items():

@@ -333,3 +333,9 @@ def test_dvc_exp_run_lands_in_the_same_store(project):
     assert len(evaluated) == len(FOLDS) * len(RUNS)
     for run in evaluated:  # each finetune run now holds both evaluations
         assert len(client.get_metric_history(run.info.run_id, "t_rel")) == 2
+
+
+def test_timings_prints_where_the_last_repro_went(project):
+    result = sh(project, str(BIN / "wganvo"), "timings", "--each")
+    assert "last dvc repro:" in result.stdout and "report" in result.stdout
+    assert "of which DVC itself" in result.stdout

@@ -29,6 +29,7 @@ from typing import Any
 from wganvo import tracking
 from wganvo.config import config_hash
 from wganvo.runs import parse_run
+from wganvo.timings import process_times
 
 
 def numeric_metrics(metrics: Mapping[str, Any], prefix: str = "") -> dict[str, float]:
@@ -60,7 +61,14 @@ def tracked(handle: tracking.TrackedRun) -> Iterator[tracking.TrackedRun]:
         with contextlib.suppress(Exception):  # never hide the stage's error behind a tracking one
             handle.end("KILLED" if isinstance(e, KeyboardInterrupt) else "FAILED")
         raise
+    log_stage_times(handle)
     handle.end("FINISHED")
+
+
+def log_stage_times(handle: tracking.TrackedRun) -> None:
+    """The stage process's wall and CPU time so far (start-up included) as the run's metrics."""
+    wall, cpu = process_times()
+    handle.log_metrics({"stage.wall_seconds": wall, "stage.cpu_seconds": cpu}, step=0)
 
 
 def start_evaluation_run(

@@ -34,6 +34,7 @@ from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
+from wganvo.timings import process_times
 from wganvo.training.device import maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
@@ -96,7 +97,9 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
         if ctx.is_main:
             variant.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset, tables))
             run.log_artifact(job.out.model, "model")
-            run.log_metrics({"train_seconds": seconds}, state.step)
+            wall, cpu = process_times()  # the whole stage process, start-up included
+            run.log_metrics({"train_seconds": seconds, "stage.wall_seconds": wall, "stage.cpu_seconds": cpu},
+                            state.step)  # fmt: skip
             if job.out.curves is not None:
                 write_curves(job.out.curves, logger.entries)
             model_uri = None

@@ -1,0 +1,26 @@
+"""Print where the time of the last `dvc repro` went: every stage's wall and CPU time, and DVC's own."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from stages._common import stage
+
+
+@stage
+def main(
+    project: Annotated[Path, typer.Option("--project", help="the DVC project (holds .dvc/)")] = Path("."),
+    each: Annotated[bool, typer.Option("--each", help="one row per stage instance (preprocess@03, ...)")] = False,
+) -> None:
+    from wganvo.errors import DataError
+    from wganvo.timings import LOG, breakdown, last_repro, read_log
+
+    records = last_repro(read_log(project / LOG))
+    if not records:
+        raise DataError(f"{project / LOG}: no stage of a `dvc repro` recorded yet (run dvc repro first)")
+    result = breakdown(records, group=not each)
+    print(f"last dvc repro: {len(records)} stages")
+    print(result.table())
