@@ -328,11 +328,15 @@ def test_dvc_exp_run_lands_in_the_same_store(project):
     assert sorted(ran_stages(exp.stdout)) == sorted([f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS] + ["report"])
     reports = client.search_runs([experiment], "tags.stage = 'report'")
     assert len(reports) == before + 1
-    assert any(r.data.tags.get("dvc_exp") for r in reports)  # the experiment's name, for the UI
-    evaluated = client.search_runs([experiment], "tags.evaluated = 'true' and tags.stage = 'finetune'")
-    assert len(evaluated) == len(FOLDS) * len(RUNS)
-    for run in evaluated:  # each finetune run now holds both evaluations
-        assert len(client.get_metric_history(run.info.run_id, "t_rel")) == 2
+    (name,) = {r.data.tags["dvc_exp"] for r in reports} - {"workspace"}  # the experiment's name, for the UI
+    # The experiment's evaluations are runs of their own, tagged with it; the first run's stay as they were.
+    ours = client.search_runs([experiment], f"tags.stage = 'evaluate' and tags.dvc_exp = '{name}'")
+    theirs = client.search_runs([experiment], "tags.stage = 'evaluate' and tags.dvc_exp = 'workspace'")
+    assert len(ours) == len(FOLDS) * len(RUNS) and len(theirs) >= len(FOLDS) * len(RUNS)
+    assert all(r.data.params["evaluate.warmup"] == "2" for r in ours)
+    assert all(r.data.params["evaluate.warmup"] != "2" for r in theirs)
+    training = client.search_runs([experiment], "tags.stage = 'finetune'")
+    assert all("t_rel" not in r.data.metrics for r in training)  # no later stage writes a training run
 
 
 def test_timings_prints_where_the_last_repro_went(project):
