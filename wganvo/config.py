@@ -381,6 +381,8 @@ def _convert(value: Any, tp: Any, path: str) -> Any:
                 raise ConfigError(f"{path}: empty (list at least one value)")
         return out
     if dataclasses.is_dataclass(tp):
+        if isinstance(value, tp):  # a section already built (config.replace of a whole section)
+            return value
         if value is None:  # a section whose keys are all commented out
             value = {}
         if not isinstance(value, Mapping):

@@ -145,9 +145,9 @@ def test_bad_input_is_one_line_and_exit_2(project, env, tmp_path, args, message)
 
 
 def test_nan_loss_stops_naming_the_step_and_keeps_the_last_good_checkpoint(project, env, tmp_path):
-    # An absurd learning rate blows the weights up within a few steps.
+    # An absurd rotation weight (beyond float32) makes the pose loss infinite.
     text = PARAMS.replace("    only_vo_L_beta: 10", "    only_vo_L_beta: 40")
-    text = text.replace("    wganvo_L_p: 10", "    wganvo_L_p: 10\n  lr: 1.0e+30")
+    text = text.replace("    wganvo_L_p: 10", "    wganvo_L_p: 10\n  beta: 1.0e+39")
     (project / "nan.yaml").write_text(text.replace("checkpoint_every: 5", "checkpoint_every: 1"))
     out = tmp_path / "nan"
     proc = wganvo(*finetune_args("only_vo_L_beta", out, "--params", "nan.yaml"), cwd=project, env=env, check=False)

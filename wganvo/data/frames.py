@@ -97,7 +97,7 @@ def write_frames(
         raise ValueError(f"write_frames expects a 3x3 K, got {K.shape}")
 
     columns = {
-        "frame": pa.array(frames, type=pa.int32()),
+        "frame": primitive_array(frames, pa.int32()),
         # Built straight on the numpy buffer: no per-row Python objects, no copy.
         "image": pa.FixedSizeBinaryArray.from_buffers(pa.binary(h * w), n, [None, pa.py_buffer(images)]),
     }
@@ -107,7 +107,7 @@ def write_frames(
         if poses.shape != (n, 4, 4):
             raise ValueError(f"write_frames: poses {poses.shape} for {n} images (expected ({n}, 4, 4))")
         rows = np.ascontiguousarray(to_kitti_rows(poses)).reshape(-1)
-        columns["T_w_c"] = pa.FixedSizeListArray.from_arrays(pa.array(rows, type=pa.float64()), 12)
+        columns["T_w_c"] = pa.FixedSizeListArray.from_arrays(primitive_array(rows, pa.float64()), 12)
     meta = {
         "format": FORMAT,
         "sequence": str(sequence),
@@ -184,6 +184,20 @@ def _column(batch: pa.RecordBatch, name: str, path: Path, required: bool = True)
     return col
 
 
+def primitive_array(values: np.ndarray, type_: pa.DataType) -> pa.Array:
+    """A 1-d numpy array as an Arrow array on its own buffer (no copy). `pa.array` would do the same,
+    but it imports pandas to ask whether the array is a pandas one: half a second of start-up."""
+    values = np.ascontiguousarray(values, dtype=type_.to_pandas_dtype())
+    return pa.Array.from_buffers(type_, len(values), [None, pa.py_buffer(values)])
+
+
+def primitive_view(col: pa.Array, dtype: np.dtype | type) -> np.ndarray:
+    """A zero-copy numpy view of a primitive Arrow array without nulls. (`Array.to_numpy` would do the
+    same, but it imports pandas, half a second of every stage's start-up.)"""
+    dtype = np.dtype(dtype)
+    return np.frombuffer(col.buffers()[1], dtype=dtype, count=len(col), offset=col.offset * dtype.itemsize)
+
+
 def fixed_binary_view(col: pa.Array, shape: tuple[int, ...]) -> np.ndarray:
     """A zero-copy uint8 view (N, *shape) of a fixed_size_binary column."""
     width = col.type.byte_width
@@ -206,14 +220,14 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
     frame = _column(batch, "frame", path)
     if frame.type != pa.int32():
         raise DataError(f"{path}: column 'frame' is {frame.type}, expected int32")
-    frames = frame.to_numpy(zero_copy_only=True)
+    frames = primitive_view(frame, np.int32)
     images = fixed_binary_view(image, (h, w))
     pose_col = _column(batch, "T_w_c", path, required=False)
     pose_rows = poses = None
     if pose_col is not None:
         if pose_col.type != pa.list_(pa.float64(), 12):
             raise DataError(f"{path}: column 'T_w_c' is {pose_col.type}, expected fixed_size_list<double>[12]")
-        pose_rows = pose_col.flatten().to_numpy(zero_copy_only=True).reshape(len(pose_col), 12)
+        pose_rows = primitive_view(pose_col.flatten(), np.float64).reshape(len(pose_col), 12)
         poses = from_kitti_rows(pose_rows)
     K = np.asarray(meta["K"], dtype=np.float64)
     if K.shape != (3, 3):

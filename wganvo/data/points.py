@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from wganvo.data.frames import content_digest, open_ipc, verify_checksum
+from wganvo.data.frames import content_digest, open_ipc, primitive_array, primitive_view, verify_checksum
 from wganvo.errors import DataError
 from wganvo.fsutil import atomic_path, atomic_paths
 
@@ -74,11 +74,11 @@ def _points_batch(
     offsets = np.zeros(n + 1, dtype=np.int32)
     np.cumsum(counts, out=offsets[1:])
     values = np.concatenate(arrays, axis=0) if n else np.zeros((0, 3), np.float32)
-    flat = pa.array(np.ascontiguousarray(values).reshape(-1), type=pa.float32())
-    column = pa.ListArray.from_arrays(pa.array(offsets, type=pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
+    flat = primitive_array(np.ascontiguousarray(values).reshape(-1), pa.float32())
+    column = pa.ListArray.from_arrays(primitive_array(offsets, pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
     meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {})),
             "checksum": content_digest(frames, offsets, values)}  # fmt: skip
-    batch = pa.record_batch([pa.array(frames, type=pa.int32()), column], names=["frame", "points"])
+    batch = pa.record_batch([primitive_array(frames, pa.int32()), column], names=["frame", "points"])
     return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
 
 
@@ -148,12 +148,12 @@ def open_points(path: str | os.PathLike[str]) -> PointTable:
     frame, col = batch.column(0), batch.column(1)
     if frame.type != pa.int32() or frame.null_count or col.null_count:
         raise DataError(f"{path}: column 'frame' must be int32 and no column may hold nulls")
-    offsets = col.offsets.to_numpy(zero_copy_only=True)
+    offsets = primitive_view(col.offsets, np.int32)
     # `values` of a ListArray ignores a slice offset; a freshly read file has none (offsets[0] == 0).
-    values = col.values.values.to_numpy(zero_copy_only=True).reshape(-1, 3)
+    values = primitive_view(col.values.values, np.float32).reshape(-1, 3)
     if len(offsets) != len(col) + 1 or (len(offsets) and offsets[0] != 0):
         raise DataError(f"{path}: points column is sliced (offset {offsets[0]}); not written by wganvo")
-    frames = frame.to_numpy(zero_copy_only=True)
+    frames = primitive_view(frame, np.int32)
     verify_checksum(meta, path, frames, offsets, values)
     return PointTable(
         path=path,
