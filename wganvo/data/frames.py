@@ -132,7 +132,8 @@ def content_digest(*arrays: np.ndarray | None) -> str:
     a silently different image or pose (Arrow IPC files carry no checksum of their own)."""
     digest = hashlib.sha256()
     for a in arrays:
-        digest.update(b"-" if a is None else memoryview(np.ascontiguousarray(a)).cast("B"))
+        # The raw bytes, empty arrays included (a memoryview cast refuses a zero in the shape).
+        digest.update(b"-" if a is None else np.ascontiguousarray(a).reshape(-1).view(np.uint8))
     return digest.hexdigest()[:16]
 
 
