@@ -37,6 +37,7 @@ import numpy as np
 from wganvo.data.synthetic.rig import HEIGHT, WIDTH, K, T_c0_camera
 from wganvo.data.synthetic.road import STRIP_PERIOD, STRIP_TEXEL
 from wganvo.data.synthetic.scene import Quads, Scene
+from wganvo.data.synthetic.textures import PAD
 
 NEAR = 0.05  # m: quads are clipped to z >= NEAR for their bounding boxes
 SMALL_BOX = 400  # px: quads with smaller bounding boxes are drawn together (_draw_small)
@@ -93,15 +94,17 @@ def _ground_to_world(ray: np.ndarray, centre: np.ndarray, height: float) -> np.n
 
 
 def _tiling(tex, level: int, centre: np.ndarray) -> np.ndarray:
-    """(3, 3) world (x, z, 1) -> texel of a texture tiling the x, z plane at mip `level` (texel
-    centres at (i + 0.5) texel on level 0, pyrDown's alignment below), shifted by whole tiles so
-    that the camera's surroundings map inside the tile: cv2 wraps much faster inside than outside."""
+    """(3, 3) world (x, z, 1) -> texel of Texture.tiled, a texture tiling the x, z plane repeated
+    n x n times, at mip `level` (texel centres at (i + 0.5) texel on level 0, pyrDown's alignment
+    below), shifted by whole tiles so that the camera is in the middle tile and its surroundings
+    map inside the source: cv2 wraps much faster inside than outside."""
     t = tex.levels[level]
+    n = tex.tiled[level].shape[0] // t.shape[0]
     f = 2.0**-level / tex.texel
     off = -0.5 * 2.0**-level
     u0, v0 = centre[0] * f + off, centre[2] * f + off
-    du = np.floor(u0 / t.shape[1]) * t.shape[1]
-    dv = np.floor(v0 / t.shape[0]) * t.shape[0]
+    du = (np.floor(u0 / t.shape[1]) - n // 2) * t.shape[1]
+    dv = (np.floor(v0 / t.shape[0]) - n // 2) * t.shape[0]
     return np.array([[f, 0.0, off - du], [0.0, f, off - dv], [0.0, 0.0, 1.0]])
 
 
@@ -142,9 +145,9 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
                         [0, 0, 1]])  # fmt: skip
     rows = HEIGHT - first
     Hf = H @ np.array([[1.0, 0, 0], [0, 1, first], [0, 0, 1]])  # ground-row pixel -> world (x, z)
-    sd = cv2.warpPerspective(g.grid.sd, to_grid @ Hf, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT,
-                             borderValue=(0, 1e4, 0, 0))  # fmt: skip
-    s, d = cv2.split(sd)
+    # One channel at a time: cv2 warps two float channels several times slower than one each.
+    s, d = (cv2.warpPerspective(table, to_grid @ Hf, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT,
+                                borderValue=far) for table, far in ((g.grid.s, 0.0), (g.grid.d, 1e4)))  # fmt: skip
     on_strip = cv2.inRange(d, g.profile.lo, g.profile.hi)
     su = _wrap(s * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), STRIP_PERIOD / STRIP_TEXEL)  # level-0 texels
     sv = np.maximum((d - np.float32(g.profile.lo)) * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), 0)
@@ -162,7 +165,7 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
     for out, tex, col, where in ((grey, g.terrain, 1, grass_px), (light, g.overlay, 2, valid)):
         for (a, b), (c0, c1), lv in _bands(keys[:, col], cv2.boundingRect(where)):
             Hb = _tiling(tex, lv, centre) @ Hf @ np.array([[1.0, 0, c0], [0, 1, a], [0, 0, 1]])
-            part = cv2.warpPerspective(tex.levels[lv], Hb, (c1 - c0, b - a), flags=_WARP, borderMode=cv2.BORDER_WRAP)
+            part = cv2.warpPerspective(tex.tiled[lv], Hb, (c1 - c0, b - a), flags=_WARP, borderMode=cv2.BORDER_WRAP)
             if out is grey:
                 cv2.copyTo(part, where[a:b, c0:c1], out[a:b, c0:c1])
             else:
@@ -272,8 +275,9 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     levels = np.minimum(_level(np.sqrt(texels), 99), n_levels - 1)
     f = 2.0**-levels
     to_texel = np.zeros((len(idx), 3, 3))
-    to_texel[:, 0, 0], to_texel[:, 0, 2] = du * f, uv[:, 0] * f
-    to_texel[:, 1, 1], to_texel[:, 1, 2] = dv * f, uv[:, 1] * f
+    # Texels of the level padded by PAD (Texture.padded: every quad pixel samples inside it).
+    to_texel[:, 0, 0], to_texel[:, 0, 2] = du * f, uv[:, 0] * f + PAD
+    to_texel[:, 1, 1], to_texel[:, 1, 2] = dv * f, uv[:, 1] * f + PAD
     to_texel[:, 2, 2] = 1
     box = np.stack([x0[idx], y0[idx], x1[idx], y1[idx]], axis=1).astype(int)
     shift = np.zeros((len(idx), 3, 3))
@@ -313,12 +317,13 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
         x0 = ax + rx
         under = img[y0 : y0 + rh, x0 : x0 + rw]
         zb = inv_depth[y0 : y0 + rh, x0 : x0 + rw]
-        tex = scene.textures[q.texture[i]]
+        grey, alpha = scene.textures[q.texture[i]].padded[levels[k]]
         sub = warp[k] @ np.array([[1.0, 0, rx], [0, 1, first + ry], [0, 0, 1]])
-        # BORDER_WRAP: walls, rails and barriers tile along u; elsewhere it only touches edge texels.
-        patch = cv2.warpPerspective(tex.levels[levels[k]], sub, (rw, rh), flags=_WARP, borderMode=cv2.BORDER_WRAP)
+        # The padding wraps (walls, rails and barriers tile along u); outside it, only pixels off
+        # the quad, which the mask drops.
+        patch = cv2.warpPerspective(grey, sub, (rw, rh), flags=_WARP, borderMode=cv2.BORDER_CONSTANT)
         if cutout[k]:
-            patch, alpha = cv2.split(patch)
+            alpha = cv2.warpPerspective(alpha, sub, (rw, rh), flags=_WARP, borderMode=cv2.BORDER_CONSTANT)
             # (cv2.threshold, not cv2.compare with a number: that reads a 1x1 array as a scalar)
             mask = cv2.bitwise_and(mask, cv2.threshold(alpha, 127, 1, cv2.THRESH_BINARY)[1])
         if q.shade[i] != 1.0:
@@ -375,12 +380,10 @@ def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_dep
     bounds = np.flatnonzero(np.diff(key[order], prepend=-1))
     for a, b in zip(bounds, np.append(bounds[1:], order.size), strict=True):
         sel = order[a:b]
-        tex = scene.textures[int(tex_id[sel[0]])]
-        out = _remap_points(tex.levels[int(level[sel[0]])], u[sel], v[sel])
-        if tex.alpha:
-            grey[sel], solid[sel] = out[:, 0], out[:, 1] >= 128
-        else:
-            grey[sel] = out
+        tex_grey, tex_alpha = scene.textures[int(tex_id[sel[0]])].padded[int(level[sel[0]])]
+        grey[sel] = _remap_points(tex_grey, u[sel], v[sel])
+        if tex_alpha is not None:
+            solid[sel] = _remap_points(tex_alpha, u[sel], v[sel]) >= 128
     value = np.clip(np.rint(grey * q.shade[idx][owner]), 0, 255)  # as cv2.convertScaleAbs: rounded, saturated
     pid = (py * WIDTH + px)[solid]
     W32, value, px, py = W32[solid], value[solid], px[solid], py[solid]
@@ -390,16 +393,17 @@ def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_dep
     inv_depth[py[keep], px[keep]] = W32[keep]
 
 
-def _remap_points(src: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+def _remap_points(src: np.ndarray, u: np.ndarray, v: np.ndarray, border: int = cv2.BORDER_CONSTANT) -> np.ndarray:
     """Bilinear texels of src at n points (u, v) float32: (n,) or (n, channels). cv2.remap wants
-    maps under 32767 wide, so the points go in rows of at most 4096."""
+    maps under 32767 wide, so the points go in rows of at most 4096. (The renderer's sources are
+    padded, Texture.padded: the border is never reached on a quad.)"""
     n = len(u)
     cols = min(n, 4096)
     rows = -(-n // cols)
     pad = rows * cols - n
     mu = np.pad(u, (0, pad)).reshape(rows, cols)
     mv = np.pad(v, (0, pad)).reshape(rows, cols)
-    out = cv2.remap(src, mu, mv, cv2.INTER_LINEAR, borderMode=cv2.BORDER_WRAP)
+    out = cv2.remap(src, mu, mv, cv2.INTER_LINEAR, borderMode=border)
     return out.reshape(rows * cols, *out.shape[2:])[:n]
 
 

@@ -12,6 +12,7 @@ whatever small error it has is painted on the world, not on a view: the geometry
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
@@ -192,6 +193,16 @@ class RoadGrid:
     x0: float
     z0: float
     step: float
+
+    @functools.cached_property
+    def s(self) -> np.ndarray:
+        """(rows, cols) float32 s alone (the renderer warps one channel at a time: faster)."""
+        return np.ascontiguousarray(self.sd[..., 0])
+
+    @functools.cached_property
+    def d(self) -> np.ndarray:
+        """(rows, cols) float32 d alone."""
+        return np.ascontiguousarray(self.sd[..., 1])
 
     def lookup(self, xz: np.ndarray) -> np.ndarray:
         """(..., 2) world x, z -> (..., 2) road coordinates s, d (bilinear; far outside: d = 1e4)."""

@@ -9,12 +9,15 @@ per pixel and not alias.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 MIP_LEVELS = 5
+PAD = 2  # texels of wrapped border around every level in Texture.padded
+TILED = 2048  # texels: Texture.tiled repeats a level to at least this size (and 3 tiles)
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,39 @@ class Texture:
     @property
     def shape(self) -> tuple[int, int]:
         return self.levels[0].shape[:2]
+
+    @functools.cached_property
+    def padded(self) -> tuple[tuple[np.ndarray, np.ndarray | None], ...]:
+        """Per level: (grey, alpha or None), each (h + 2 PAD, w + 2 PAD) uint8 with PAD texels of
+        the opposite edges around it, so texel (x, y) is at (x + PAD, y + PAD).
+
+        What the renderer samples quads from: cv2's warps are several times faster when every
+        bilinear footprint lies inside the source (BORDER_WRAP costs up to 20 ns a pixel on the
+        border path, against 2 inside), and on one channel than on two. Inside a quad the texture
+        coordinates stay within the level (give or take a texel), so with this border the pixels
+        of the quad all take the fast path, those around it fall outside (BORDER_CONSTANT, also
+        fast; the renderer masks them out), and the border reproduces BORDER_WRAP's values."""
+        out = []
+        for level in self.levels:
+            wrapped = cv2.copyMakeBorder(level, PAD, PAD, PAD, PAD, cv2.BORDER_WRAP)
+            if wrapped.ndim == 3:
+                out.append((np.ascontiguousarray(wrapped[..., 0]), np.ascontiguousarray(wrapped[..., 1])))
+            else:
+                out.append((wrapped, None))
+        return tuple(out)
+
+    @functools.cached_property
+    def tiled(self) -> tuple[np.ndarray, ...]:
+        """Per level: the level repeated n x n times (n odd, at least 3, about TILED texels across),
+        for textures tiling the ground plane. The renderer centres the camera in the middle tile, so
+        that the ground out to n / 2 tiles samples inside the source, not on cv2's slow wrap path
+        (the tiling is exact: BORDER_WRAP still continues it farther out)."""
+        out = []
+        for level in self.levels:
+            h, w = level.shape[:2]
+            n = max(3, -(-TILED // min(h, w))) | 1
+            out.append(np.tile(level, (n, n) + (1,) * (level.ndim - 2)))
+        return tuple(out)
 
 
 def make_texture(image: np.ndarray, texel: float, levels: int = MIP_LEVELS, wrap: str = "") -> Texture:
