@@ -101,12 +101,31 @@ def to_u8(x: np.ndarray) -> np.ndarray:
 
 def _upsample(grid: np.ndarray, shape: tuple[int, int], scale: float, offset: tuple[float, float], wrap: bool):
     """Bicubic upsampling of `grid` by `scale` into exactly `shape`, starting `offset` (x, y) grid
-    cells in; cv2.resize's pixel-centre mapping, x -> (x + 0.5) / scale - 0.5."""
-    t = 0.5 / scale - 0.5
-    M = np.array([[1 / scale, 0, t + offset[0]], [0, 1 / scale, t + offset[1]]])
+    cells in; cv2.resize's pixel-centre mapping, x -> (x + 0.5) / scale - 0.5, and its cubic
+    (a = -0.75), with the grid wrapping (wrap) or reflected (BORDER_REFLECT_101) at its edges.
+
+    Upsampling is most of the time it takes to build a world (the textures). With whole-number
+    scale and offset (nearly always) it is cv2.resize of the cells the output needs, cropped:
+    separable, about ten times faster than cv2.warpAffine, which it falls back to otherwise, and
+    where the cells around the output would cost more than that (very coarse cells)."""
     border = cv2.BORDER_WRAP if wrap else cv2.BORDER_REFLECT_101
-    flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
-    return cv2.warpAffine(grid, M, (shape[1], shape[0]), flags=flags, borderMode=border)
+    h, w = shape
+    # The cells the output needs: from one below the first sample to two above the last.
+    fx, fy = 0.5 / scale - 0.5 + offset[0], 0.5 / scale - 0.5 + offset[1]  # grid x, y of pixel (0, 0)
+    x0, x1 = int(np.floor(fx)) - 1, int(np.floor(fx + (w - 1) / scale)) + 2
+    y0, y1 = int(np.floor(fy)) - 1, int(np.floor(fy + (h - 1) / scale)) + 2
+    gh, gw = grid.shape
+    top, left = max(0, -y0), max(0, -x0)
+    padded = cv2.copyMakeBorder(grid, top, max(0, y1 - gh + 1), left, max(0, x1 - gw + 1), border)
+    sub = padded[y0 + top : y1 + top + 1, x0 + left : x1 + left + 1]
+    k = int(scale)
+    whole = float(scale).is_integer() and all(float(o).is_integer() for o in offset)
+    if whole and sub.size * k * k <= 4 * h * w:  # (with coarse cells the cells around cost more)
+        big = cv2.resize(sub, (sub.shape[1] * k, sub.shape[0] * k), interpolation=cv2.INTER_CUBIC)
+        ox, oy = int(offset[0]) - x0, int(offset[1]) - y0  # where the output starts in sub, in cells
+        return np.ascontiguousarray(big[oy * k : oy * k + h, ox * k : ox * k + w])
+    M = np.array([[1 / scale, 0, fx], [0, 1 / scale, fy]])
+    return cv2.warpAffine(grid, M, (w, h), flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP, borderMode=border)
 
 
 def _grid(rng, shape: tuple[int, int], scale: float, periodic: bool):
