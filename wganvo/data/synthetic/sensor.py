@@ -49,22 +49,28 @@ def fixed_pattern(seed: int, camera: int, strength: float) -> np.ndarray:
 
 
 def expose(image: np.ndarray, gain: float, cfg: SyntheticConfig, camera: int, noise_seed: int) -> np.ndarray:
-    """The recorded uint8 frame (HEIGHT, WIDTH) of a rendered uint8 image (see the module docstring)."""
-    x = image.astype(np.float32)
-    if cfg.blur > 0:
-        x = cv2.GaussianBlur(x, (0, 0), cfg.blur)
+    """The recorded uint8 frame (HEIGHT, WIDTH) of a rendered uint8 image (see the module docstring).
+
+    Every step is one cv2 pass over the frame in float32 (numpy's would allocate and pass more):
+    the blur reads the uint8 image and carries the gain, and the last addition rounds and
+    saturates to uint8 (cv2's saturate_cast)."""
     scale = float(gain * cfg.gain)
-    x = cv2.multiply(x, vignette(cfg.vignetting), scale=scale) if cfg.vignetting > 0 else x * np.float32(scale)
+    if cfg.blur > 0:  # GaussianBlur's kernel for float images (radius 4 sigma), times the gain
+        k = cv2.getGaussianKernel(int(round(cfg.blur * 8 + 1)) | 1, cfg.blur, cv2.CV_32F)
+        x = cv2.sepFilter2D(image, cv2.CV_32F, k * np.float32(scale), k)
+    else:
+        x = cv2.multiply(image, scale, dtype=cv2.CV_32F)
+    if cfg.vignetting > 0:
+        x = cv2.multiply(x, vignette(cfg.vignetting))
     if cfg.noise > 0 or cfg.shot_noise > 0:
         n = np.empty_like(x)
         cv2.setRNGSeed(noise_seed)
         cv2.randn(n, 0.0, 1.0)
         if cfg.shot_noise > 0:  # x >= 0 here: the variance shot * x + read^2 in one pass
-            n *= cv2.sqrt(cv2.addWeighted(x, cfg.shot_noise, x, 0.0, cfg.noise**2))
+            n = cv2.multiply(n, cv2.sqrt(cv2.addWeighted(x, cfg.shot_noise, x, 0.0, cfg.noise**2)))
         else:
-            n *= np.float32(cfg.noise)
-        x += n
+            n = cv2.multiply(n, float(cfg.noise))
+        x = cv2.add(x, n)
     if cfg.fixed_pattern > 0:
-        x += fixed_pattern(cfg.seed, camera, cfg.fixed_pattern)
-    np.clip(x, 0, 255, out=x)
-    return cv2.convertScaleAbs(x)  # rounds to nearest (non-negative now, so abs changes nothing)
+        return cv2.add(x, fixed_pattern(cfg.seed, camera, cfg.fixed_pattern), dtype=cv2.CV_8U)
+    return cv2.add(x, 0.0, dtype=cv2.CV_8U)  # rounds to nearest, saturating at 0 and 255
