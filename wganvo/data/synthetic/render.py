@@ -24,6 +24,13 @@ r(p) = R K^-1 p, scaled so that a step of r is a step of one metre in camera dep
   drawn front to back (hidden ones cost one comparison); textures with alpha (leaves, fences,
   rails, signs) are cut-outs (alpha >= 128). Quads with small boxes are drawn all at once.
 
+Where the time goes: the warps, and per large quad some twenty numpy and cv2 calls over its box
+(Python overhead as much as pixels). cv2's warps are several times faster when the bilinear
+footprints lie inside the source and on one channel at a time, so quads sample wrap-padded
+one-channel levels (Texture.padded; grey and alpha apart), the ground's tiling textures are
+repeated around the camera (Texture.tiled), and the road-coordinate table is warped one float
+channel at a time.
+
 Nothing is approximated in the geometry: every pixel shows the surface point its ray meets first.
 """
 
