@@ -9,12 +9,15 @@ per pixel and not alias.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
 
 MIP_LEVELS = 5
+PAD = 2  # texels of wrapped border around every level in Texture.padded
+TILED = 2048  # texels: Texture.tiled repeats a level to at least this size (and 3 tiles)
 
 
 @dataclass(frozen=True)
@@ -31,6 +34,39 @@ class Texture:
     @property
     def shape(self) -> tuple[int, int]:
         return self.levels[0].shape[:2]
+
+    @functools.cached_property
+    def padded(self) -> tuple[tuple[np.ndarray, np.ndarray | None], ...]:
+        """Per level: (grey, alpha or None), each (h + 2 PAD, w + 2 PAD) uint8 with PAD texels of
+        the opposite edges around it, so texel (x, y) is at (x + PAD, y + PAD).
+
+        What the renderer samples quads from: cv2's warps are several times faster when every
+        bilinear footprint lies inside the source (BORDER_WRAP costs up to 20 ns a pixel on the
+        border path, against 2 inside), and on one channel than on two. Inside a quad the texture
+        coordinates stay within the level (give or take a texel), so with this border the pixels
+        of the quad all take the fast path, those around it fall outside (BORDER_CONSTANT, also
+        fast; the renderer masks them out), and the border reproduces BORDER_WRAP's values."""
+        out = []
+        for level in self.levels:
+            wrapped = cv2.copyMakeBorder(level, PAD, PAD, PAD, PAD, cv2.BORDER_WRAP)
+            if wrapped.ndim == 3:
+                out.append((np.ascontiguousarray(wrapped[..., 0]), np.ascontiguousarray(wrapped[..., 1])))
+            else:
+                out.append((wrapped, None))
+        return tuple(out)
+
+    @functools.cached_property
+    def tiled(self) -> tuple[np.ndarray, ...]:
+        """Per level: the level repeated n x n times (n odd, at least 3, about TILED texels across),
+        for textures tiling the ground plane. The renderer centres the camera in the middle tile, so
+        that the ground out to n / 2 tiles samples inside the source, not on cv2's slow wrap path
+        (the tiling is exact: BORDER_WRAP still continues it farther out)."""
+        out = []
+        for level in self.levels:
+            h, w = level.shape[:2]
+            n = max(3, -(-TILED // min(h, w))) | 1
+            out.append(np.tile(level, (n, n) + (1,) * (level.ndim - 2)))
+        return tuple(out)
 
 
 def make_texture(image: np.ndarray, texel: float, levels: int = MIP_LEVELS, wrap: str = "") -> Texture:
@@ -65,12 +101,31 @@ def to_u8(x: np.ndarray) -> np.ndarray:
 
 def _upsample(grid: np.ndarray, shape: tuple[int, int], scale: float, offset: tuple[float, float], wrap: bool):
     """Bicubic upsampling of `grid` by `scale` into exactly `shape`, starting `offset` (x, y) grid
-    cells in; cv2.resize's pixel-centre mapping, x -> (x + 0.5) / scale - 0.5."""
-    t = 0.5 / scale - 0.5
-    M = np.array([[1 / scale, 0, t + offset[0]], [0, 1 / scale, t + offset[1]]])
+    cells in; cv2.resize's pixel-centre mapping, x -> (x + 0.5) / scale - 0.5, and its cubic
+    (a = -0.75), with the grid wrapping (wrap) or reflected (BORDER_REFLECT_101) at its edges.
+
+    Upsampling is most of the time it takes to build a world (the textures). With whole-number
+    scale and offset (nearly always) it is cv2.resize of the cells the output needs, cropped:
+    separable, about ten times faster than cv2.warpAffine, which it falls back to otherwise, and
+    where the cells around the output would cost more than that (very coarse cells)."""
     border = cv2.BORDER_WRAP if wrap else cv2.BORDER_REFLECT_101
-    flags = cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP
-    return cv2.warpAffine(grid, M, (shape[1], shape[0]), flags=flags, borderMode=border)
+    h, w = shape
+    # The cells the output needs: from one below the first sample to two above the last.
+    fx, fy = 0.5 / scale - 0.5 + offset[0], 0.5 / scale - 0.5 + offset[1]  # grid x, y of pixel (0, 0)
+    x0, x1 = int(np.floor(fx)) - 1, int(np.floor(fx + (w - 1) / scale)) + 2
+    y0, y1 = int(np.floor(fy)) - 1, int(np.floor(fy + (h - 1) / scale)) + 2
+    gh, gw = grid.shape
+    top, left = max(0, -y0), max(0, -x0)
+    padded = cv2.copyMakeBorder(grid, top, max(0, y1 - gh + 1), left, max(0, x1 - gw + 1), border)
+    sub = padded[y0 + top : y1 + top + 1, x0 + left : x1 + left + 1]
+    k = int(scale)
+    whole = float(scale).is_integer() and all(float(o).is_integer() for o in offset)
+    if whole and sub.size * k * k <= 4 * h * w:  # (with coarse cells the cells around cost more)
+        big = cv2.resize(sub, (sub.shape[1] * k, sub.shape[0] * k), interpolation=cv2.INTER_CUBIC)
+        ox, oy = int(offset[0]) - x0, int(offset[1]) - y0  # where the output starts in sub, in cells
+        return np.ascontiguousarray(big[oy * k : oy * k + h, ox * k : ox * k + w])
+    M = np.array([[1 / scale, 0, fx], [0, 1 / scale, fy]])
+    return cv2.warpAffine(grid, M, (w, h), flags=cv2.INTER_CUBIC | cv2.WARP_INVERSE_MAP, borderMode=border)
 
 
 def _grid(rng, shape: tuple[int, int], scale: float, periodic: bool):
