@@ -29,6 +29,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
     params:
       - data.source
       - data.sequences
@@ -67,6 +68,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/calib.txt
         - data/raw/poses
@@ -100,6 +102,7 @@ stages:
         - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/frames/${item}.arrow
       params:
         - mirror.paper_translation
@@ -134,6 +137,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
@@ -178,8 +182,10 @@ stages:
         - wganvo/fsutil.py
         - wganvo/geometry
         - wganvo/models
+        - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - wganvo/tracking.py
         - wganvo/training
         - data/frames
@@ -231,8 +237,10 @@ stages:
       - wganvo/fsutil.py
       - wganvo/geometry
       - wganvo/models
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training
       - data/frames
@@ -309,8 +317,10 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
@@ -382,6 +392,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
         - wganvo/tracking.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
@@ -440,6 +451,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/timings.py
       params:
         - cross
         - preprocess
@@ -485,8 +497,10 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
+      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
@@ -543,6 +557,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - data/cross/raw/${item.seq}
       - data/frames
@@ -599,6 +614,7 @@ stages:
       - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/timings.py
       - wganvo/tracking.py
       - eval
       - data/raw/poses
