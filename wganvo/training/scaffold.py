@@ -35,7 +35,7 @@ from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
 from wganvo.timings import process_times
-from wganvo.training.device import maybe_compile
+from wganvo.training.device import check_switches, maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
@@ -82,7 +82,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     state.extra["mlflow_run_id"] = getattr(run, "run_id", None)
     logger = History(run, state.extra.setdefault("history", []))
     try:
-        m = _step_modules(variant, ctx, job.train, job.model.z_dim)
+        m = step_modules(variant, ctx, job.train, job.model.z_dim)
         schedule = variant.schedule()
         sample = None
         if variant.generator is not None:
@@ -120,7 +120,9 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
 def _join(train: TrainConfig) -> DistContext:
     if train.threads > 0:
         torch.set_num_threads(train.threads)
-    return init_distributed(train.device)
+    ctx = init_distributed(train.device)
+    check_switches(train, ctx.device)
+    return ctx
 
 
 def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> None:
@@ -134,7 +136,7 @@ def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> Non
         )
 
 
-def _step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
+def step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
     """The modules as the steps run them: DDP-wrapped and compiled where asked, the plain critic beside."""
     critic, generator = variant.modules["critic"], variant.generator
     return StepModules(
