@@ -41,6 +41,8 @@ from wganvo.geometry.mirror import mirror_intrinsics
 from wganvo.geometry.projection import project
 from wganvo.geometry.se3 import inverse, transform_points
 
+pytestmark = pytest.mark.slow  # real frames through SIFT: minutes; `pytest -m "not slow"` skips them
+
 STEREO_FRAMES = 100  # 00's frames with a right image in the slice
 TESTED = list(range(20, 99, 6))  # 14 frames spread over 20-98
 EARLY = [2, 6, 10, 14]  # the car starts slowly here; its ground truth is less precise
@@ -249,7 +251,9 @@ def test_06_frames_crop_cut_to_370_rows(tmp_path):
     uv, d = sift(table.images[0])
     ia, ib = mutual_matches(sp.descriptors, d)
     wrong_h = median_px(as_if_375, np.eye(4), sp.points[ia], uv[ib])
-    print(f"\n06 frame 12: {ours:.3f} px (128x96), c s: {corner:.3f}, no crop shift: {uncropped:.1f}, "
-          f"f_y of a 375-row crop: {wrong_h:.3f}")
+    print(
+        f"\n06 frame 12: {ours:.3f} px (128x96), c s: {corner:.3f}, no crop shift: {uncropped:.1f}, "
+        f"f_y of a 375-row crop: {wrong_h:.3f}"
+    )
     assert ours < 0.5 and corner > ours + 0.2 and uncropped > 10.0, (ours, corner, uncropped)
     assert wrong_h > ours, (ours, wrong_h)

@@ -175,6 +175,7 @@ def test_stereo_vo_with_a_wrong_baseline_fails(corridor_features, corridor):
     np.testing.assert_allclose(np.median(steps), 2 * 2.8, rtol=0.05)
 
 
+@pytest.mark.slow
 def test_run_baselines_on_a_sequence(corridor_features, corridor):
     seq, _, _ = corridor_features
     motion = make_pose(np.eye(3), np.array([0.0, 0.0, 2.8]))
@@ -196,6 +197,7 @@ def test_run_baselines_on_a_sequence(corridor_features, corridor):
     assert stereo.r_rel < const.r_rel / 4
 
 
+@pytest.mark.slow
 def test_a_shorter_right_camera_gives_the_stereo_part(corridor_features, corridor, tmp_path):
     """A partial folder: image_1 holds frames 0..24 of 0..39. Stereo covers those, mono all 40."""
     import os

@@ -3,12 +3,15 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from wganvo.data.kitti import read_calib, read_poses
 from wganvo.evaluation.baselines import MonoOptions, StereoOptions, run_mono_vo
 from wganvo.evaluation.baselines.sequence import detect_all
 from wganvo.evaluation.baselines.stereo import estimate_pair, triangulate_frame
 from wganvo.geometry.se3 import inverse, relative_poses, rotation_angle
+
+pytestmark = pytest.mark.slow  # real frames through SIFT: minutes; `pytest -m "not slow"` skips them
 
 
 def test_stereo_pnp_recovers_the_real_motion_of_sequence_06(shared_kitti):

@@ -43,6 +43,7 @@ def test_gradient_magnitude_is_in_grey_levels_per_pixel():
     np.testing.assert_allclose(g[5:-5, 5:-5], 2.0, atol=1e-5)
 
 
+@pytest.mark.slow
 def test_real_kitti_slice_measures_as_kitti_does(shared_kitti, tmp_path):
     frames = kitti_frames(shared_kitti, "00", frames=12)
     assert len(frames.left) == 12 and len(frames.right) == 12 and frames.poses.shape == (12, 4, 4)
