@@ -73,6 +73,7 @@ train:
   channels_last: false       # NHWC convolutions (CUDA)
   bf16: false                # bf16 autocast of the forward passes
   compile: false             # torch.compile the critic and the generator
+  deterministic: true        # PyTorch's deterministic algorithms (cuDNN, cuBLAS on a GPU; the CPU's ops are already)
   fused_adam: false          # Adam's fused kernel: ~3x faster optimiser step, numbers differ in the last bits
   prefetch: 0                # batches gathered ahead in a background thread
   threads: 0                 # torch CPU threads; 0 = torch's default

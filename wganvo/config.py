@@ -211,6 +211,7 @@ class TrainConfig:
     channels_last: bool = False  # NHWC convolutions (helps on CUDA)
     bf16: bool = False  # bf16 autocast of the forward passes
     compile: bool = False  # torch.compile the critic and the generator
+    deterministic: bool = True  # PyTorch's deterministic algorithms (cuDNN, cuBLAS); no change on the CPU
     fused_adam: bool = False  # Adam's fused kernel (one pass per tensor): faster steps, results differ in the last bits
     prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
     threads: Workers = 0  # torch CPU threads; 0 = torch's default

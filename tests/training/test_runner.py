@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import os
 
 import numpy as np
 import pytest
@@ -234,3 +235,24 @@ def test_checkpoints_of_other_data_are_not_resumed(world, tmp_path, store):
     result = train(tiny_job(other, tmp_path / "vo", "only_vo_L_beta", finetune=ft), notice=notices.append)
     assert result.resumed_from == 0
     assert any("data.fingerprint" in n for n in notices)
+
+
+def test_deterministic_algorithms_follow_the_switch(world, tmp_path, store, monkeypatch):
+    """`train.deterministic` turns on PyTorch's deterministic algorithms (and cuBLAS's fixed workspace)
+    for the run, and the same seed still gives the same weights; off, the run leaves them as they were."""
+    monkeypatch.delenv("CUBLAS_WORKSPACE_CONFIG", raising=False)
+    before = torch.are_deterministic_algorithms_enabled()
+    try:
+        torch.use_deterministic_algorithms(False)
+        base = tiny_configs()["train"]
+        _, off = _finetune(world, tmp_path, "only_vo_L_beta", "off", train=replace(base, deterministic=False))
+        assert not torch.are_deterministic_algorithms_enabled()
+        _, on = _finetune(world, tmp_path, "only_vo_L_beta", "on", train=replace(base, deterministic=True))
+        assert torch.are_deterministic_algorithms_enabled() and torch.is_deterministic_algorithms_warn_only_enabled()
+        assert os.environ["CUBLAS_WORKSPACE_CONFIG"] == ":4096:8"
+        for a, b in zip(
+            off.modules["critic"].state_dict().values(), on.modules["critic"].state_dict().values(), strict=True
+        ):
+            assert torch.equal(a, b)  # the CPU's ops were deterministic already
+    finally:
+        torch.use_deterministic_algorithms(before, warn_only=True)

@@ -6,6 +6,7 @@
   on a CPU without them, where bf16 is emulated: 29 GFLOP/s against fp32's 118 on such a Xeon);
 - `fused_adam`: Adam's fused kernel (variants.adam);
 - `compile`: torch.compile of the critic and the generator;
+- `deterministic`: PyTorch's deterministic algorithms (cuDNN and cuBLAS included) wherever it has them;
 - on CUDA, batches are copied from pinned host memory with non_blocking copies.
 """
 
@@ -53,6 +54,20 @@ def check_switches(cfg: TrainConfig, device: torch.device) -> None:
             f"train.bf16: this {device.type.upper()} has no bf16 instructions (AVX512_BF16 or AMX on a CPU): "
             "autocast would emulate bf16, several times slower than float32; set train.bf16: false"
         )
+
+
+def make_deterministic(enabled: bool) -> None:
+    """Deterministic algorithms wherever PyTorch has them (warning, not failing, on an op without one).
+
+    On the CPU the network's ops are deterministic already, so this changes no bit there; on CUDA it
+    fixes cuDNN's convolution algorithms and cuBLAS's reduction order (its workspace must be set
+    before cuBLAS starts, hence the environment variable, unless the user set one).
+    """
+    if not enabled:
+        return
+    os.environ.setdefault("CUBLAS_WORKSPACE_CONFIG", ":4096:8")
+    torch.use_deterministic_algorithms(True, warn_only=True)
+    torch.backends.cudnn.benchmark = False
 
 
 def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextManager:

@@ -35,7 +35,7 @@ from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
 from wganvo.timings import process_times
-from wganvo.training.device import check_switches, maybe_compile
+from wganvo.training.device import check_switches, make_deterministic, maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
@@ -120,6 +120,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
 def _join(train: TrainConfig) -> DistContext:
     if train.threads > 0:
         torch.set_num_threads(train.threads)
+    make_deterministic(train.deterministic)
     ctx = init_distributed(train.device)
     check_switches(train, ctx.device)
     return ctx
