@@ -2,7 +2,7 @@
 
 Read-only: the runs are found by id (the finetune runs' `mlflow_run.json`, the pretrain run's id in
 `gan.pt`'s meta), and every metric logged at more than one step becomes a curve. Evaluation
-metrics (one value, step 0) and bookkeeping (`train_seconds`) are left out. MLflow is read
+metrics (one value, step 0), bookkeeping (`train_seconds`) and system metrics are left out. MLflow is read
 through `wganvo.tracking` only.
 """
 
@@ -16,11 +16,13 @@ import numpy as np
 from wganvo import tracking
 
 SKIP = ("train_seconds", "iterations_per_s")  # bookkeeping, not learning
+SYSTEM = "system/"  # MLflow's system metrics (CPU, memory, disk, network): in the MLflow UI, not the report
 
 
 def run_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{metric: (steps, values)} of the run's learning curves (bookkeeping and evaluation left out)."""
-    return {k: v for k, v in tracking.metric_curves(uri, run_id).items() if k not in SKIP and "." not in k}
+    curves = tracking.metric_curves(uri, run_id)
+    return {k: v for k, v in curves.items() if k not in SKIP and "." not in k and not k.startswith(SYSTEM)}
 
 
 def fold_curves(uri: str, run_ids: Mapping[str, str | None]) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:

@@ -1,0 +1,103 @@
+"""The README's screenshots, taken from a real run: the MLflow UI over a project's store and its report.
+
+    python docs/screenshots.py --project PATH_OF_A_FINISHED_DVC_REPRO [--out docs/images]
+
+Starts `mlflow server` on a free loopback port over `<project>/mlflow.db`, opens it in the headless
+Chromium of the browser tests (tests/browser.py: Debian's chromium and chromedriver, selenium), and
+saves: the scored runs of every fold (`tags.scored = 'true'`), an evaluation run's page, the compare
+view of fold 03's four variants, and the top of `reports/report.html`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import socket
+import subprocess
+import sys
+import time
+import urllib.parse
+import urllib.request
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from tests.browser import chromium, wait_for  # noqa: E402
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _post(url: str, body: dict) -> dict:
+    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def _text(driver) -> str:
+    return driver.execute_script("return document.body.innerText") or ""
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--project", type=Path, required=True)
+    parser.add_argument("--out", type=Path, default=Path(__file__).parent / "images")
+    parser.add_argument("--fold", default="03")
+    args = parser.parse_args()
+    project, out = args.project.resolve(), args.out
+    out.mkdir(parents=True, exist_ok=True)
+    mlflow = Path(sys.executable).parent / "mlflow"
+    port = _free_port()
+    store = f"sqlite:///{project / 'mlflow.db'}"
+    server = subprocess.Popen(
+        [str(mlflow), "server", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store,
+         "--workers", "1"],
+        cwd=project, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    try:
+        for _ in range(240):
+            try:
+                with urllib.request.urlopen(f"{base}/health", timeout=2):
+                    break
+            except OSError:
+                time.sleep(0.5)
+        req = f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo"
+        with urllib.request.urlopen(req, timeout=30) as r:
+            eid = json.loads(r.read())["experiment"]["experiment_id"]
+        runs = _post(f"{base}/api/2.0/mlflow/runs/search", {"experiment_ids": [eid], "max_results": 1000})["runs"]
+        ids = {r["info"]["run_name"]: r["info"]["run_id"] for r in runs if r["info"]["status"] == "FINISHED"}
+        variants = [n for n in ids if n.startswith(f"{args.fold}/") and n.endswith("/evaluate")]
+        with chromium(1600, 900) as driver:
+            query = urllib.parse.quote("tags.scored = 'true'")
+            driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
+            wait_for(driver, lambda d: all(n in _text(d) for n in variants), timeout=120, what="the scored runs")
+            time.sleep(2)
+            driver.save_screenshot(str(out / "mlflow_runs.png"))
+            run_id = ids[f"{args.fold}/wganvo_L_beta/evaluate"]
+            driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
+            wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the run page")
+            time.sleep(2)
+            driver.save_screenshot(str(out / "mlflow_run.png"))
+            chosen = json.dumps([ids[n] for n in sorted(variants)])
+            driver.get(
+                f"{base}/#/compare-runs?runs={urllib.parse.quote(chosen)}&experiments={urllib.parse.quote(json.dumps([eid]))}"
+            )
+            wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the compare view")
+            time.sleep(2)
+            driver.save_screenshot(str(out / "mlflow_compare.png"))
+        with chromium(1400, 1000) as driver:
+            driver.get((project / "reports" / "report.html").as_uri())
+            wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the report")
+            driver.save_screenshot(str(out / "report.png"))
+    finally:
+        server.terminate()
+        server.wait(timeout=30)
+    for name in ("mlflow_runs", "mlflow_run", "mlflow_compare", "report"):
+        print(out / f"{name}.png")
+
+
+if __name__ == "__main__":
+    main()
