@@ -21,6 +21,8 @@ import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+from selenium.webdriver.common.keys import Keys  # noqa: E402
+
 from tests.browser import chromium, wait_for  # noqa: E402
 
 
@@ -38,6 +40,21 @@ def _post(url: str, body: dict) -> dict:
 
 def _text(driver) -> str:
     return driver.execute_script("return document.body.innerText") or ""
+
+
+def _click(driver, css: str, text: str) -> None:
+    """Click the first element matching `css` whose text is `text`, then let the page settle."""
+    found = wait_for(driver, lambda d: [e for e in d.find_elements("css selector", css) if e.text == text], what=text)
+    found[0].click()
+    time.sleep(1)
+
+
+def _close_assistant(driver) -> None:
+    """Close MLflow 3's assistant panel (it takes a third of the window), if it is open."""
+    time.sleep(2)
+    for button in driver.find_elements("css selector", "button[aria-label='Close']"):
+        button.click()
+    time.sleep(1)
 
 
 def main() -> None:
@@ -71,15 +88,33 @@ def main() -> None:
         ids = {r["info"]["run_name"]: r["info"]["run_id"] for r in runs if r["info"]["status"] == "FINISHED"}
         variants = [n for n in ids if n.startswith(f"{args.fold}/") and n.endswith("/evaluate")]
         with chromium(1600, 900) as driver:
-            query = urllib.parse.quote("tags.scored = 'true'")
+            query = urllib.parse.quote("tags.scored = 'true' and tags.dvc_exp = 'workspace'")
             driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
             wait_for(driver, lambda d: all(n in _text(d) for n in variants), timeout=120, what="the scored runs")
+            _close_assistant(driver)
+            _click(driver, "button", "Group by")
+            _click(driver, "[role=menuitemcheckbox]", "fold")
+            driver.find_element("css selector", "body").send_keys(Keys.ESCAPE)
+            for metric in ("t_rel", "r_rel"):
+                if not driver.find_elements("css selector", "input[placeholder='Search columns']"):
+                    _click(driver, "button", "Columns")
+                box = driver.find_element("css selector", "input[placeholder='Search columns']")
+                box.send_keys(Keys.CONTROL, "a")
+                box.send_keys(Keys.BACKSPACE)  # clear() bypasses React's change events
+                box.send_keys(metric)
+                time.sleep(1)
+                # the search highlights its match, so 'sim3.t_rel' also holds an element reading 't_rel':
+                # take the one whose parent reads the metric's name alone
+                driver.find_element(
+                    "xpath", f"//*[normalize-space(.)='{metric}' and normalize-space(..)='{metric}']"
+                ).click()
+            driver.find_element("css selector", "body").send_keys(Keys.ESCAPE)
             time.sleep(2)
             driver.save_screenshot(str(out / "mlflow_runs.png"))
             run_id = ids[f"{args.fold}/wganvo_L_beta/evaluate"]
             driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
             wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the run page")
-            time.sleep(2)
+            _close_assistant(driver)
             driver.save_screenshot(str(out / "mlflow_run.png"))
             chosen = json.dumps([ids[n] for n in sorted(variants)])
             driver.get(

@@ -127,6 +127,9 @@ def _cross_tags(cross: str | None) -> dict[str, str]:
     return {"scored": "cross", "scored_sequence": cross}
 
 
+SIZE_KEYS = ("frames", "counts.frames")  # logged as params (log_evaluation)
+
+
 def log_evaluation(
     handle: tracking.TrackedRun,
     metrics: Mapping[str, Any],
@@ -134,10 +137,17 @@ def log_evaluation(
     artifact_dir: str = "evaluation",
     params: Mapping[str, Any] | None = None,
 ) -> None:
-    """Log `metrics` (step 0), `params` (dotted keys) and every file (under `artifact_dir/`)."""
-    if params:
-        handle.log_params(params)
-    handle.log_metrics(numeric_metrics(metrics), step=0)
+    """Log `metrics` (step 0), `params` (dotted keys) and every file (under `artifact_dir/`).
+
+    How many frames were scored (`frames`, `counts.frames`) describes the input, not the result: it
+    goes with the params, so that a metric the UI picks by default (the compare view plots the first
+    shared metric by name) is a score.
+    """
+    scores = numeric_metrics(metrics)
+    sizes = {k: int(scores.pop(k)) for k in SIZE_KEYS if k in scores}
+    if params or sizes:
+        handle.log_params({**(params or {}), **sizes})
+    handle.log_metrics(scores, step=0)
     for path in files.values():
         sub = artifact_dir if Path(path).parent.name != "plots" else f"{artifact_dir}/plots"
         handle.log_artifact(path, sub)
