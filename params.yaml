@@ -93,10 +93,10 @@ pretrain:
 
 finetune:
   iterations:                # steps of each run (its own key: changing one reruns only that run)
-    wganvo_L_beta: 1600      # pose steps after pretraining; paper: 40k
-    only_vo_L_beta: 1600     # pose steps from scratch; paper: 50k
+    wganvo_L_beta: 3200      # pose steps after pretraining; paper: 40k
+    only_vo_L_beta: 3200     # pose steps from scratch; paper: 50k
     simultaneous_L_beta: 200 # critic + pose steps, a generator step every n_critic; paper: 50k
-    wganvo_L_p: 1600         # paper: 40k
+    wganvo_L_p: 3200         # paper: 40k
   lr: 1.0e-3                 # Adam, pose regression; paper: 1e-4
   betas: [0.9, 0.999]        # Adam betas of the pose optimiser: the paper names none, the authors'
                              # code uses (0, 0.9) as for the GAN (the paper profile does)

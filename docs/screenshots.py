@@ -84,7 +84,10 @@ def main() -> None:
         req = f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo"
         with urllib.request.urlopen(req, timeout=30) as r:
             eid = json.loads(r.read())["experiment"]["experiment_id"]
-        runs = _post(f"{base}/api/2.0/mlflow/runs/search", {"experiment_ids": [eid], "max_results": 1000})["runs"]
+        runs = _post(
+            f"{base}/api/2.0/mlflow/runs/search",
+            {"experiment_ids": [eid], "max_results": 1000, "filter": "tags.dvc_exp = 'workspace'"},
+        )["runs"]
         ids = {r["info"]["run_name"]: r["info"]["run_id"] for r in runs if r["info"]["status"] == "FINISHED"}
         variants = [n for n in ids if n.startswith(f"{args.fold}/") and n.endswith("/evaluate")]
         with chromium(1600, 900) as driver:
@@ -116,12 +119,11 @@ def main() -> None:
             wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the run page")
             _close_assistant(driver)
             driver.save_screenshot(str(out / "mlflow_run.png"))
-            chosen = json.dumps([ids[n] for n in sorted(variants)])
-            driver.get(
-                f"{base}/#/compare-runs?runs={urllib.parse.quote(chosen)}&experiments={urllib.parse.quote(json.dumps([eid]))}"
-            )
+            chosen = urllib.parse.quote(json.dumps([ids[n] for n in sorted(variants)]))
+            experiments = urllib.parse.quote(json.dumps([eid]))
+            driver.get(f"{base}/#/compare-runs?runs={chosen}&experiments={experiments}&workflowType=machine_learning")
             wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the compare view")
-            time.sleep(2)
+            _close_assistant(driver)
             driver.save_screenshot(str(out / "mlflow_compare.png"))
         with chromium(1400, 1000) as driver:
             driver.get((project / "reports" / "report.html").as_uri())

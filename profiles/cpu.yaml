@@ -21,10 +21,10 @@ pretrain:
   samples: 16
 finetune:
   iterations:
-    wganvo_L_beta: 1600
-    only_vo_L_beta: 1600
+    wganvo_L_beta: 3200
+    only_vo_L_beta: 3200
     simultaneous_L_beta: 200
-    wganvo_L_p: 1600
+    wganvo_L_p: 3200
   lr: 1.0e-3
   betas: [0.9, 0.999]
   init_bias: true

@@ -241,10 +241,10 @@ class FinetuneConfig:
     # 50k); simultaneous: critic+pose steps, a generator step every n_critic (paper: 50k).
     iterations: dict[str, Count] = field(
         default_factory=lambda: {
-            "wganvo_L_beta": 1600,
-            "only_vo_L_beta": 1600,
+            "wganvo_L_beta": 3200,
+            "only_vo_L_beta": 3200,
             "simultaneous_L_beta": 200,
-            "wganvo_L_p": 1600,
+            "wganvo_L_p": 3200,
         }
     )
     lr: LearningRate = 1e-3  # Adam, pose regression; paper: 1e-4 (Sec. 4.3)
