@@ -133,7 +133,7 @@ def test_evaluate_baselines_report_and_mlflow(project):
     assert (evaluation.data.tags["fold"], evaluation.data.tags["method"]) == ("03", "wganvo_L_beta")
     assert {"t_rel", "r_rel", "sim3.t_rel", "unaligned.ate", "timing.ms_mean"} <= set(evaluation.data.metrics)
     assert evaluation.data.metrics["t_rel"] == pytest.approx(metrics["t_rel"])
-    assert min(evaluation.data.metrics) == "r_rel" and evaluation.data.params["frames"] == "40"  # the UI's default
+    assert "frames" not in evaluation.data.metrics and evaluation.data.params["frames"] == "40"  # an input size
     assert evaluation.info.status == "FINISHED" and evaluation.info.end_time > evaluation.info.start_time
     (dataset,) = evaluation.inputs.dataset_inputs  # the held-out frames table, by content
     assert dataset.dataset.name == "03 frames" and len(dataset.dataset.digest) == 16

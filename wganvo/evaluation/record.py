@@ -140,8 +140,8 @@ def log_evaluation(
     """Log `metrics` (step 0), `params` (dotted keys) and every file (under `artifact_dir/`).
 
     How many frames were scored (`frames`, `counts.frames`) describes the input, not the result: it
-    goes with the params, so that a metric the UI picks by default (the compare view plots the first
-    shared metric by name) is a score.
+    goes with the params, so that the metric MLflow's compare view plots by default (the first one the
+    runs share) is a score, not `frames`.
     """
     scores = numeric_metrics(metrics)
     sizes = {k: int(scores.pop(k)) for k in SIZE_KEYS if k in scores}
