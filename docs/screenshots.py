@@ -2,40 +2,25 @@
 
     python docs/screenshots.py --project PATH_OF_A_FINISHED_DVC_REPRO [--out docs/images]
 
-Starts `mlflow server` on a free loopback port over `<project>/mlflow.db`, opens it in the headless
-Chromium of the browser tests (tests/browser.py: Debian's chromium and chromedriver, selenium), and
-saves: the scored runs of every fold (`tags.scored = 'true'`), an evaluation run's page, the compare
-view of fold 03's four variants, and the top of `reports/report.html`.
+Serves `<project>/mlflow.db` with `mlflow server` on a free loopback port and opens it in the
+headless Chromium of the browser tests (both from tests/browser.py, as the pipeline test uses them),
+and saves: the scored runs of every fold (`tags.scored = 'true'`), an evaluation run's page, the
+compare view of fold 03's four variants, and the top of `reports/report.html`.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import socket
-import subprocess
 import sys
 import time
 import urllib.parse
-import urllib.request
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from selenium.webdriver.common.keys import Keys  # noqa: E402
 
-from tests.browser import chromium, wait_for  # noqa: E402
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _post(url: str, body: dict) -> dict:
-    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=30) as r:
-        return json.loads(r.read())
+from tests.browser import chromium, get_json, mlflow_server, post_json, wait_for  # noqa: E402
 
 
 def _text(driver) -> str:
@@ -64,27 +49,15 @@ def main() -> None:
     parser.add_argument("--fold", default="03")
     args = parser.parse_args()
     project, out = args.project.resolve(), args.out
+    if not (project / "mlflow.db").is_file() or not (project / "reports" / "report.html").is_file():
+        sys.exit(f"error: {project}: no mlflow.db and reports/report.html (run `dvc repro` there first)")
     out.mkdir(parents=True, exist_ok=True)
-    mlflow = Path(sys.executable).parent / "mlflow"
-    port = _free_port()
     store = f"sqlite:///{project / 'mlflow.db'}"
-    server = subprocess.Popen(
-        [str(mlflow), "server", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store,
-         "--workers", "1"],
-        cwd=project, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-    )  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    try:
-        for _ in range(240):
-            try:
-                with urllib.request.urlopen(f"{base}/health", timeout=2):
-                    break
-            except OSError:
-                time.sleep(0.5)
-        req = f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo"
-        with urllib.request.urlopen(req, timeout=30) as r:
-            eid = json.loads(r.read())["experiment"]["experiment_id"]
-        runs = _post(
+    with mlflow_server(Path(sys.executable).parent / "mlflow", store, project) as base:
+        eid = get_json(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"][
+            "experiment_id"
+        ]
+        runs = post_json(
             f"{base}/api/2.0/mlflow/runs/search",
             {"experiment_ids": [eid], "max_results": 1000, "filter": "tags.dvc_exp = 'workspace'"},
         )["runs"]
@@ -129,9 +102,6 @@ def main() -> None:
             driver.get((project / "reports" / "report.html").as_uri())
             wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the report")
             driver.save_screenshot(str(out / "report.png"))
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
     for name in ("mlflow_runs", "mlflow_run", "mlflow_compare", "report"):
         print(out / f"{name}.png")
 

@@ -4,7 +4,8 @@
 that CI fails, not skips, when the browser is missing; elsewhere the tests skip without it.
 The browser starts with background networking off (this machine reaches no external host), and
 records the console and every network request, so a test can say that a page fetched nothing
-from outside the machine.
+from outside the machine. `mlflow_server` serves a project's MLflow store on a free loopback port
+for the browser (the pipeline test and docs/screenshots.py).
 """
 
 from __future__ import annotations
@@ -13,8 +14,12 @@ import contextlib
 import json
 import os
 import shutil
+import socket
+import subprocess
 import tempfile
-from collections.abc import Iterator
+import time
+import urllib.request
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from urllib.parse import urlsplit
 
@@ -102,3 +107,49 @@ def wait_for(driver, predicate, timeout: float = 60.0, what: str = "the page"):
         return WebDriverWait(driver, timeout, poll_frequency=0.25).until(predicate)
     except TimeoutException:
         pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def get_json(url: str) -> dict:
+    with urllib.request.urlopen(url, timeout=30) as r:
+        return json.loads(r.read())
+
+
+def post_json(url: str, body: dict) -> dict:
+    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
+    with urllib.request.urlopen(req, timeout=30) as r:
+        return json.loads(r.read())
+
+
+@contextlib.contextmanager
+def mlflow_server(mlflow: Path, store: str, cwd: Path, env: Mapping[str, str] | None = None) -> Iterator[str]:
+    """`mlflow server` (the executable `mlflow`) over the store URI `store` on a free loopback port;
+    yields its base URL once /health answers (at most 120 s)."""
+    port = free_port()
+    server = subprocess.Popen(
+        [str(mlflow), "server", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store,
+         "--workers", "1"],
+        cwd=cwd, env=None if env is None else dict(env), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+    )  # fmt: skip
+    base = f"http://127.0.0.1:{port}"
+    try:
+        deadline = time.monotonic() + 120
+        while True:
+            try:
+                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
+                    if r.status == 200:
+                        break
+            except OSError:
+                pass
+            assert server.poll() is None, server.stderr.read()
+            assert time.monotonic() < deadline, "mlflow server did not come up in 120 s"
+            time.sleep(0.5)
+        yield base
+    finally:
+        server.terminate()
+        server.wait(timeout=30)

@@ -14,16 +14,12 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
 
 from __future__ import annotations
 
-import contextlib
 import json
 import os
 import shutil
-import socket
 import subprocess
 import sys
-import time
 import urllib.parse
-import urllib.request
 from pathlib import Path
 
 import pytest
@@ -181,51 +177,6 @@ def test_second_repro_does_nothing(project):
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
 
 
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _post(url: str, body: dict) -> dict:
-    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=30) as r:
-        return json.loads(r.read())
-
-
-def _get(url: str) -> dict:
-    with urllib.request.urlopen(url, timeout=30) as r:
-        return json.loads(r.read())
-
-
-@contextlib.contextmanager
-def mlflow_server(project: Path):
-    """`mlflow server` over the project's store on a free loopback port; yields its base URL."""
-    port = _free_port()
-    server = subprocess.Popen(
-        [str(BIN / "mlflow"), "server", "--host", "127.0.0.1", "--port", str(port),
-         "--backend-store-uri", _store(project), "--workers", "1"],
-        cwd=project, env=_env(project), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert server.poll() is None, server.stderr.read()
-            assert time.monotonic() < deadline, "mlflow server did not come up in 120 s"
-            time.sleep(0.5)
-        yield base
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
-
-
 BASELINES = ("constant_motion", "classical_mono", "classical_stereo")
 
 
@@ -233,13 +184,13 @@ def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_pat
     """The MLflow server shows the runs as a newcomer should find them: training runs with their
     datasets and model, and every scored method of every fold (evaluations and baselines) side by
     side in the runs table of a real browser, each run page with its metrics and artifacts."""
-    from tests.browser import chromium, wait_for
+    from tests.browser import chromium, get_json, mlflow_server, post_json, wait_for
 
-    with mlflow_server(project) as base:
-        experiment = _get(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"]
+    with mlflow_server(BIN / "mlflow", _store(project), project, _env(project)) as base:
+        experiment = get_json(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"]
         eid = experiment["experiment_id"]
         assert {"key": "mlflow.experimentKind", "value": "custom_model_development"} in experiment["tags"]
-        runs = _post(f"{base}/api/2.0/mlflow/runs/search", {"experiment_ids": [eid], "max_results": 500})["runs"]
+        runs = post_json(f"{base}/api/2.0/mlflow/runs/search", {"experiment_ids": [eid], "max_results": 500})["runs"]
         by_name = {}
         for run in runs:
             tags = {t["key"]: t["value"] for t in run["data"].get("tags", [])}
@@ -259,7 +210,7 @@ def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_pat
                 ((baseline, btags, bmetrics),) = by_name[f"{fold}/{name}"]
                 assert btags["scored"] == "true" and "t_rel" in bmetrics
                 scored[f"{fold}/{name}"] = baseline["info"]["run_id"]
-        models = _post(f"{base}/api/2.0/mlflow/logged-models/search", {"experiment_ids": [eid]})["models"]
+        models = post_json(f"{base}/api/2.0/mlflow/logged-models/search", {"experiment_ids": [eid]})["models"]
         assert len(models) == len(FOLDS) * len(RUNS)  # a pose model (pyfunc) per training run
 
         with chromium() as driver:
