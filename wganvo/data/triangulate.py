@@ -40,6 +40,7 @@ from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
 from wganvo.errors import ConfigError, DataError
 from wganvo.geometry.mirror import mirror_points
+from wganvo.geometry.projection import band_candidates
 from wganvo.progress import ProgressFn
 
 SEARCH_MARGIN = 16  # px around a search region, so that SIFT's border does not eat keypoints near the box
@@ -101,21 +102,6 @@ def ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float) -> tuple
     keep = np.maximum(d_best, 0.0) < (ratio * ratio) * np.maximum(d_second, 0.0)  # squared distances
     ia = np.flatnonzero(keep)
     return ia, best[ia]
-
-
-def band_candidates(uv_l: np.ndarray, uv_r: np.ndarray, max_dy: float) -> tuple[np.ndarray, np.ndarray]:
-    """Every (left, right) index pair a rectified pair allows: |v_l - v_r| <= max_dy and a positive
-    disparity u_l - u_r. Found through the right keypoints sorted by row, so the cost is the number
-    of keypoints in each left keypoint's row band, not n x m; pairs sorted by left index."""
-    order = np.argsort(uv_r[:, 1], kind="stable")
-    v_r = uv_r[order, 1]
-    lo = np.searchsorted(v_r, uv_l[:, 1] - max_dy, side="left")
-    hi = np.searchsorted(v_r, uv_l[:, 1] + max_dy, side="right")
-    counts = hi - lo
-    li = np.repeat(np.arange(len(uv_l)), counts)
-    ri = order[np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts - lo, counts)]
-    keep = uv_l[li, 0] - uv_r[ri, 0] > 0
-    return li[keep], ri[keep]
 
 
 def band_matches(

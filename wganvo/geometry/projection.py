@@ -1,4 +1,4 @@
-"""Pinhole projection and how intrinsics follow image operations.
+"""Pinhole projection, how intrinsics follow image operations, and what a rectified pair allows.
 
 Pixel coordinates are continuous with integer values at pixel centres (OpenCV's convention):
 pixel (0, 0) covers [-0.5, 0.5]^2. Hence
@@ -6,6 +6,10 @@ pixel (0, 0) covers [-0.5, 0.5]^2. Hence
 - a resize by factors (sx, sy) (OpenCV `resize`, which maps pixel centres) scales f and maps
   c -> (c + 0.5) s - 0.5;
 - a left-right flip of a W-pixel-wide image maps c_x -> (W - 1) - c_x (geometry/mirror.py).
+
+In a rectified stereo pair a point's two images lie on the same row and the left one further
+right (positive disparity): `band_candidates` lists the keypoint pairs that allows, for
+triangulation and the classical stereo baseline alike.
 """
 
 from __future__ import annotations
@@ -38,3 +42,18 @@ def scale_intrinsics(K: np.ndarray, sx: float, sy: float) -> np.ndarray:
     K[..., 0, 2] = (K[..., 0, 2] + 0.5) * sx - 0.5
     K[..., 1, 2] = (K[..., 1, 2] + 0.5) * sy - 0.5
     return K
+
+
+def band_candidates(uv_l: np.ndarray, uv_r: np.ndarray, max_dy: float) -> tuple[np.ndarray, np.ndarray]:
+    """Every (left, right) index pair a rectified pair allows: |v_l - v_r| <= max_dy and a positive
+    disparity u_l - u_r. Found through the right keypoints sorted by row, so the cost is the number
+    of keypoints in each left keypoint's row band, not n x m; pairs sorted by left index."""
+    order = np.argsort(uv_r[:, 1], kind="stable")
+    v_r = uv_r[order, 1]
+    lo = np.searchsorted(v_r, uv_l[:, 1] - max_dy, side="left")
+    hi = np.searchsorted(v_r, uv_l[:, 1] + max_dy, side="right")
+    counts = hi - lo
+    li = np.repeat(np.arange(len(uv_l)), counts)
+    ri = order[np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts - lo, counts)]
+    keep = uv_l[li, 0] - uv_r[ri, 0] > 0
+    return li[keep], ri[keep]

@@ -17,6 +17,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from wganvo.geometry.projection import band_candidates
+
 
 @dataclass(frozen=True)
 class Features:
@@ -67,21 +69,6 @@ def _two_nearest(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return idx, dist
 
 
-def _row_candidates(left: np.ndarray, right: np.ndarray, max_dy: float) -> tuple[np.ndarray, np.ndarray]:
-    """Every (left, right) index pair with |y_l - y_r| <= max_dy and x_l - x_r > 0, found through the
-    right points sorted by row (a few per left point instead of all n x m pairs)."""
-    order = np.argsort(right[:, 1], kind="stable")
-    ys = right[order, 1]
-    lo = np.searchsorted(ys, left[:, 1] - max_dy, side="left")
-    hi = np.searchsorted(ys, left[:, 1] + max_dy, side="right")
-    counts = hi - lo
-    li = np.repeat(np.arange(len(left)), counts)
-    offsets = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
-    ri = order[np.repeat(lo, counts) + offsets]
-    keep = left[li, 0] - right[ri, 0] > 0
-    return li[keep], ri[keep]
-
-
 def match_temporal(a: Features, b: Features, ratio: float) -> np.ndarray:
     """(k, 2) int index pairs (into a, into b) passing the ratio test, each b used at most once."""
     if len(a) < 2 or len(b) < 2:
@@ -96,7 +83,7 @@ def match_stereo(left: Features, right: Features, ratio: float, max_dy: float) -
     """(k, 2) index pairs (left, right) on the same rectified row with positive disparity."""
     if len(left) == 0 or len(right) == 0:
         return np.zeros((0, 2), np.int64)
-    li, ri = _row_candidates(left.points, right.points, max_dy)
+    li, ri = band_candidates(left.points, right.points, max_dy)
     if len(li) == 0:
         return np.zeros((0, 2), np.int64)
     d = np.sqrt(np.maximum(((left.descriptors[li] - right.descriptors[ri]) ** 2).sum(1), 0.0))
