@@ -48,7 +48,7 @@ with tempfile.TemporaryDirectory(prefix="bench_render_base_") as tmp:
 
 def main() -> None:
     from wganvo.config import KITTI_SEQUENCES, SyntheticConfig, load_section, replace
-    from wganvo.cores import resolve_workers
+    from wganvo.cores import cpu_name, resolve_workers
     from wganvo.data.synthetic import render_dataset
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -70,7 +70,7 @@ def main() -> None:
     cfg = replace(cfg, workers=args.workers)
     workers = resolve_workers(cfg.workers)
     total = len(sequences) * cfg.frames
-    print(f"CPU: {_cpu_name()}; {os.cpu_count()} logical CPUs, {workers} render processes")
+    print(f"CPU: {cpu_name()}; {os.cpu_count()} logical CPUs, {workers} render processes")
 
     _shares(sequences[0], cfg)
 
@@ -171,18 +171,6 @@ def _baseline(rev: str, sequences: list[str], frames: int, workers: int) -> dict
             text=True,
         )
         return json.loads(out.stdout.strip().splitlines()[-1])
-
-
-def _cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    import platform
-
-    return platform.processor() or "unknown"
 
 
 def _cpu_seconds() -> float:

@@ -49,6 +49,7 @@ import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from wganvo.config import Params, TrainConfig, load_params, replace  # noqa: E402
+from wganvo.cores import cpu_name  # noqa: E402
 from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
@@ -253,7 +254,8 @@ def main() -> None:
     dataset = PairDataset(tables)
     device = resolve_device(params.train.device)
     ref = Reference(device)
-    print(f"device {device} ({_cpu_name() if device.type == 'cpu' else torch.cuda.get_device_name()}), torch "
+    name = f"{cpu_name()}, {os.cpu_count()} CPUs" if device.type == "cpu" else torch.cuda.get_device_name()
+    print(f"device {device} ({name}), torch "
           f"{torch.__version__}, ATen {torch.backends.cpu.get_cpu_capability()}, ONEDNN_MAX_CPU_ISA "
           f"{os.environ.get('ONEDNN_MAX_CPU_ISA', '-')}; width {params.model.width}, batch {params.train.batch}, "
           f"n_critic {params.pretrain.n_critic}; {len(dataset)} pairs from {len(tables)} tables ({source}); "
@@ -310,14 +312,6 @@ def main() -> None:
     for r, *_ in runners.values():
         r.feed.close()
     tmp.cleanup()
-
-
-def _cpu_name() -> str:
-    with contextlib.suppress(OSError):
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return f"{line.split(':', 1)[1].strip()}, {os.cpu_count()} CPUs"
-    return "CPU"
 
 
 if __name__ == "__main__":

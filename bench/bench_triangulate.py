@@ -31,7 +31,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from wganvo.config import PreprocessConfig  # noqa: E402
-from wganvo.cores import available_cores  # noqa: E402
+from wganvo.cores import available_cores, cpu_name  # noqa: E402
 from wganvo.data.kitti import sequence_dir, write_calib, write_poses, write_times  # noqa: E402
 from wganvo.data.local import link_local  # noqa: E402
 from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
@@ -52,16 +52,6 @@ points, _ = triangulate_sequence(raw, "00", frames, out + "/p.arrow", out + "/pm
 print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - c,
                   "counts": points.counts.tolist()}))
 """
-
-
-def cpu_name() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown CPU"
 
 
 def build_frames(raw: Path, n: int) -> str:

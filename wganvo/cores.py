@@ -4,12 +4,14 @@
 limited to 2 CPUs (cgroup `cpu.max`) or a process pinned with `taskset` still sees all of them,
 and a pool of one worker per counted core then oversubscribes the allowed ones many times over.
 `available_cores()` takes the smallest of the affinity mask and the cgroup v2 / v1 quota.
+`cpu_name()` names the processor, for the benchmarks' figures.
 """
 
 from __future__ import annotations
 
 import math
 import os
+import platform
 from pathlib import Path
 
 
@@ -46,3 +48,14 @@ def available_cores() -> int:
 def resolve_workers(workers: int) -> int:
     """Thread/process count of a `workers` param: 0 = one per available core."""
     return workers if workers > 0 else available_cores()
+
+
+def cpu_name() -> str:
+    """The processor's model name (/proc/cpuinfo), else what the platform reports."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown CPU"
