@@ -35,7 +35,8 @@ def prepare_cross_sequence(
     and the lines the local source says about partial sequences."""
     if sequence not in p.cross.sequences:
         raise ConfigError(f"--sequence {sequence} is not one of cross.sequences ({', '.join(p.cross.sequences)})")
-    with_poses = [sequence] if sequence in KITTI_SEQUENCES or (cross_root(p) / "poses" / f"{sequence}.txt").is_file() else []
-    notes = link_local(cross_root(p), raw, [sequence], CAMERAS, with_poses, progress, p.cross.max_frames)
+    root = cross_root(p)
+    with_poses = [sequence] if sequence in KITTI_SEQUENCES or (root / "poses" / f"{sequence}.txt").is_file() else []
+    notes = link_local(root, raw, [sequence], CAMERAS, with_poses, progress, p.cross.max_frames)
     table = preprocess_sequence(raw, sequence, out, p.preprocess)
     return table, notes
