@@ -95,6 +95,8 @@ class Comparison:
     p_improvement: float | None  # P(A better than B), ties half
     unpaired: int  # keys that only one of A, B has (or with a value that is not finite)
     lower_is_better: bool = True
+    keys: tuple[tuple[str, int], ...] = ()  # (fold, seed) of each pair, sorted
+    differences: tuple[float, ...] = ()  # A - B of each pair, in the order of `keys`
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -222,6 +224,17 @@ def _by_key(observations: Iterable[Observation], method: str) -> dict[tuple[str,
     return out
 
 
+def paired_values(
+    observations: Sequence[Observation], a: str, b: str
+) -> tuple[list[tuple[str, int]], np.ndarray, np.ndarray, int]:
+    """(sorted (fold, seed) keys both methods have finite values for, A's (n,), B's (n,), the number of
+    keys only one has or with a value that is not finite)."""
+    va, vb = _by_key(observations, a), _by_key(observations, b)
+    keys = sorted(k for k in set(va) & set(vb) if math.isfinite(va[k]) and math.isfinite(vb[k]))
+    unpaired = len(set(va) | set(vb)) - len(keys)
+    return keys, np.array([va[k] for k in keys], np.float64), np.array([vb[k] for k in keys], np.float64), unpaired
+
+
 def paired_comparison(
     observations: Sequence[Observation],
     a: str,
@@ -232,16 +245,13 @@ def paired_comparison(
     lower_is_better: bool = True,
 ) -> Comparison:
     """A vs B over the (fold, seed) keys where both have a finite value: d = A - B (module docstring)."""
-    va, vb = _by_key(observations, a), _by_key(observations, b)
-    keys = sorted(k for k in set(va) & set(vb) if math.isfinite(va[k]) and math.isfinite(vb[k]))
-    unpaired = len(set(va) | set(vb)) - len(keys)
-    xa = np.array([va[k] for k in keys])
-    xb = np.array([vb[k] for k in keys])
+    keys, xa, xb, unpaired = paired_values(observations, a, b)
     diff = mean_interval(xa - xb, seed, n_boot, level)
     if len(keys) == 1:
         diff = Estimate(diff.mean, None, None, 1, level, 0, "1 pair: no interval from fewer than 2 (fold, seed) pairs")
     return Comparison(a, b, len(keys), diff, wilcoxon_signed_rank(xa - xb, _tolerance(xa, xb) / TIE_TOLERANCE),
-                      probability_of_improvement(xa, xb, lower_is_better), unpaired, lower_is_better)  # fmt: skip
+                      probability_of_improvement(xa, xb, lower_is_better), unpaired, lower_is_better,
+                      tuple(keys), tuple(float(v) for v in xa - xb))  # fmt: skip
 
 
 def group_estimates(
