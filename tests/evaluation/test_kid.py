@@ -11,18 +11,27 @@ import torch
 from tests.training.tiny_world import make_world
 from wganvo.config import ModelConfig
 from wganvo.data.pairs import training_split
+from wganvo.errors import ConfigError
 from wganvo.evaluation.kid import (
     frozen_trunk,
     generated_pairs,
     generator_kid,
     kid,
     kid_subsets,
+    load_yardstick,
     pair_features,
     polynomial_kernel,
     real_pairs,
     standardize_features,
 )
-from wganvo.evaluation.plausibility import compare_motions, ks_statistic, motion_summary, pose_plausibility
+from wganvo.evaluation.plausibility import (
+    compare_motions,
+    ks_statistic,
+    motion_summary,
+    pose_plausibility,
+    quality_metrics,
+    sample_quality,
+)
 from wganvo.models import Critic, Generator, images_to_input, load_pose_model, save_pose_model
 from wganvo.training.losses import pose_loss
 
@@ -56,14 +65,24 @@ def only_vo_model(fold, tmp_path_factory) -> Path:
         loss.backward()
         opt.step()
     path = tmp_path_factory.mktemp("only_vo") / "model.pt"
-    save_pose_model(path, critic, MODEL, {"run": "only_vo_L_beta", "fold": "03"})
+    save_pose_model(path, critic, MODEL, {"run": "only_vo_L_beta", "variant": "only_vo", "fold": "03"})
     return path
 
 
 @pytest.fixture(scope="module")
 def trunk(only_vo_model):
+    trunk, critic, meta = load_yardstick(only_vo_model, fold="03")
+    assert meta["run"] == "only_vo_L_beta" and not critic.training
+    return trunk
+
+
+def test_the_yardstick_is_an_only_vo_model_of_the_fold(only_vo_model, tmp_path):
     critic, _ = load_pose_model(only_vo_model)
-    return frozen_trunk(critic)
+    with pytest.raises(ConfigError, match="fold '03', expected fold '07'"):
+        load_yardstick(only_vo_model, fold="07")
+    save_pose_model(tmp_path / "w.pt", critic, MODEL, {"run": "wganvo_L_beta", "variant": "wganvo", "fold": "03"})
+    with pytest.raises(ConfigError, match="Only-VO pose model .* run 'wganvo_L_beta'"):
+        load_yardstick(tmp_path / "w.pt")
 
 
 def test_kid_is_the_unbiased_mmd_of_the_cubic_kernel():
@@ -193,3 +212,16 @@ def test_plausibility_of_real_pairs_under_the_only_vo_model(only_vo_model, fold)
     assert summary["t_norm_median"] == 2.0 and summary["forward_fraction"] == pytest.approx(1 / 3)
     assert summary["t_forward_mean"] == pytest.approx(-1 / 3) and "rotation_deg_median" not in summary
     assert compare_motions(train.t, train.t)["ks_t_forward"] == 0.0
+
+
+def test_sample_quality_of_a_checkpoint(only_vo_model, fold):
+    train, _ = fold
+    trunk, critic, _ = load_yardstick(only_vo_model)
+    torch.manual_seed(0)
+    generator = Generator(MODEL)
+    q = sample_quality(generator, trunk, critic, train, n=32, seed=5, n_subsets=2, subset_size=16)
+    assert q["kid"]["n_generated"] == 32 and q["plausibility"]["generated"]["n"] == 32
+    assert q["plausibility"]["labels"]["n"] == len(train)
+    m = quality_metrics(q)
+    assert m["kid"] == q["kid"]["kid"] and set(m) >= {"kid_std", "gen_forward_fraction", "vs_labels_ks_t_norm"}
+    assert all(isinstance(v, float) and np.isfinite(v) for v in m.values())

@@ -14,10 +14,11 @@ gives their spread, as the paper's reference code does.
 Features: no Inception weights can be downloaded here, and the GAN's own critic is the network
 being trained (a moving, adversarial yardstick). The fixed network is the critic trunk of a
 finished Only-VO run (`models/finetune/XX/only_vo_L_beta/model.pt`, loaded with
-`load_pose_model`): trained on real pairs to read motion, never adversarially. The features are
-the trunk's output, after its last LeakyReLU, flattened: (512 w) x 3 x 4 values per pair (768 in
-the CPU profile, 6144 at width 1), exactly what the pose head reads. `frozen_trunk` copies the
-trunk out, in eval mode, with no gradients, so no training step can move it.
+`load_yardstick`, which refuses any other variant): trained on real pairs to read motion, never
+adversarially. The features are the trunk's output, after its last LeakyReLU, flattened: (512 w)
+x 3 x 4 values per pair (768 in the CPU profile, 6144 at width 1), exactly what the pose head
+reads. `frozen_trunk` copies the trunk out, in eval mode, with no gradients, so no training step
+can move it.
 
 Standardised features (`generator_kid(standardize=True)`, the default): before the kernel, every
 feature is shifted and scaled by the mean and standard deviation of the real sample's features.
@@ -41,6 +42,7 @@ so a training loop that logs it per checkpoint pulls in nothing else of evaluati
 from __future__ import annotations
 
 import copy
+import os
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -48,10 +50,30 @@ import numpy as np
 import torch
 
 from wganvo.data.pairs import PairDataset
+from wganvo.errors import ConfigError
 from wganvo.models.critic import Critic, images_to_input
+from wganvo.models.export import load_pose_model
 from wganvo.models.generator import Generator
 
 FEATURE_LAYER = "critic trunk output (after the last LeakyReLU), flattened: the pose head's input"
+
+
+def load_yardstick(
+    path: str | os.PathLike[str], fold: str | None = None
+) -> tuple[torch.nn.Module, Critic, dict[str, Any]]:
+    """(frozen trunk, pose model in eval mode, meta) of an Only-VO `model.pt`: the fixed network of KID
+    and of the plausibility check. Refuses a model of another variant (a WGANVO or simultaneous
+    critic started from, or trained with, a GAN's critic: no independent yardstick) and, with
+    `fold`, a model of another fold."""
+    critic, meta = load_pose_model(path)
+    if meta.get("variant") != "only_vo":
+        raise ConfigError(
+            f"{path}: the KID features come from an Only-VO pose model (never trained adversarially); this one is "
+            f"run {meta.get('run')!r} (variant {meta.get('variant')!r})"
+        )
+    if fold is not None and meta.get("fold") != fold:
+        raise ConfigError(f"{path}: an Only-VO model of fold {meta.get('fold')!r}, expected fold {fold!r}")
+    return frozen_trunk(critic), critic, meta
 
 
 def frozen_trunk(critic: Critic, device: str | torch.device = "cpu") -> torch.nn.Module:

@@ -16,7 +16,8 @@ failings from the model's):
   generated |t| inside the reference's 1st..99th percentile.
 
 Pure functions of their inputs: no randomness (the pose model is run in eval mode, without
-dropout), numbers only, JSON-able.
+dropout), numbers only, JSON-able. `sample_quality` measures one GAN checkpoint both ways (KID,
+evaluation/kid.py, and this check) and `quality_metrics` flattens that to MLflow metric names.
 """
 
 from __future__ import annotations
@@ -26,7 +27,10 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
+from wganvo.data.pairs import PairDataset
+from wganvo.evaluation.kid import generated_pairs, generator_kid, real_pairs
 from wganvo.models.critic import Critic, images_to_input
+from wganvo.models.generator import Generator
 
 
 def predict_motion(critic: Critic, pairs: torch.Tensor | np.ndarray, batch: int = 64) -> tuple[np.ndarray, np.ndarray]:
@@ -126,3 +130,36 @@ def pose_plausibility(
         out["predicted_real"] = motion_summary(rt, rq)
         out["generated_vs_predicted_real"] = compare_motions(t, rt)
     return {k: dict(v) for k, v in out.items()}
+
+
+def sample_quality(
+    generator: Generator,
+    trunk: torch.nn.Module,
+    pose_model: Critic,
+    dataset: PairDataset,
+    n: int,
+    seed: int,
+    n_subsets: int = 10,
+    subset_size: int = 100,
+) -> dict[str, dict]:
+    """One GAN checkpoint's samples measured: {"kid": KIDResult as a dict, "plausibility": pose_plausibility}.
+
+    `trunk` and `pose_model` come from `kid.load_yardstick` (an Only-VO model); `dataset` is the
+    GAN's training set: its labels are the reference motions, `n` of its pairs (seeded) the
+    reference images. The same `n` generated pairs (noise seeded with `seed`) feed both measures.
+    """
+    result = generator_kid(generator, trunk, dataset, n, seed, n_subsets, subset_size)
+    fake = generated_pairs(generator, n, seed)
+    real = real_pairs(dataset, n, seed + 1)
+    return {"kid": result.to_dict(), "plausibility": pose_plausibility(pose_model, fake, dataset.t, dataset.q, real)}
+
+
+def quality_metrics(quality: Mapping[str, Mapping]) -> dict[str, float]:
+    """`sample_quality`'s result as flat MLflow metrics: kid, kid_std, and gen_*/vs_* of the plausibility."""
+    k, p = quality["kid"], quality["plausibility"]
+    out = {"kid": float(k["kid"]), "kid_std": float(k["subset_std"])}
+    for key in ("t_norm_median", "t_forward_mean", "forward_fraction", "rotation_deg_median"):
+        out[f"gen_{key}"] = float(p["generated"][key])
+    for key, value in p["generated_vs_labels"].items():
+        out[f"vs_labels_{key}"] = float(value)
+    return out
