@@ -13,11 +13,13 @@ from wganvo.evaluation.stats import (
     Observation,
     bootstrap_means,
     claim_summary,
+    expanded_level,
     group_estimates,
     mean_interval,
     paired_comparison,
     probability_of_improvement,
     signed_rank_counts,
+    student_t_quantile,
     wilcoxon_signed_rank,
 )
 
@@ -80,15 +82,38 @@ def test_wilcoxon_without_nonzero_differences_gives_no_p():
     assert c.wilcoxon.p is None and c.p_improvement == 0.5 and c.difference.mean == 0.0
 
 
-def test_the_interval_covers_the_true_mean_about_95_percent_of_the_time():
-    # 400 samples of 20 from N(3, 2^2): the percentile bootstrap of the mean covers 3 in ~93-95 %
-    # of them (it is a little narrow at n = 20); a 68 % or a 99.9 % interval would fail this.
-    rng = np.random.default_rng(0)
+def _coverage(n: int, trials: int, expand: bool) -> float:
+    rng = np.random.default_rng(n)
     hits = 0
-    for k in range(400):
-        est = mean_interval(rng.normal(3.0, 2.0, 20), seed=k, n_boot=2000)
+    for k in range(trials):
+        est = mean_interval(rng.normal(3.0, 2.0, n), seed=k, n_boot=2000, expand=expand)
         hits += est.low <= 3.0 <= est.high
-    assert 0.90 <= hits / 400 <= 0.975
+    return hits / trials
+
+
+def test_the_interval_covers_the_true_mean_about_95_percent_of_the_time():
+    # 400 samples of n from N(3, 2^2); a 68 % or a 99.9 % interval would fail these bounds
+    # (binomial sd of a 95 % coverage over 400 trials: 1.1 points).
+    assert 0.92 <= _coverage(10, 400, expand=True) <= 0.98
+    assert 0.90 <= _coverage(20, 400, expand=False) <= 0.975  # plain percentile, a little narrow
+    # with the seeds a claim will have (5), the plain percentile interval is clearly too narrow (~83 %)
+    assert _coverage(5, 400, expand=False) < 0.88 < _coverage(5, 400, expand=True)
+
+
+def test_student_t_quantiles_and_the_expanded_level():
+    # tables: t_0.975 with 1, 4, 9 degrees of freedom; t_0.95 with 2
+    assert student_t_quantile(0.975, 1) == pytest.approx(12.7062, abs=1e-4)
+    assert student_t_quantile(0.975, 4) == pytest.approx(2.7764, abs=1e-4)
+    assert student_t_quantile(0.975, 9) == pytest.approx(2.2622, abs=1e-4)
+    assert student_t_quantile(0.95, 2) == pytest.approx(2.9200, abs=1e-4)
+    assert 0.95 < expanded_level(0.95, 20) < expanded_level(0.95, 5) < 1.0
+
+
+def test_few_values_get_an_interval_with_a_note():
+    est = mean_interval([5.0, 6.0, 9.0], seed=0)
+    assert est.low >= 5.0 and est.high <= 9.0 and "at most 75.0%" in est.note
+    assert "at most 93.8%" in mean_interval([5.0, 6.0, 9.0, 7.0, 6.5], seed=0).note  # 5 seeds: 1 - 2^-4
+    assert mean_interval([5.0, 6.0, 9.0, 7.0, 6.5, 8.0], seed=0).note is None
 
 
 def test_the_interval_is_seeded_and_ordered():
@@ -155,10 +180,12 @@ def test_a_duplicate_run_is_refused():
 def test_the_papers_table_gives_the_issues_figures():
     # Issue 22: over the paper's 11 folds WGANVO wins 8, Wilcoxon p = 0.18, interval of the gain [-0.2, 4.7].
     obs = [Observation(s, m, 0, v[0]) for s, row in TRAINING_TYPES.items() for m, v in row.items()]
-    c = paired_comparison(obs, "wganvo_L_beta", "only_vo_L_beta", seed=0)
+    c = paired_comparison(obs, "wganvo_L_beta", "only_vo_L_beta", seed=0, expand=False)
     assert c.n_pairs == 11 and c.p_improvement == pytest.approx(8 / 11)
     assert c.wilcoxon.method == "exact" and c.wilcoxon.p == pytest.approx(0.1748, abs=1e-4)
     assert c.difference.low == pytest.approx(-4.7, abs=0.15) and c.difference.high == pytest.approx(0.2, abs=0.15)
+    wide = paired_comparison(obs, "wganvo_L_beta", "only_vo_L_beta", seed=0).difference  # expanded: wider
+    assert wide.low < c.difference.low and wide.high > c.difference.high and wide.interval.startswith("expanded")
 
 
 def test_claim_summary_is_json_and_groups_per_fold_and_method():
@@ -167,7 +194,7 @@ def test_claim_summary_is_json_and_groups_per_fold_and_method():
     out = json.loads(json.dumps(claim_summary(_obs(table), seed=0, n_boot=500)))
     assert len(out["groups"]) == 4
     g = next(g for g in out["groups"] if g["fold"] == "03" and g["method"] == "wganvo_L_beta")
-    assert g["seeds"] == [0, 1, 2] and g["mean"] == pytest.approx(7.0) and g["n"] == 3
+    assert g["seeds"] == [0, 1, 2] and g["mean"] == pytest.approx(7.0) and g["n"] == 3 and g["note"]
     [c] = out["comparisons"]  # only the pair whose methods are present
     assert (c["a"], c["b"], c["n_pairs"]) == ("wganvo_L_beta", "only_vo_L_beta", 6)
     assert c["difference"]["mean"] == pytest.approx(1.0) and c["p_improvement"] == 0.0

@@ -81,8 +81,9 @@ def seed_intervals_figure(
     axes[0, 0].set_ylabel(metric)
     if not folds:
         axes[0, 0].text(0.5, 0.5, "no runs", ha="center", va="center", transform=axes[0, 0].transAxes)
-    level = next((e.level for e in estimates.values()), 0.95)
-    default = f"{metric}: seeds (points, labelled) and mean with bootstrap {level:.0%} interval"
+    shown = [e for e in estimates.values() if e.low is not None]
+    kind = f"{shown[0].interval} {shown[0].level:.0%} interval" if shown else "no intervals (one seed each)"
+    default = f"{metric}: seeds (points, labelled) and mean with its {kind}"
     fig.suptitle(title or default, fontsize=10)
     fig.tight_layout()
     return save(fig, path)

@@ -8,6 +8,16 @@ number (t_rel, r_rel, ...) of one method on one fold with one seed; methods are 
   (Efron & Tibshirani, ch. 13: resample the values with replacement, the interval is the
   (1 - level) / 2 and (1 + level) / 2 quantiles of the resampled means). With fewer than 2 values
   no interval exists: `low`/`high` are None and `reason` says why; nothing is made up.
+  The plain percentile interval is too narrow for few values: the resampled means spread like
+  sd * sqrt((n - 1) / n) / sqrt(n), not like Student's t. Measured over 1000 normal samples
+  (n_boot 2000), a nominal 95 % covered the true mean in 75.7 % (n = 3), 82.8 % (n = 5), 91.4 %
+  (n = 10), 92.2 % (n = 20) of them. So by default (`expand=True`) the percentiles are taken at
+  the widened level of Hesterberg's expanded percentile interval ("What teachers should know
+  about the bootstrap", 2015, Sec. 6.4): alpha' / 2 = Phi(-sqrt(n / (n - 1)) t_{1 - alpha/2, n-1}).
+  Measured the same way it covers 90.7 % (n = 5), 95.5 % (n = 10), 95.1 % (n = 20); `expand=False`
+  gives the plain percentile interval. No bootstrap interval leaves the range of the data, which
+  holds the true mean with probability 1 - 2^(1 - n) (symmetric data): 50 % for n = 2, 75 % for 3,
+  87.5 % for 4; below `level` the Estimate carries a `note` saying so.
 - `wilcoxon_signed_rank`: the two-sided Wilcoxon signed-rank test of paired differences. Zero
   differences are dropped (Wilcoxon's own treatment, scipy's zero_method="wilcox"). Exact p (the
   null distribution of W+ counted over all 2^n sign patterns) when the remaining n <= 50 and no
@@ -66,6 +76,8 @@ class Estimate:
     level: float
     excluded: int = 0  # values left out because they are not finite
     reason: str | None = None
+    interval: str = "expanded percentile bootstrap"  # or "percentile bootstrap"; "none" without one
+    note: str | None = None  # a caveat of an interval that exists (too few values for its level)
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -121,8 +133,38 @@ def bootstrap_means(values: np.ndarray, seed: int, n_boot: int = N_BOOT) -> np.n
     return values[idx].mean(axis=1)
 
 
-def mean_interval(values: Iterable[float], seed: int, n_boot: int = N_BOOT, level: float = LEVEL) -> Estimate:
-    """Mean of `values` ((n,), non-finite ones left out) and its percentile bootstrap `level` interval.
+def student_t_quantile(p: float, df: int) -> float:
+    """The p-quantile (0.5 <= p < 1) of Student's t with `df` degrees of freedom (Simpson's rule on the
+    density, bisection; 1e-7 accurate: t_0.975 = 12.7062 at df 1, 2.7764 at df 4)."""
+    if not 0.5 <= p < 1.0 or df < 1:
+        raise ValueError(f"student_t_quantile needs 0.5 <= p < 1 and df >= 1, got p={p}, df={df}")
+    c = math.lgamma((df + 1) / 2) - math.lgamma(df / 2) - 0.5 * math.log(df * math.pi)
+
+    def cdf(x: float) -> float:
+        g = np.linspace(0.0, x, 4001)
+        f = np.exp(c - (df + 1) / 2 * np.log1p(g * g / df))
+        return 0.5 + (g[1] - g[0]) / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum())
+
+    lo, hi = 0.0, 1.0
+    while cdf(hi) < p:
+        hi *= 2.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if cdf(mid) < p else (lo, mid)
+    return 0.5 * (lo + hi)
+
+
+def expanded_level(level: float, n: int) -> float:
+    """The level whose percentiles give Hesterberg's expanded percentile interval of `level` for n >= 2 values."""
+    t = student_t_quantile((1.0 + level) / 2.0, n - 1)
+    return 1.0 - 2.0 * _normal_sf(math.sqrt(n / (n - 1)) * t)
+
+
+def mean_interval(
+    values: Iterable[float], seed: int, n_boot: int = N_BOOT, level: float = LEVEL, expand: bool = True
+) -> Estimate:
+    """Mean of `values` ((n,), non-finite ones left out) and its bootstrap `level` interval: expanded
+    percentile (default) or plain percentile (`expand=False`); module docstring.
 
     Fewer than 2 finite values: no interval (low = high = None, `reason` says so).
     """
@@ -133,13 +175,20 @@ def mean_interval(values: Iterable[float], seed: int, n_boot: int = N_BOOT, leve
     x, excluded = _finite(values)
     n = len(x)
     if n == 0:
-        return Estimate(None, None, None, 0, level, excluded, "no finite values")
+        return Estimate(None, None, None, 0, level, excluded, "no finite values", "none")
     mean = float(x.mean())
     if n == 1:
-        return Estimate(mean, None, None, 1, level, excluded, "1 value: no interval from fewer than 2 seeds")
+        return Estimate(mean, None, None, 1, level, excluded, "1 value: no interval from fewer than 2 seeds", "none")
     means = bootstrap_means(x, seed, n_boot)
-    low, high = np.quantile(means, [(1.0 - level) / 2.0, (1.0 + level) / 2.0])
-    return Estimate(mean, float(low), float(high), n, level, excluded)
+    used = expanded_level(level, n) if expand else level
+    low, high = np.quantile(means, [(1.0 - used) / 2.0, (1.0 + used) / 2.0])
+    interval = "expanded percentile bootstrap" if expand else "percentile bootstrap"
+    reach = 1.0 - 2.0 ** (1 - n)
+    note = None
+    if reach < level:
+        note = (f"{n} values: a bootstrap interval stays inside their range, which holds the mean with "
+                f"probability at most {reach:.1%}, not {level:.0%}")  # fmt: skip
+    return Estimate(mean, float(low), float(high), n, level, excluded, None, interval, note)
 
 
 def _ranks(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -243,25 +292,27 @@ def paired_comparison(
     n_boot: int = N_BOOT,
     level: float = LEVEL,
     lower_is_better: bool = True,
+    expand: bool = True,
 ) -> Comparison:
     """A vs B over the (fold, seed) keys where both have a finite value: d = A - B (module docstring)."""
     keys, xa, xb, unpaired = paired_values(observations, a, b)
-    diff = mean_interval(xa - xb, seed, n_boot, level)
+    diff = mean_interval(xa - xb, seed, n_boot, level, expand)
     if len(keys) == 1:
-        diff = Estimate(diff.mean, None, None, 1, level, 0, "1 pair: no interval from fewer than 2 (fold, seed) pairs")
+        diff = Estimate(diff.mean, None, None, 1, level, 0, "1 pair: no interval from fewer than 2 (fold, seed) pairs",
+                        "none")  # fmt: skip
     return Comparison(a, b, len(keys), diff, wilcoxon_signed_rank(xa - xb, _tolerance(xa, xb) / TIE_TOLERANCE),
                       probability_of_improvement(xa, xb, lower_is_better), unpaired, lower_is_better,
                       tuple(keys), tuple(float(v) for v in xa - xb))  # fmt: skip
 
 
 def group_estimates(
-    observations: Sequence[Observation], seed: int, n_boot: int = N_BOOT, level: float = LEVEL
+    observations: Sequence[Observation], seed: int, n_boot: int = N_BOOT, level: float = LEVEL, expand: bool = True
 ) -> dict[tuple[str, str], Estimate]:
     """{(fold, method): mean and bootstrap interval over the seeds}, in first-seen order."""
     groups: dict[tuple[str, str], list[float]] = {}
     for o in observations:
         groups.setdefault((o.fold, o.method), []).append(float(o.value))
-    return {k: mean_interval(v, seed, n_boot, level) for k, v in groups.items()}
+    return {k: mean_interval(v, seed, n_boot, level, expand) for k, v in groups.items()}
 
 
 def claim_summary(
@@ -271,6 +322,7 @@ def claim_summary(
     n_boot: int = N_BOOT,
     level: float = LEVEL,
     lower_is_better: bool = True,
+    expand: bool = True,
 ) -> dict[str, Any]:
     """JSON-able {"groups": [...], "comparisons": [...]} of `observations` (one metric).
 
@@ -281,13 +333,13 @@ def claim_summary(
     for o in observations:
         seeds.setdefault((o.fold, o.method), []).append(int(o.seed))
     groups = []
-    for (fold, method), est in group_estimates(observations, seed, n_boot, level).items():
+    for (fold, method), est in group_estimates(observations, seed, n_boot, level, expand).items():
         values = [o.value for o in observations if (o.fold, o.method) == (fold, method)]
         groups.append({"fold": fold, "method": method, "seeds": seeds[(fold, method)], "values": values,
                        **est.to_dict()})  # fmt: skip
     methods = {o.method for o in observations}
     comparisons = [
-        paired_comparison(observations, a, b, seed, n_boot, level, lower_is_better).to_dict()
+        paired_comparison(observations, a, b, seed, n_boot, level, lower_is_better, expand).to_dict()
         for a, b in pairs
         if a in methods and b in methods
     ]
