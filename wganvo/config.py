@@ -13,11 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
-import hashlib
-import json
-import re
-import types
-import typing
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,57 +21,42 @@ from typing import Annotated, Any, Literal
 from urllib.parse import urlsplit
 
 from wganvo.errors import ConfigError
-from wganvo.runs import parse_run
+from wganvo.runs import LOSSES, VARIANTS, parse_run
+from wganvo.schema import (
+    NON_EMPTY,
+    Beta,
+    Count,
+    Fraction,
+    LearningRate,
+    NonNegative,
+    Optional0,
+    Positive,
+    Probability,
+    Range,
+    Seed,
+    SequenceId,
+    Workers,
+    config_hash,
+    flatten,
+    from_dict,
+    read_yaml,
+    replace,
+    sequence_id,
+    to_dict,
+    unique,
+    validate,
+)
 
-# Marks a string field as a KITTI-style sequence id ('00', '08', '21').
-SEQUENCE_ID = "sequence_id"
-SequenceId = Annotated[str, SEQUENCE_ID]
-_SEQUENCE_ID_RE = re.compile(r"^\d{2}$")
+# The generic typed loader lives in wganvo.schema; these names are re-exported as the params API.
+__all__ = [
+    "config_hash", "flatten", "from_dict", "load_params", "load_section", "read_yaml", "replace", "sequence_id",
+    "to_dict", "validate",
+]  # fmt: skip
 
 KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # sequences with ground truth
 KITTI_ALL_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(22))  # 00-21
 KITTI_CAMERAS = ("image_0", "image_1", "image_2", "image_3")  # grey left, right; colour left, right
 SYNTHETIC_CAMERAS = ("image_0", "image_1")  # the rendered grey pair
-
-
-@dataclass(frozen=True)
-class Range:
-    """The allowed values of a numeric param: low <= v <= high (or < where open), either bound optional."""
-
-    low: float | None = None
-    high: float | None = None
-    open_low: bool = False
-    open_high: bool = False
-
-    def contains(self, v: float) -> bool:
-        if self.low is not None and (v <= self.low if self.open_low else v < self.low):
-            return False
-        return not (self.high is not None and (v >= self.high if self.open_high else v > self.high))
-
-    def describe(self) -> str:
-        def num(x: float) -> str:
-            return f"{x:g}"
-
-        if self.low is not None and self.high is not None:
-            return f"{'(' if self.open_low else '['}{num(self.low)}, {num(self.high)}{')' if self.open_high else ']'}"
-        if self.low is not None:
-            return f"{'>' if self.open_low else '>='} {num(self.low)}"
-        return f"{'<' if self.open_high else '<='} {num(self.high)}"
-
-
-NON_EMPTY = "non_empty"  # marks a list that must hold at least one value
-
-# Numeric params, each with its range; a value outside it is one line naming the key and the range.
-Count = Annotated[int, Range(1)]  # steps, sizes, batches: at least 1
-Optional0 = Annotated[int, Range(0)]  # 0 means "off" / "all" / "one per core" (the key's comment says which)
-Seed = Annotated[int, Range(0, 2**32 - 1)]
-Workers = Annotated[int, Range(0, 1024)]
-Probability = Annotated[float, Range(0.0, 1.0)]
-Fraction = Annotated[float, Range(0.0, 1.0, open_low=True)]  # Lowe's ratio
-Positive = Annotated[float, Range(0.0, open_low=True)]
-NonNegative = Annotated[float, Range(0.0)]
-LearningRate = Annotated[float, Range(0.0, 1.0, open_low=True)]
-Beta = Annotated[float, Range(0.0, 1.0, open_high=True)]  # an Adam beta
 
 
 # --------------------------------------------------------------------------------------------
@@ -130,8 +111,8 @@ class DataConfig:
     def __post_init__(self) -> None:
         """What the data section needs to work with its source (the one place the ids, cameras and
         counts of the raw dataset are checked)."""
-        _unique(self.sequences, "data.sequences")
-        _unique(self.cameras, "data.cameras")
+        unique(self.sequences, "data.sequences")
+        unique(self.cameras, "data.cameras")
         for cam in self.cameras:
             if cam not in KITTI_CAMERAS:
                 raise ConfigError(f"data.cameras: unknown camera {cam!r} (KITTI has {', '.join(KITTI_CAMERAS)})")
@@ -186,6 +167,9 @@ class TriangulateConfig:
 class PairsConfig:
     # pair (i, i+k) for every k; k > 1 simulates higher speed (paper, Sec. 4.3)
     strides: Annotated[tuple[Count, ...], NON_EMPTY] = (1, 2)
+
+    def __post_init__(self) -> None:
+        unique(self.strides, "pairs.strides")
 
 
 @dataclass(frozen=True)
@@ -258,6 +242,15 @@ class FinetuneConfig:
     log_every: Count = 20
     sample_every: Optional0 = 100  # simultaneous runs: generated pairs as an image grid
 
+    def __post_init__(self) -> None:
+        names = [f"{variant}_{loss}" for variant in VARIANTS for loss in LOSSES]
+        for run in self.iterations:
+            if run not in names:
+                close = difflib.get_close_matches(str(run), names, n=1, cutoff=0.0)
+                raise ConfigError(
+                    f"finetune.iterations.{run}: unknown run (did you mean {close[0]!r}? runs are "
+                    f"<variant>_<loss>: {', '.join(names)})"
+                )
 
 
 @dataclass(frozen=True)
@@ -283,7 +276,7 @@ class BaselinesConfig:
 
 
 def _depth_range(low: float, high: float, section: str) -> None:
-    if high <= low:
+    if math.isfinite(low) and math.isfinite(high) and high <= low:  # a non-finite bound: its own key's error
         raise ConfigError(f"{section}.max_depth: {high:g} is not above {section}.min_depth ({low:g})")
 
 
@@ -297,7 +290,7 @@ class CrossConfig:
     max_frames: Optional0 = 0  # keep only their first N frames (0: all)
 
     def __post_init__(self) -> None:
-        _unique(self.sequences, "cross.sequences")
+        unique(self.sequences, "cross.sequences")
         if self.sequences and not self.root:
             raise ConfigError("cross.root: empty; set it to the KITTI folder holding cross.sequences")
 
@@ -338,13 +331,13 @@ class Params:
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
     def __post_init__(self) -> None:
-        _unique(self.folds, "folds")
+        unique(self.folds, "folds")
         if not self.folds:
             raise ConfigError("folds: empty (list at least one held-out sequence, quoted: ['03'])")
         for fold in self.folds:
             if fold not in self.data.sequences:
                 raise ConfigError(f"folds: {fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
-        _unique(self.runs, "runs")
+        unique(self.runs, "runs")
         if not self.runs:
             raise ConfigError("runs: empty (list at least one run, e.g. [wganvo_L_beta])")
         for run in self.runs:
@@ -353,110 +346,8 @@ class Params:
                 raise ConfigError(f"finetune.iterations: no entry for run {run!r} of runs")
 
 
-def _unique(values: tuple[str, ...], key: str) -> None:
-    seen: set[str] = set()
-    for v in values:
-        if v in seen:
-            raise ConfigError(f"{key}: {v!r} is listed twice")
-        seen.add(v)
-
-
 # --------------------------------------------------------------------------------------------
 # Loading
-
-
-def _describe(value: Any) -> str:
-    return repr(value) if isinstance(value, str) else f"{value!r}"
-
-
-def _convert(value: Any, tp: Any, path: str) -> Any:
-    """Check `value` against the annotation `tp`; return it in the dataclass's own form."""
-    origin = typing.get_origin(tp)
-    if origin is Annotated:
-        base, *marks = typing.get_args(tp)
-        out = _convert_sequence_id(value, path) if SEQUENCE_ID in marks else None
-        out = out if out is not None else _convert(value, base, path)
-        for mark in marks:
-            if isinstance(mark, Range) and not mark.contains(out):
-                raise ConfigError(f"{path}: {_describe(value)} is out of range (allowed: {mark.describe()})")
-            if mark == NON_EMPTY and len(out) == 0:
-                raise ConfigError(f"{path}: empty (list at least one value)")
-        return out
-    if dataclasses.is_dataclass(tp):
-        if isinstance(value, tp):  # a section already built (config.replace of a whole section)
-            return value
-        if value is None:  # a section whose keys are all commented out
-            value = {}
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{path}: expected a mapping of {tp.__name__} keys, got {_describe(value)}")
-        return _build(tp, value, path)
-    if origin is Literal:
-        choices = typing.get_args(tp)
-        if value not in choices:
-            listed = ", ".join(repr(c) for c in choices)
-            raise ConfigError(f"{path}: expected one of {listed}, got {_describe(value)}")
-        return value
-    if origin in (types.UnionType, typing.Union):
-        args = typing.get_args(tp)
-        if value is None and type(None) in args:
-            return None
-        errors = []
-        for arg in args:
-            if arg is type(None):
-                continue
-            try:
-                return _convert(value, arg, path)
-            except ConfigError as e:
-                errors.append(str(e))
-        raise ConfigError(errors[0] if errors else f"{path}: unexpected {_describe(value)}")
-    if origin is dict:
-        key_tp, value_tp = typing.get_args(tp)
-        if not isinstance(value, Mapping):
-            raise ConfigError(f"{path}: expected a mapping, got {_describe(value)}")
-        return {_convert(k, key_tp, path): _convert(v, value_tp, f"{path}.{k}") for k, v in value.items()}
-    if origin is tuple:
-        args = typing.get_args(tp)
-        if not isinstance(value, list | tuple):
-            raise ConfigError(f"{path}: expected a list, got {_describe(value)}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_convert(v, args[0], f"{path}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            raise ConfigError(f"{path}: expected a list of {len(args)} values, got {len(value)}")
-        return tuple(_convert(v, a, f"{path}[{i}]") for i, (v, a) in enumerate(zip(value, args, strict=True)))
-    if tp is bool:
-        if not isinstance(value, bool):
-            raise ConfigError(f"{path}: expected bool (true/false), got {_describe(value)}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise ConfigError(f"{path}: expected int, got {_describe(value)}")
-        return value
-    if tp is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{path}: expected float, got {_describe(value)}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            raise ConfigError(f"{path}: expected str, got {_describe(value)}")
-        return value
-    raise TypeError(f"config.py: unsupported annotation {tp!r} at {path}")  # a bug in this module
-
-
-def sequence_id(value: Any, where: str) -> str:
-    """`value` as a sequence id ('08'), or a one-line ConfigError naming `where` (a key or option):
-    ids become file names (data/frames/08.arrow), so nothing else may pass."""
-    return _convert_sequence_id(value, where)
-
-
-def _convert_sequence_id(value: Any, path: str) -> str:
-    if isinstance(value, int) and not isinstance(value, bool):
-        raise ConfigError(
-            f"{path}: expected a quoted sequence id such as '{value:02d}', got the number {value} "
-            f"(YAML reads unquoted {value:02d} as a number; write '{value:02d}')"
-        )
-    if not isinstance(value, str) or not _SEQUENCE_ID_RE.match(value):
-        raise ConfigError(f"{path}: expected a two-digit sequence id such as '08', got {_describe(value)}")
-    return value
 
 
 # Keys people will reach for that live elsewhere here (the issue tracker's and older names).
@@ -469,54 +360,15 @@ MOVED_KEYS = {
 }
 
 
-def _build(cls: type, data: Mapping[str, Any], path: str) -> Any:
-    hints = typing.get_type_hints(cls, include_extras=True)
-    names = {f.name for f in dataclasses.fields(cls)}
-    for key in data:
-        if key not in names:
-            where = f"{path}.{key}" if path else str(key)
-            if where in MOVED_KEYS:
-                raise ConfigError(f"{where}: unknown key (use {MOVED_KEYS[where]})")
-            close = difflib.get_close_matches(str(key), sorted(names), n=1)
-            hint = f"did you mean {close[0]!r}? " if close else ""
-            known = ", ".join(sorted(names))
-            raise ConfigError(f"{where}: unknown key ({hint}known keys here: {known})")
-    kwargs = {key: _convert(value, hints[key], f"{path}.{key}" if path else key) for key, value in data.items()}
-    return cls(**kwargs)
-
-
-def from_dict(cls: type, data: Mapping[str, Any], path: str = "") -> Any:
-    """Build the dataclass `cls` from a plain mapping, validating every key (see module docstring)."""
-    return _build(cls, data, path)
-
-
-def read_yaml(path: str | Path) -> Any:
-    """Read YAML 1.2 as DVC does (ruamel.yaml, safe loader)."""
-    from ruamel.yaml import YAML, YAMLError
-
-    path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: no such file") from None
-    try:
-        return YAML(typ="safe", pure=True).load(text)
-    except YAMLError as e:
-        mark = getattr(e, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(e, "problem", None) or str(e).splitlines()[0]
-        raise ConfigError(f"{path}{line}: not valid YAML ({problem})") from None
-
-
 def load_params(path: str | Path = "params.yaml") -> Params:
     """Load and validate the whole params file; missing keys take their defaults."""
     data = read_yaml(path)
     if data is None:
         data = {}
     if not isinstance(data, Mapping):
-        raise ConfigError(f"{path}: expected a mapping of sections, got {_describe(data)}")
+        raise ConfigError(f"{path}: expected a mapping of sections, got {data!r}")
     try:
-        return _build(Params, data, "")
+        return from_dict(Params, data, "", MOVED_KEYS)
     except ConfigError as e:
         raise ConfigError(f"{path}: {e}") from None
 
@@ -529,55 +381,3 @@ def load_section(name: str, path: str | Path = "params.yaml") -> Any:
     if name not in {f.name for f in dataclasses.fields(Params)}:
         raise ConfigError(f"{path}: no section {name!r} in the schema")
     return getattr(load_params(path), name)
-
-
-def to_dict(cfg: Any) -> Any:
-    """A dataclass as plain JSON-able data (tuples as lists)."""
-    if dataclasses.is_dataclass(cfg):
-        return {f.name: to_dict(getattr(cfg, f.name)) for f in dataclasses.fields(cfg)}
-    if isinstance(cfg, list | tuple):
-        return [to_dict(v) for v in cfg]
-    if isinstance(cfg, dict):
-        return {k: to_dict(v) for k, v in cfg.items()}
-    return cfg
-
-
-def flatten(cfg: Any, prefix: str = "") -> dict[str, Any]:
-    """`{'finetune.lr': 1e-4, ...}`: a config as dotted keys, as MLflow params are logged."""
-    out: dict[str, Any] = {}
-    data = to_dict(cfg)
-    if not isinstance(data, dict):
-        return {prefix: data}
-    for key, value in data.items():
-        name = f"{prefix}.{key}" if prefix else key
-        if isinstance(value, dict):
-            out.update(flatten(value, name))
-        else:
-            out[name] = value
-    return out
-
-
-def config_hash(cfg: Any) -> str:
-    """A short, stable hash of a config (its canonical JSON)."""
-    blob = json.dumps(to_dict(cfg), sort_keys=True, separators=(",", ":"))
-    return hashlib.sha256(blob.encode()).hexdigest()[:12]
-
-
-def replace(cfg: Any, **changes: Any) -> Any:
-    """`dataclasses.replace` that validates the new values like the loader does.
-
-    `None` values are ignored, so optional command-line overrides can be passed straight through.
-    """
-    changes = {k: v for k, v in changes.items() if v is not None}
-    if not changes:
-        return cfg
-    hints = typing.get_type_hints(type(cfg), include_extras=True)
-    names = {f.name for f in dataclasses.fields(cfg)}
-    checked = {}
-    for key, value in changes.items():
-        if key not in names:
-            raise ConfigError(f"{key}: unknown key")
-        if isinstance(value, tuple):
-            value = list(value)
-        checked[key] = _convert(value, hints[key], key)
-    return dataclasses.replace(cfg, **checked)

@@ -156,6 +156,26 @@ def read_metadata(schema: pa.Schema, path: Path) -> dict[str, Any]:
     return out
 
 
+def check_finite(values: np.ndarray, what: str, unit: str) -> None:
+    """DataError naming `what` and the first `unit` (row index) holding NaN or infinity."""
+    ok = np.isfinite(values)
+    if not ok.all():
+        row = int(np.argwhere(~ok)[0][0]) if values.ndim > 1 else int(np.argmin(ok))
+        raise DataError(f"{what}: {unit} {row} holds NaN or infinity (expected finite numbers)")
+
+
+def meta_ints(meta: Mapping[str, Any], key: str, n: int, path: Path) -> tuple[int, ...]:
+    """Metadata `key` as `n` integers, or a DataError naming the file and the key."""
+    value = meta[key]
+    ok = isinstance(value, list) and len(value) == n
+    ok = ok and all(
+        not isinstance(v, bool) and (isinstance(v, int) or (isinstance(v, float) and v.is_integer())) for v in value
+    )
+    if not ok:
+        raise DataError(f"{path}: metadata {key} is {value!r:.60}, expected {n} integers")
+    return tuple(int(v) for v in value)
+
+
 def open_ipc(path: str | os.PathLike[str], kind: str) -> tuple[pa.RecordBatch, dict[str, Any]]:
     """Memory-map an Arrow IPC file and return its single record batch (zero-copy) and metadata."""
     path = Path(path)
@@ -214,7 +234,7 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
     missing = [k for k in _META_KEYS if k not in meta]
     if missing:
         raise DataError(f"{path}: metadata lacks {', '.join(missing)} (not a wganvo frames table?)")
-    w, h = (int(v) for v in meta["image_size"])
+    w, h = meta_ints(meta, "image_size", 2, path)
     image = _column(batch, "image", path)
     if not pa.types.is_fixed_size_binary(image.type) or image.type.byte_width != w * h:
         raise DataError(f"{path}: column 'image' is {image.type}, expected fixed_size_binary[{w * h}]")
@@ -229,10 +249,15 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
         if pose_col.type != pa.list_(pa.float64(), 12):
             raise DataError(f"{path}: column 'T_w_c' is {pose_col.type}, expected fixed_size_list<double>[12]")
         pose_rows = primitive_view(pose_col.flatten(), np.float64).reshape(len(pose_col), 12)
+        check_finite(pose_rows, f"{path}: column 'T_w_c'", "frame")
         poses = from_kitti_rows(pose_rows)
-    K = np.asarray(meta["K"], dtype=np.float64)
+    try:
+        K = np.asarray(meta["K"], dtype=np.float64)
+    except (TypeError, ValueError):
+        raise DataError(f"{path}: metadata K is {meta['K']!r:.60}, expected 3x3 numbers") from None
     if K.shape != (3, 3):
         raise DataError(f"{path}: metadata K has shape {K.shape}, expected 3x3")
+    check_finite(K, f"{path}: metadata K", "row")
     verify_checksum(meta, path, frames, images, None if pose_rows is None else pose_rows.reshape(-1))
     return FrameTable(
         path=path,
@@ -243,7 +268,7 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
         poses=poses,
         K=K,
         frames=frames,
-        native_size=tuple(int(v) for v in meta["native_size"]),
-        crop_box=tuple(int(v) for v in meta["crop_box"]),
+        native_size=meta_ints(meta, "native_size", 2, path),
+        crop_box=meta_ints(meta, "crop_box", 4, path),
         metadata=meta,
     )

@@ -24,7 +24,14 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 
-from wganvo.data.frames import content_digest, open_ipc, primitive_array, primitive_view, verify_checksum
+from wganvo.data.frames import (
+    check_finite,
+    content_digest,
+    open_ipc,
+    primitive_array,
+    primitive_view,
+    verify_checksum,
+)
 from wganvo.errors import DataError
 from wganvo.fsutil import atomic_path, atomic_paths
 
@@ -154,6 +161,7 @@ def open_points(path: str | os.PathLike[str]) -> PointTable:
     if len(offsets) != len(col) + 1 or (len(offsets) and offsets[0] != 0):
         raise DataError(f"{path}: points column is sliced (offset {offsets[0]}); not written by wganvo")
     frames = primitive_view(frame, np.int32)
+    check_finite(values, f"{path}: column 'points'", "point")
     verify_checksum(meta, path, frames, offsets, values)
     return PointTable(
         path=path,

@@ -22,12 +22,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from wganvo.config import PreprocessConfig
-from wganvo.data.frames import FrameTable, open_frames, write_frames
+from wganvo.config import PreprocessConfig, validate
 from wganvo.cores import resolve_workers
+from wganvo.data.frames import FrameTable, open_frames, write_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
-from wganvo.errors import ConfigError, DataError
+from wganvo.errors import DataError
 from wganvo.geometry.projection import crop_intrinsics, scale_intrinsics
 from wganvo.progress import ProgressFn
 
@@ -107,19 +107,6 @@ def preprocess_images(
     return out, native, box
 
 
-def check_config(cfg: PreprocessConfig) -> None:
-    """ConfigError naming the key of the first out-of-range `preprocess` value."""
-    checks = [
-        ("crop", min(cfg.crop) >= 1, "a positive width and height"),
-        ("size", min(cfg.size) >= 1, "a positive width and height"),
-        ("crop_tolerance", cfg.crop_tolerance >= 0, ">= 0 px"),
-        ("workers", cfg.workers >= 0, ">= 0 (0 = one per core)"),
-    ]
-    for key, ok, wanted in checks:
-        if not ok:
-            raise ConfigError(f"preprocess.{key}: expected {wanted}, got {getattr(cfg, key)!r}")
-
-
 def preprocess_sequence(
     raw: str | os.PathLike[str],
     sequence: str,
@@ -132,7 +119,7 @@ def preprocess_sequence(
     Poses come from `raw`/poses/`sequence`.txt when it exists (one per frame, else DataError); the
     table then has no T_w_c column.
     """
-    check_config(cfg)
+    validate(cfg, "preprocess")
     seq = read_sequence(raw, sequence, cameras=("image_0",))
     poses = seq.poses()
     K_native = seq.calib().intrinsics("P0")

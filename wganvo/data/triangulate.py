@@ -32,13 +32,13 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from wganvo.config import TriangulateConfig
+from wganvo.config import TriangulateConfig, validate
 from wganvo.cores import resolve_workers
 from wganvo.data.frames import open_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
-from wganvo.errors import ConfigError, DataError
+from wganvo.errors import DataError
 from wganvo.geometry.mirror import mirror_points
 from wganvo.geometry.projection import band_candidates
 from wganvo.progress import ProgressFn
@@ -223,23 +223,6 @@ def triangulate_stereo(left: np.ndarray, right: np.ndarray, P0: np.ndarray, P1: 
     return stereo_points(left, right, P0, P1, **opts).points
 
 
-def check_config(cfg: TriangulateConfig) -> None:
-    """ConfigError naming the key of the first out-of-range `triangulate` value."""
-    checks = [
-        ("features", cfg.features >= 1, "at least 1"),
-        ("ratio", 0 < cfg.ratio <= 1, "in (0, 1]"),
-        ("max_dy", cfg.max_dy >= 0, ">= 0"),
-        ("min_depth", cfg.min_depth > 0, "> 0 metres"),
-        ("max_depth", cfg.max_depth > cfg.min_depth, f"> min_depth ({cfg.min_depth:g})"),
-        ("max_points", cfg.max_points >= 1, "at least 1"),
-        ("seed", cfg.seed >= 0, ">= 0"),
-        ("workers", cfg.workers >= 0, ">= 0 (0 = one per core)"),
-    ]
-    for key, ok, wanted in checks:
-        if not ok:
-            raise ConfigError(f"triangulate.{key}: expected {wanted}, got {getattr(cfg, key)!r}")
-
-
 def triangulate_sequence(
     raw: str | os.PathLike[str],
     sequence: str,
@@ -254,7 +237,7 @@ def triangulate_sequence(
     The crop box comes from the sequence's frames table (`frames_path`), so the points are those its
     128x96 frames see. Frame k is subsampled with the seed (cfg.seed, k).
     """
-    check_config(cfg)
+    validate(cfg, "triangulate")
     seq = read_sequence(raw, sequence, cameras=("image_0", "image_1"))
     table = open_frames(frames_path)
     if table.sequence != sequence or table.mirrored:

@@ -23,6 +23,7 @@ from wganvo.config import (
     load_params,
     replace,
     to_dict,
+    validate,
 )
 from wganvo.data.identity import fingerprint
 from wganvo.data.pairs import PairDataset, training_split
@@ -68,6 +69,10 @@ class TrainJob:
     pretrained: Path | None = None  # wganvo runs: the fold's gan.pt
     resume: Path | None = None  # continue from this checkpoint (refused if its config differs)
     fresh: bool = False  # ignore and remove existing checkpoints
+
+    def __post_init__(self) -> None:
+        for name in ("model", "train", "pretrain", "finetune", "tracking"):
+            validate(getattr(self, name), name)
 
     @classmethod
     def from_params(

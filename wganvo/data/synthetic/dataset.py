@@ -21,7 +21,6 @@ the defaults calibrated against the real KITTI slice (bench/bench_realism.py).
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -30,7 +29,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from wganvo.config import DataConfig, SyntheticConfig, from_dict, sequence_id, to_dict
+from wganvo.config import DataConfig, SyntheticConfig, sequence_id, validate
 from wganvo.cores import resolve_workers
 from wganvo.data import kitti
 from wganvo.data.synthetic import rig, sensor
@@ -39,7 +38,6 @@ from wganvo.data.synthetic.render import Motion, render_stereo
 from wganvo.data.synthetic.scene import Scene
 from wganvo.data.synthetic.streets import build_scene
 from wganvo.data.synthetic.textures import value_noise
-from wganvo.errors import ConfigError
 from wganvo.progress import ProgressFn
 
 _STREAM_MOTION, _STREAM_SCENE, _STREAM_EXPOSURE, _STREAM_NOISE = range(4)
@@ -201,10 +199,8 @@ def plan_chunks(sequences: Sequence[str], frames: int, workers: int) -> list[tup
 
 
 def _check(sequences: Sequence[str], cameras: Sequence[str], cfg: SyntheticConfig) -> None:
-    """What the params loader checks (wganvo.config: the one home of the data section's rules),
-    for callers that pass the pieces directly."""
-    data = {"source": "synthetic", "sequences": list(sequences), "cameras": list(cameras), "synthetic": to_dict(cfg)}
-    from_dict(DataConfig, data, "data")
+    """What the params loader checks of the data section, for callers that pass the pieces directly."""
+    validate(DataConfig(source="synthetic", sequences=tuple(sequences), cameras=tuple(cameras), synthetic=cfg), "data")
 
 
 def render_dataset(
