@@ -22,6 +22,7 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to a summary MLflow run")] = True,
 ) -> None:
+    from wganvo import layout
     from wganvo.config import load_params
     from wganvo.evaluation import record
     from wganvo.evaluation.collect import collect, collect_cross
@@ -40,8 +41,8 @@ def main(
         cross, cross_gt = {}, {}
         if p.cross.sequences:  # the ground truth the cross baselines were scored against
             cross = collect_cross(eval_dir, p.folds, p.runs, p.cross.sequences)
-            first = eval_dir / p.folds[0] / "baselines" / "cross"
-            cross_gt = {s: first / s / "ground_truth.txt" for s in p.cross.sequences}
+            first = p.folds[0]
+            cross_gt = {s: layout.baselines_dir(eval_dir, first, s) / layout.GROUND_TRUTH for s in p.cross.sequences}
         inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples=samples, curves=curves, cross=cross,
                               cross_gt=cross_gt, cross_source=p.cross.root)  # fmt: skip
         report = build_report(inputs, out)

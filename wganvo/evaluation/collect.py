@@ -1,9 +1,7 @@
 """Gather what the evaluate and baselines stages wrote, for the report.
 
-Layout read (as dvc.yaml writes it):
-
-    eval/XX/<run>/{metrics.json, info.json, trajectory.txt, timings.json}                  evaluate
-    eval/XX/baselines/{metrics.json, info.json, timings.json, trajectories/<method>.txt}   baselines
+It reads the evaluation and baselines folders of `wganvo.layout` (eval/XX/<run>, eval/XX/baselines
+and their cross/YY folders).
 
 Every method of every fold becomes a `MethodResult`: its metrics JSON (scoring.py shape), its
 trajectory and its per-frame times. A missing file is a DataError naming it: the report never
@@ -24,6 +22,7 @@ from wganvo.data.kitti import read_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
 from wganvo.fsutil import read_json
+from wganvo.layout import INFO, METRICS, TIMINGS, TRAJECTORY, baseline_trajectory, baselines_dir, evaluation_dir
 
 
 @dataclass(frozen=True)
@@ -73,26 +72,26 @@ def _ms(timings: dict[str, Any] | None) -> np.ndarray:
 
 
 def load_run(eval_dir: Path, fold: str, run: str, cross: str | None = None) -> MethodResult:
-    folder = Path(eval_dir) / fold / run / ("" if cross is None else f"cross/{cross}")
-    metrics = read_json(folder / "metrics.json")
-    info = read_json(folder / "info.json")
-    timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else None
-    trajectory = folder / "trajectory.txt"
+    folder = evaluation_dir(eval_dir, fold, run, cross)
+    metrics = read_json(folder / METRICS)
+    info = read_json(folder / INFO)
+    timings = read_json(folder / TIMINGS) if (folder / TIMINGS).is_file() else None
+    trajectory = folder / TRAJECTORY
     if not trajectory.is_file():
         raise DataError(f"{trajectory}: no such trajectory (run the evaluate stage of fold {fold}, {run})")
     return MethodResult(run, metrics, trajectory, _ms(timings), info)
 
 
 def load_baselines(eval_dir: Path, fold: str, cross: str | None = None) -> dict[str, MethodResult]:
-    folder = Path(eval_dir) / fold / "baselines" / ("" if cross is None else f"cross/{cross}")
-    metrics = read_json(folder / "metrics.json")
-    info = read_json(folder / "info.json")
-    timings = read_json(folder / "timings.json") if (folder / "timings.json").is_file() else {}
+    folder = baselines_dir(eval_dir, fold, cross)
+    metrics = read_json(folder / METRICS)
+    info = read_json(folder / INFO)
+    timings = read_json(folder / TIMINGS) if (folder / TIMINGS).is_file() else {}
     out = {}
     for name in BASELINES:
         if name not in metrics:
-            raise DataError(f"{folder / 'metrics.json'}: no {name} entry")
-        trajectory = folder / "trajectories" / f"{name}.txt"
+            raise DataError(f"{folder / METRICS}: no {name} entry")
+        trajectory = baseline_trajectory(folder, name)
         if not trajectory.is_file():
             raise DataError(f"{trajectory}: no such trajectory (run the baselines stage of fold {fold})")
         out[name] = MethodResult(name, metrics[name], trajectory, _ms(timings.get(name)), info.get(name, {}))

@@ -26,7 +26,8 @@ from typing import Any
 import numpy as np
 import torch
 
-from wganvo.config import EvaluateConfig
+from wganvo import layout
+from wganvo.config import EvaluateConfig, validate
 from wganvo.data.frames import FrameTable, open_frames
 from wganvo.data.identity import file_digests
 from wganvo.data.kitti import write_poses
@@ -190,6 +191,7 @@ def evaluate_model(
     progress: ProgressFn | None = None,
 ) -> Evaluation:
     """Trajectory, both scores and timings of `model` on (N, H, W) frames with (N, 4, 4) ground truth."""
+    validate(cfg, "evaluate")
     if gt is None:
         raise DataError(f"sequence {sequence}: no ground-truth poses to score against")
     if len(gt) != len(images):
@@ -210,15 +212,13 @@ def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None
     """
     out = Path(out)
     paths = {
-        "trajectory": out / "trajectory.txt",
-        "metrics": out / "metrics.json",
-        "info": out / "info.json",
-        "timings": out / "timings.json",
+        "trajectory": out / layout.TRAJECTORY,
+        "metrics": out / layout.METRICS,
+        "info": out / layout.INFO,
+        "timings": out / layout.TIMINGS,
         "trajectory_plot": out / "plots" / "trajectory.png",
         "errors_plot": out / "plots" / "errors.png",
-        "trajectory_series": out / "series" / "trajectory.csv",
-        "t_rel_series": out / "series" / "t_rel_by_length.csv",
-        "r_rel_series": out / "series" / "r_rel_by_length.csv",
+        **{f"{key}_series": out / "series" / name for key, name in layout.EVALUATION_SERIES.items()},
     }
     write_poses(paths["trajectory"], ev.poses)
     numbers, identifiers = split_numbers(ev.metrics(extra))

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from wganvo import tracking
+from wganvo import layout, tracking
 
 SKIP = ("train_seconds", "iterations_per_s")  # bookkeeping, not learning
 SYSTEM = "system/"  # MLflow's system metrics (CPU, memory, disk, network): in the MLflow UI, not the report
@@ -52,13 +52,13 @@ def pretrain_run_id(gan_path: Path) -> str | None:
 
 
 def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence[str]) -> dict[str, dict]:
-    """{fold: {run: curves}} of the pipeline's `models/` folder: the pretrain run of
-    `models/pretrain/XX/gan.pt` and each finetune run of `models/finetune/XX/<run>/mlflow_run.json`."""
+    """{fold: {run: curves}} of the pipeline's `models/` folder (wganvo.layout): the pretrain run of
+    the fold's gan.pt and each finetune run of its mlflow_run.json."""
     out = {}
     for fold in folds:
-        ids = {"pretrain": pretrain_run_id(models / "pretrain" / fold / "gan.pt")}
+        ids = {"pretrain": pretrain_run_id(layout.gan(models, fold))}
         for run in runs:
-            info = models / "finetune" / fold / run / "mlflow_run.json"
+            info = layout.run_info(models, fold, run)
             if info.is_file():
                 ids[run] = tracking.read_run_info(info)["run_id"]
         curves = fold_curves(uri, ids)
@@ -68,6 +68,6 @@ def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence
 
 
 def sample_grids(models: Path, folds: Sequence[str]) -> dict[str, Path]:
-    """{fold: models/pretrain/XX/samples.png} for the folds whose pretraining wrote one."""
-    grids = {f: models / "pretrain" / f / "samples.png" for f in folds}
+    """{fold: the fold's samples.png} for the folds whose pretraining wrote one."""
+    grids = {f: layout.samples(models, f) for f in folds}
     return {f: p for f, p in grids.items() if p.is_file()}

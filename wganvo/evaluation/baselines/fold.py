@@ -26,7 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from wganvo.config import BaselinesConfig
+from wganvo import layout
+from wganvo.config import BaselinesConfig, validate
 from wganvo.data.frames import open_frames
 from wganvo.data.kitti import read_sequence, write_poses
 from wganvo.data.pairs import check_names, training_tables
@@ -88,6 +89,7 @@ def run_fold_baselines(
     """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout), or,
     for a cross evaluation, on sequence `scored` of `raw` (another dataset); constant motion always
     averages the fold's training tables."""
+    validate(cfg, "baselines")
     tables = [Path(frames_dir) / f"{n}.arrow" for n in training_tables(sequences, held_out, cfg.mirrored)]
     motion = training_motion(tables)
     scored = held_out if scored is None else scored
@@ -115,19 +117,19 @@ def write_fold_outputs(out: Path, fold: FoldBaselines) -> dict[str, Path]:
     out = Path(out)
     paths: dict[str, Path] = {}
     for name, res in fold.results.items():
-        paths[f"trajectory_{name}"] = out / "trajectories" / f"{name}.txt"
+        paths[f"trajectory_{name}"] = layout.baseline_trajectory(out, name)
         partial = len(res.poses) != len(fold.gt)  # a shorter trajectory carries its frame indices
         write_poses(paths[f"trajectory_{name}"], res.poses, np.arange(len(res.poses)) if partial else None)
-    paths["ground_truth"] = out / "ground_truth.txt"  # what they were scored against (the report draws it)
+    paths["ground_truth"] = out / layout.GROUND_TRUTH  # what they were scored against (the report draws it)
     write_poses(paths["ground_truth"], fold.gt)
     numbers, identifiers = {}, {}
     for name, m in fold.metrics().items():
         numbers[name], identifiers[name] = split_numbers(m)
-    paths["metrics"] = out / "metrics.json"
+    paths["metrics"] = out / layout.METRICS
     write_json(paths["metrics"], numbers)
-    paths["info"] = out / "info.json"
+    paths["info"] = out / layout.INFO
     write_json(paths["info"], identifiers)
-    paths["timings"] = out / "timings.json"
+    paths["timings"] = out / layout.TIMINGS
     write_json(
         paths["timings"],
         {

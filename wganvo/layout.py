@@ -1,0 +1,135 @@
+"""Where the pipeline's stages write: the one spelling of the output tree.
+
+dvc.yaml passes these paths to the commands (tests/test_layout.py checks that its outs, metrics
+and plots are exactly `stage_outputs`); the code that reads one stage's outputs in another (the
+report collecting the evaluations, the training curves found through the models folder) names
+them through this module.
+
+    data/raw/                                          download
+    data/frames/XX.arrow, data/frames/XXm.arrow        preprocess, mirror
+    data/points/XX.arrow, data/points/XXm.arrow        triangulate
+    data/cross/raw/YY/, data/cross/frames/YY.arrow     cross_data
+    models/pretrain/XX/{gan.pt, samples.png, checkpoints/, curves/}                     pretrain
+    models/finetune/XX/<run>/{model.pt, mlflow_run.json, checkpoints/, curves/}         finetune
+    eval/XX/<run>[/cross/YY]/{trajectory.txt, metrics.json, info.json, timings.json,
+                              plots/, series/}                                          evaluate
+    eval/XX/baselines[/cross/YY]/{trajectories/<method>.txt, ground_truth.txt, metrics.json,
+                                  info.json, timings.json, plots/, series/}             baselines
+    reports/{report.md, report.html, summary.json, figures/}                            report
+
+Every function takes the folder its tree starts at (`eval_dir`, `models`, ...), so a stage run
+by hand on other folders finds the same names under them.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+RAW = Path("data/raw")
+FRAMES = Path("data/frames")
+POINTS = Path("data/points")
+CROSS = Path("data/cross")
+MODELS = Path("models")
+EVAL = Path("eval")
+REPORTS = Path("reports")
+
+# The files of one evaluation folder (evaluate) and one baselines folder; the plots and series
+# folders hold figures and CSV tables for `dvc plots`.
+TRAJECTORY = "trajectory.txt"  # the estimate, KITTI pose rows
+METRICS = "metrics.json"  # numbers only (DVC metrics)
+INFO = "info.json"  # identifiers
+TIMINGS = "timings.json"  # per-frame times
+GROUND_TRUTH = "ground_truth.txt"  # baselines: what they were scored against
+EVALUATION_FILES = (TRAJECTORY, METRICS, INFO, TIMINGS)
+EVALUATION_SERIES = {"trajectory": "trajectory.csv", "t_rel": "t_rel_by_length.csv", "r_rel": "r_rel_by_length.csv"}
+BASELINE_FILES = (METRICS, INFO, TIMINGS, GROUND_TRUTH)
+
+
+def table_name(sequence: str, mirrored: bool = False) -> str:
+    """'08' or '08m': a frames or points table's name."""
+    return f"{sequence}m" if mirrored else sequence
+
+
+def frames_table(frames_dir: Path, sequence: str, mirrored: bool = False) -> Path:
+    return Path(frames_dir) / f"{table_name(sequence, mirrored)}.arrow"
+
+
+def points_table(points_dir: Path, sequence: str, mirrored: bool = False) -> Path:
+    return Path(points_dir) / f"{table_name(sequence, mirrored)}.arrow"
+
+
+def pretrain_dir(models: Path, fold: str) -> Path:
+    return Path(models) / "pretrain" / fold
+
+
+def gan(models: Path, fold: str) -> Path:
+    """The fold's pretrained GAN (pretrain)."""
+    return pretrain_dir(models, fold) / "gan.pt"
+
+
+def samples(models: Path, fold: str) -> Path:
+    """The fold's grid of generated pairs (pretrain)."""
+    return pretrain_dir(models, fold) / "samples.png"
+
+
+def finetune_dir(models: Path, fold: str, run: str) -> Path:
+    return Path(models) / "finetune" / fold / run
+
+
+def pose_model(models: Path, fold: str, run: str) -> Path:
+    return finetune_dir(models, fold, run) / "model.pt"
+
+
+def run_info(models: Path, fold: str, run: str) -> Path:
+    """mlflow_run.json of a finetune run: its MLflow run, the evaluation's parent."""
+    return finetune_dir(models, fold, run) / "mlflow_run.json"
+
+
+def evaluation_dir(eval_dir: Path, fold: str, run: str, cross: str | None = None) -> Path:
+    """eval/XX/<run>, or eval/XX/<run>/cross/YY for the model scored on a cross sequence."""
+    folder = Path(eval_dir) / fold / run
+    return folder if cross is None else folder / "cross" / cross
+
+
+def baselines_dir(eval_dir: Path, fold: str, cross: str | None = None) -> Path:
+    """eval/XX/baselines, or eval/XX/baselines/cross/YY."""
+    folder = Path(eval_dir) / fold / "baselines"
+    return folder if cross is None else folder / "cross" / cross
+
+
+def baseline_trajectory(folder: Path, method: str) -> Path:
+    """A baseline's trajectory in a baselines folder."""
+    return Path(folder) / "trajectories" / f"{method}.txt"
+
+
+def stage_outputs(stage: str, **ids: str) -> list[Path]:
+    """The paths (relative to the project root) a dvc.yaml stage writes, for one of its items:
+    `stage_outputs("evaluate", fold="03", run="wganvo_L_beta")`. A folder stands for everything in it."""
+    fold, run, seq = ids.get("fold"), ids.get("run"), ids.get("seq")
+    if stage == "download":
+        return [RAW]
+    if stage == "preprocess":
+        return [frames_table(FRAMES, seq)]
+    if stage == "mirror":
+        return [frames_table(FRAMES, seq, mirrored=True)]
+    if stage == "triangulate":
+        return [points_table(POINTS, seq), points_table(POINTS, seq, mirrored=True)]
+    if stage == "pretrain":
+        folder = pretrain_dir(MODELS, fold)
+        return [gan(MODELS, fold), samples(MODELS, fold), folder / "checkpoints", folder / "curves"]
+    if stage == "finetune":
+        folder = finetune_dir(MODELS, fold, run)
+        return [pose_model(MODELS, fold, run), run_info(MODELS, fold, run), folder / "checkpoints", folder / "curves"]
+    if stage in ("evaluate", "cross_evaluate"):
+        folder = evaluation_dir(EVAL, fold, run, seq)
+        return [folder / name for name in EVALUATION_FILES] + [folder / "plots"] + [
+            folder / "series" / name for name in EVALUATION_SERIES.values()
+        ]
+    if stage in ("baselines", "cross_baselines"):
+        folder = baselines_dir(EVAL, fold, seq)
+        return [folder / name for name in BASELINE_FILES] + [folder / d for d in ("trajectories", "plots", "series")]
+    if stage == "cross_data":
+        return [CROSS / "raw" / seq, frames_table(CROSS / "frames", seq)]
+    if stage == "report":
+        return [REPORTS / name for name in ("report.md", "report.html", "summary.json", "figures")]
+    raise KeyError(f"no stage {stage!r} in the layout")
