@@ -1,3 +1,6 @@
+# Each stage lists its data deps first, then its code deps: the files its command imports, written
+# by `python -m tests.test_dvc_deps --write` (tests/test_dvc_deps.py checks them); params name the
+# keys its code reads (tests/test_dvc_params.py).
 stages:
   download:
     # data.source picks synthetic | kitti | local. data/raw is not stored in DVC's cache: the synthetic
@@ -29,6 +32,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
     params:
       - data.source
@@ -48,6 +52,9 @@ stages:
       cmd: >-
         wganvo preprocess --raw data/raw --sequence ${item} --out data/frames/${item}.arrow
       deps:
+        - data/raw/sequences/${item}/image_0
+        - data/raw/sequences/${item}/calib.txt
+        - data/raw/poses
         - stages/__init__.py
         - stages/_common.py
         - stages/preprocess.py
@@ -68,10 +75,8 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/calib.txt
-        - data/raw/poses
       params:
         - preprocess.crop
         - preprocess.size
@@ -86,6 +91,7 @@ stages:
       cmd: >-
         wganvo mirror --frames data/frames/${item}.arrow --out data/frames/${item}m.arrow
       deps:
+        - data/frames/${item}.arrow
         - stages/__init__.py
         - stages/_common.py
         - stages/mirror.py
@@ -102,8 +108,8 @@ stages:
         - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
-        - data/frames/${item}.arrow
       params:
         - mirror.paper_translation
       outs:
@@ -116,6 +122,10 @@ stages:
         wganvo triangulate --raw data/raw --sequence ${item} --frames data/frames/${item}.arrow
         --out data/points/${item}.arrow --out-mirrored data/points/${item}m.arrow
       deps:
+        - data/raw/sequences/${item}/image_0
+        - data/raw/sequences/${item}/image_1
+        - data/raw/sequences/${item}/calib.txt
+        - data/frames/${item}.arrow
         - stages/__init__.py
         - stages/_common.py
         - stages/triangulate.py
@@ -137,11 +147,8 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
-        - data/raw/sequences/${item}/calib.txt
-        - data/frames/${item}.arrow
       params:
         - triangulate.features
         - triangulate.ratio
@@ -167,6 +174,7 @@ stages:
         --model models/pretrain/${item}/gan.pt --checkpoints models/pretrain/${item}/checkpoints
         --samples models/pretrain/${item}/samples.png --curves models/pretrain/${item}/curves
       deps:
+        - data/frames
         - stages/__init__.py
         - stages/_common.py
         - stages/_training.py
@@ -185,10 +193,10 @@ stages:
         - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
         - wganvo/tracking.py
         - wganvo/training
-        - data/frames
       params:
         - data.sequences
         - pairs.strides
@@ -222,6 +230,9 @@ stages:
       --checkpoints models/finetune/${item.fold}/${item.run}/checkpoints
       --curves models/finetune/${item.fold}/${item.run}/curves
     deps:
+      - data/frames
+      - data/points
+      - models/pretrain/${item.fold}/gan.pt
       - stages/__init__.py
       - stages/_common.py
       - stages/_training.py
@@ -240,12 +251,10 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training
-      - data/frames
-      - data/points
-      - models/pretrain/${item.fold}/gan.pt
     params:
       - data.sequences
       - pairs.strides
@@ -292,6 +301,9 @@ stages:
       --frames data/frames/${item.fold}.arrow --fold ${item.fold} --run ${item.run}
       --out eval/${item.fold}/${item.run}
     deps:
+      - models/finetune/${item.fold}/${item.run}/model.pt
+      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      - data/frames/${item.fold}.arrow
       - stages/__init__.py
       - stages/_common.py
       - stages/evaluate.py
@@ -312,6 +324,7 @@ stages:
       - wganvo/evaluation/scoring.py
       - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/layout.py
       - wganvo/models/__init__.py
       - wganvo/models/critic.py
       - wganvo/models/export.py
@@ -320,16 +333,16 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
-      - models/finetune/${item.fold}/${item.run}/model.pt
-      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      - data/frames/${item.fold}.arrow
     params:
       - evaluate
       - train.device
+      - train.portable
+      - train.threads
       - tracking
     outs:
       - eval/${item.fold}/${item.run}/trajectory.txt
@@ -366,6 +379,11 @@ stages:
       cmd: >-
         wganvo baselines --raw data/raw --frames data/frames --fold ${item} --out eval/${item}/baselines
       deps:
+        - data/raw/sequences/${item}/image_0
+        - data/raw/sequences/${item}/image_1
+        - data/raw/sequences/${item}/calib.txt
+        - data/raw/poses/${item}.txt
+        - data/frames
         - stages/__init__.py
         - stages/_common.py
         - stages/baselines.py
@@ -390,15 +408,12 @@ stages:
         - wganvo/geometry/projection.py
         - wganvo/geometry/quaternion.py
         - wganvo/geometry/se3.py
+        - wganvo/layout.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
         - wganvo/tracking.py
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
-        - data/raw/sequences/${item}/calib.txt
-        - data/raw/poses/${item}.txt
-        - data/frames
       params:
         - data.sequences
         - baselines
@@ -451,6 +466,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/schema.py
         - wganvo/timings.py
       params:
         - cross
@@ -472,6 +488,9 @@ stages:
       --frames data/cross/frames/${item.seq}.arrow --fold ${item.fold} --run ${item.run} --cross ${item.seq}
       --out eval/${item.fold}/${item.run}/cross/${item.seq}
     deps:
+      - models/finetune/${item.fold}/${item.run}/model.pt
+      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      - data/cross/frames/${item.seq}.arrow
       - stages/__init__.py
       - stages/_common.py
       - stages/evaluate.py
@@ -492,6 +511,7 @@ stages:
       - wganvo/evaluation/scoring.py
       - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/layout.py
       - wganvo/models/__init__.py
       - wganvo/models/critic.py
       - wganvo/models/export.py
@@ -500,16 +520,16 @@ stages:
       - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training/__init__.py
       - wganvo/training/device.py
-      - models/finetune/${item.fold}/${item.run}/model.pt
-      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      - data/cross/frames/${item.seq}.arrow
     params:
       - evaluate
       - train.device
+      - train.portable
+      - train.threads
       - tracking
     outs:
       - eval/${item.fold}/${item.run}/cross/${item.seq}/trajectory.txt
@@ -531,6 +551,8 @@ stages:
       wganvo baselines --raw data/cross/raw/${item.seq} --frames data/frames --fold ${item.fold}
       --sequence ${item.seq} --out eval/${item.fold}/baselines/cross/${item.seq}
     deps:
+      - data/cross/raw/${item.seq}
+      - data/frames
       - stages/__init__.py
       - stages/_common.py
       - stages/baselines.py
@@ -555,12 +577,12 @@ stages:
       - wganvo/geometry/projection.py
       - wganvo/geometry/quaternion.py
       - wganvo/geometry/se3.py
+      - wganvo/layout.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - data/cross/raw/${item.seq}
-      - data/frames
     params:
       - data.sequences
       - baselines
@@ -580,6 +602,10 @@ stages:
     # The paper's Tables 2-4 and figures from every evaluation; summary.json is the headline metric.
     cmd: wganvo report --eval eval --gt data/raw/poses --models models --out reports
     deps:
+      - eval
+      - data/raw/poses
+      - models/pretrain
+      - models/finetune
       - stages/__init__.py
       - stages/_common.py
       - stages/report.py
@@ -607,6 +633,7 @@ stages:
       - wganvo/evaluation/tables.py
       - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/layout.py
       - wganvo/models/__init__.py
       - wganvo/models/critic.py
       - wganvo/models/export.py
@@ -614,17 +641,15 @@ stages:
       - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - eval
-      - data/raw/poses
-      - models/pretrain
-      - models/finetune
     params:
       - folds
       - runs
       - data.source
       - report
+      - cross.root
       - cross.sequences
       - tracking
     outs:
