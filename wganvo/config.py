@@ -3,7 +3,10 @@
 One section per concern (`data`, `preprocess`, `mirror`, `triangulate`, `pairs`, `model`, `train`,
 `pretrain`, `finetune`, `evaluate`, `baselines`, `report`, `tracking`). Every section has typed
 defaults; the loader rejects unknown keys and wrong types with the key's path in the message
-(`finetune.lr: expected float, got 'abc'`). No raw dicts travel past a stage boundary.
+(`finetune.lr: expected float, got 'abc'`). No raw dicts travel past a stage boundary. The
+generic machinery (types, ranges, NaN and infinity refused, `validate` for sections built in code)
+is `wganvo.schema`; this module holds the sections, the rules that tie their keys together
+(`__post_init__`) and the loader of the file.
 
 The file is read as YAML 1.2 (as DVC reads it), where an unquoted `08` is the number 8: sequence
 ids must be quoted strings, and the loader says so when they are not.
