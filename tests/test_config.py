@@ -184,3 +184,25 @@ def test_command_line_ids_are_checked_before_they_become_paths(tmp_path):
         assert result.exit_code == 2, result.output
         assert result.stderr.strip().startswith(f"error: {option}: ") and "\n" not in result.stderr.strip()
     assert not list(tmp_path.iterdir())
+
+
+RUN_NAMES = [f"{v}_{loss}" for v in ("wganvo", "only_vo", "simultaneous") for loss in ("L_beta", "L_p")]
+
+
+@pytest.mark.parametrize("run", RUN_NAMES)
+@pytest.mark.parametrize("typo", ["drop", "swap", "case"])
+def test_an_unknown_run_in_finetune_iterations_names_the_nearest(tmp_path, run, typo):
+    wrong = {"drop": run[:-1], "swap": run[1] + run[0] + run[2:], "case": run.upper()}[typo]
+    p = write(tmp_path, f"finetune:\n  iterations:\n    {run}: 10\n    {wrong}: 10\n")
+    with pytest.raises(ConfigError) as e:
+        load_params(p)
+    assert f"finetune.iterations.{wrong}: unknown run (did you mean {run!r}?" in str(e.value)
+    with pytest.raises(ConfigError, match=f"finetune.iterations.{wrong}: unknown run"):
+        replace(FinetuneConfig(), iterations={wrong: 10})
+
+
+@pytest.mark.parametrize("strides", [[1, 1], [1, 2, 1], [3, 2, 3], [2, 2, 2]])
+def test_duplicate_strides_are_refused(tmp_path, strides):
+    p = write(tmp_path, f"pairs:\n  strides: {strides}\n")
+    with pytest.raises(ConfigError, match=r"pairs.strides: \d is listed twice"):
+        load_params(p)

@@ -249,9 +249,10 @@ class FinetuneConfig:
         names = [f"{variant}_{loss}" for variant in VARIANTS for loss in LOSSES]
         for run in self.iterations:
             if run not in names:
-                close = difflib.get_close_matches(str(run), names, n=1, cutoff=0.0)
+                lower = {n.lower(): n for n in names}
+                close = lower[difflib.get_close_matches(str(run).lower(), list(lower), n=1, cutoff=0.0)[0]]
                 raise ConfigError(
-                    f"finetune.iterations.{run}: unknown run (did you mean {close[0]!r}? runs are "
+                    f"finetune.iterations.{run}: unknown run (did you mean {close!r}? runs are "
                     f"<variant>_<loss>: {', '.join(names)})"
                 )
 
