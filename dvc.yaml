@@ -11,7 +11,6 @@ stages:
       - stages/download.py
       - wganvo/__init__.py
       - wganvo/config.py
-      - wganvo/cores.py
       - wganvo/data/__init__.py
       - wganvo/data/download.py
       - wganvo/data/http_range.py
@@ -29,6 +28,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/timings.py
     params:
       - data.source
@@ -53,7 +53,6 @@ stages:
         - stages/preprocess.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -68,6 +67,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/calib.txt
@@ -121,7 +121,6 @@ stages:
         - stages/triangulate.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -137,6 +136,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/timings.py
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
@@ -178,13 +178,14 @@ stages:
         - wganvo/data/identity.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
+        - wganvo/device.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry
         - wganvo/models
-        - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/timings.py
         - wganvo/tracking.py
         - wganvo/training
@@ -233,13 +234,14 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
       - wganvo/models
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/timings.py
       - wganvo/tracking.py
       - wganvo/training
@@ -302,6 +304,7 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -317,13 +320,11 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - wganvo/training/__init__.py
-      - wganvo/training/device.py
       - models/finetune/${item.fold}/${item.run}/model.pt
       - models/finetune/${item.fold}/${item.run}/mlflow_run.json
       - data/frames/${item.fold}.arrow
@@ -434,7 +435,6 @@ stages:
         - stages/cross_data.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/cross.py
         - wganvo/data/frames.py
@@ -451,6 +451,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/timings.py
       params:
         - cross
@@ -482,6 +483,7 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -497,13 +499,11 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - wganvo/training/__init__.py
-      - wganvo/training/device.py
       - models/finetune/${item.fold}/${item.run}/model.pt
       - models/finetune/${item.fold}/${item.run}/mlflow_run.json
       - data/cross/frames/${item.seq}.arrow
@@ -614,6 +614,7 @@ stages:
       - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/timings.py
       - wganvo/tracking.py
       - eval

@@ -25,9 +25,9 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from wganvo.config import PreprocessConfig  # noqa: E402
-from wganvo.cores import available_cores  # noqa: E402
 from wganvo.data.kitti import poses_path, sequence_dir, write_calib, write_poses  # noqa: E402
 from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
+from wganvo.runtime import available_cores  # noqa: E402
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "kitti"
 

@@ -48,8 +48,8 @@ with tempfile.TemporaryDirectory(prefix="bench_render_base_") as tmp:
 
 def main() -> None:
     from wganvo.config import KITTI_SEQUENCES, SyntheticConfig, load_section, replace
-    from wganvo.cores import cpu_name, resolve_workers
     from wganvo.data.synthetic import render_dataset
+    from wganvo.runtime import cpu_name, resolve_workers
 
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--full", action="store_true", help="render the default dataset (params.yaml)")

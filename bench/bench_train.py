@@ -41,7 +41,9 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-import wganvo.training  # noqa: E402, F401  before torch: OpenMP's wait policy, as training sets it (wganvo/training/__init__.py)
+from wganvo import runtime  # noqa: E402
+
+runtime.prepare()  # before torch loads, as the training commands set the process up
 
 # isort: split
 import numpy as np  # noqa: E402
@@ -49,11 +51,10 @@ import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from wganvo.config import Params, TrainConfig, load_params, replace  # noqa: E402
-from wganvo.cores import cpu_name  # noqa: E402
 from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
+from wganvo.device import check_switches, resolve_device  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
-from wganvo.training.device import check_switches, resolve_device  # noqa: E402
 from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
 from wganvo.training.job import PRETRAIN, Outputs, TrainData, TrainJob  # noqa: E402
@@ -254,7 +255,7 @@ def main() -> None:
     dataset = PairDataset(tables)
     device = resolve_device(params.train.device)
     ref = Reference(device)
-    name = f"{cpu_name()}, {os.cpu_count()} CPUs" if device.type == "cpu" else torch.cuda.get_device_name()
+    name = f"{runtime.cpu_name()}, {os.cpu_count()} CPUs" if device.type == "cpu" else torch.cuda.get_device_name()
     print(f"device {device} ({name}), torch "
           f"{torch.__version__}, ATen {torch.backends.cpu.get_cpu_capability()}, ONEDNN_MAX_CPU_ISA "
           f"{os.environ.get('ONEDNN_MAX_CPU_ISA', '-')}; width {params.model.width}, batch {params.train.batch}, "

@@ -1,4 +1,4 @@
-"""What the pretrain and finetune commands share: their common options and a rank-0 progress bar."""
+"""What the pretrain and finetune commands share: their options, the run itself, a rank-0 progress bar."""
 
 from __future__ import annotations
 
@@ -6,12 +6,21 @@ import contextlib
 import os
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Annotated
+from typing import TYPE_CHECKING, Annotated
 
 import typer
 
-from stages._common import progress_bar
+from stages._common import echo, progress_bar
 
+if TYPE_CHECKING:
+    from wganvo.training.scaffold import RunResult
+
+FoldOption = Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")]
+FramesOption = Annotated[Path, typer.Option("--frames", help="folder of frames tables (XX.arrow, XXm.arrow)")]
+CheckpointsOption = Annotated[Path, typer.Option("--checkpoints", help="folder of this run's checkpoints")]
+CurvesOption = Annotated[
+    Path | None, typer.Option("--curves", help="output: folder of training curves, <metric>.csv (DVC plots)")
+]
 DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")]
 ResumeOption = Annotated[
     Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
@@ -40,3 +49,44 @@ def lazy_progress(description: str, total: int | None) -> Iterator[Callable[[int
             bar[0](n)
 
         yield advance
+
+
+def train_run(
+    params: Path,
+    *,
+    fold: str,
+    run: str,
+    frames: Path,
+    outputs: dict[str, Path | None],
+    description: str,
+    iterations: int | None,
+    device: str | None,
+    resume: Path | None,
+    fresh: bool,
+    points: Path | None = None,
+    pretrained: Path | None = None,
+) -> RunResult:
+    """Train one run of a fold as the stages do: params.yaml, the process set up before torch loads
+    (wganvo.runtime), the job with the command line's overrides (`outputs`: the fields of
+    `training.job.Outputs`), a progress bar on rank 0."""
+    from wganvo import runtime
+    from wganvo.config import load_params, replace
+
+    p = load_params(params)
+    p = replace(p, train=replace(p.train, threads=runtime.prepare(p.train.portable, p.train.threads)))
+    from wganvo.training.job import PRETRAIN, Outputs, TrainJob
+    from wganvo.training.scaffold import train
+
+    job = TrainJob.from_params(
+        p, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained, out=Outputs(**outputs),
+        iterations=iterations, device=device, resume=resume, fresh=fresh,
+    )  # fmt: skip
+    total = job.pretrain.iterations if run == PRETRAIN else job.finetune.iterations.get(job.run)
+    with lazy_progress(description, total) as advance:
+        return train(job, progress=advance, notice=echo if is_main_rank() else None)
+
+
+def rate(result: RunResult) -> tuple[int, float]:
+    """(iterations trained in this process, their rate in it/s)."""
+    trained = result.step - result.resumed_from
+    return trained, trained / result.seconds if result.seconds > 0 else float("nan")

@@ -30,19 +30,19 @@ def main(
     check_ids(fold=fold, run=run, cross=cross)
     import time
 
+    from wganvo import runtime
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict
-    from wganvo.numerics import pin
 
     p = load_params(params)
-    threads = pin(p.train.portable, p.train.threads)  # before torch loads: the same kernels as training
+    threads = runtime.prepare(p.train.portable, p.train.threads)  # before torch: the kernels of training
     import torch
 
     if threads:
         torch.set_num_threads(threads)
     from wganvo.data.identity import table_identity
+    from wganvo.device import resolve_device
     from wganvo.evaluation import record
     from wganvo.evaluation.evaluate import evaluate_model, open_evaluation, write_outputs
-    from wganvo.training.device import resolve_device
 
     cfg = p.evaluate
     torch_device = resolve_device(replace(p.train, device=device).device)

@@ -28,11 +28,14 @@ def main(
 ) -> None:
     if (images is None) == (video is None):
         raise fail("give exactly one of --images DIR or --video FILE")
+    from wganvo import runtime
+
+    runtime.prepare()  # before torch loads
     from wganvo.data.kitti import write_poses
+    from wganvo.device import resolve_device
     from wganvo.evaluation.infer import infer, iter_folder, iter_video, list_images, video_frame_count
     from wganvo.evaluation.plots import plot_trajectories_topdown
     from wganvo.models import load_pose_model
-    from wganvo.training.device import resolve_device
 
     torch_device = resolve_device(device)
     critic, meta = load_pose_model(model, map_location=torch_device)

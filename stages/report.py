@@ -22,6 +22,9 @@ def main(
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to a summary MLflow run")] = True,
 ) -> None:
+    from wganvo import runtime
+
+    runtime.prepare()  # before torch loads (reading the pretrained GANs' run ids)
     from wganvo.config import load_params
     from wganvo.evaluation import record
     from wganvo.evaluation.collect import collect, collect_cross

@@ -1,4 +1,4 @@
-"""Shared fixtures: random poses, the shared KITTI samples (when present)."""
+"""Shared fixtures: random poses, the shared KITTI samples (when present); the process set up before torch."""
 
 from __future__ import annotations
 
@@ -7,8 +7,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from wganvo import runtime
 from wganvo.geometry.quaternion import quaternion_to_matrix
 from wganvo.geometry.se3 import make_pose
+
+runtime.prepare()  # the process as the commands set it up, before any test loads torch
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_KITTI = ROOT.parent / "shared" / "kitti"

@@ -216,7 +216,7 @@ class TrainConfig:
     prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
     threads: Workers = 0  # torch CPU threads; 0 = torch's default
     # Pin MKL's and oneDNN's code paths and the thread count, so that every x86 CPU with AVX2 trains
-    # the same bits (numerics.py; slower on AVX-512 machines). Off: the fastest kernels of the machine.
+    # the same bits (runtime.py; slower on AVX-512 machines). Off: the fastest kernels of the machine.
     portable: bool = False
     keep_checkpoints: Count = 2  # newest checkpoints kept per run
 

@@ -13,9 +13,9 @@ from mlflow.tracking import MlflowClient
 
 from tests.training.conftest import tiny_configs, tiny_job, with_steps
 from wganvo.config import replace
+from wganvo.device import native_bf16
 from wganvo.errors import ConfigError, TrainingError
 from wganvo.models import load_gan, load_pose_model
-from wganvo.training.device import native_bf16
 from wganvo.training.scaffold import train
 
 

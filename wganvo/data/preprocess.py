@@ -24,7 +24,7 @@ import numpy as np
 
 from wganvo.config import PreprocessConfig
 from wganvo.data.frames import FrameTable, open_frames, write_frames
-from wganvo.cores import resolve_workers
+from wganvo.runtime import resolve_workers
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
 from wganvo.errors import ConfigError, DataError

@@ -33,7 +33,7 @@ import cv2
 import numpy as np
 
 from wganvo.config import TriangulateConfig
-from wganvo.cores import resolve_workers
+from wganvo.runtime import resolve_workers
 from wganvo.data.frames import open_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence, stereo_scale

@@ -14,10 +14,6 @@
 
 from __future__ import annotations
 
-# isort: off
-import wganvo.training  # noqa: F401  first: it sets OpenMP's wait policy before torch loads (wganvo/training/__init__.py)
-
-# isort: on
 import time
 from dataclasses import dataclass
 from pathlib import Path

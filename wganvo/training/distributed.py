@@ -18,7 +18,7 @@ import torch
 import torch.distributed as dist
 from torch.nn.parallel import DistributedDataParallel as DDP
 
-from wganvo.training.device import resolve_device
+from wganvo.device import resolve_device
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ import numpy as np
 import torch
 
 from wganvo.data.pairs import BatchSampler, PairBatch, PairDataset
+from wganvo.device import to_device
 from wganvo.models.critic import images_to_input
-from wganvo.training.device import to_device
 
 
 @dataclass

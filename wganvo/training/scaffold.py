@@ -30,12 +30,12 @@ from wganvo import tracking
 from wganvo.config import TrainConfig, config_hash, flatten
 from wganvo.data.identity import short, table_identity
 from wganvo.data.pairs import BatchSampler, PairDataset
+from wganvo.device import check_switches, make_deterministic, maybe_compile
 from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
 from wganvo.timings import process_times
-from wganvo.training.device import check_switches, make_deterministic, maybe_compile
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import torch
 
-from wganvo.training.device import autocast
+from wganvo.device import autocast
 from wganvo.training.feed import Batch
 from wganvo.training.losses import (
     critic_loss,

@@ -32,11 +32,11 @@ import torch
 
 from wganvo.config import ModelConfig, to_dict
 from wganvo.data.pairs import PairDataset
+from wganvo.device import prepare_module
 from wganvo.errors import ConfigError
 from wganvo.fsutil import write_png
 from wganvo.models import Critic, Generator, load_gan, save_gan, save_pose_model
 from wganvo.training.augment import random_reversal
-from wganvo.training.device import prepare_module
 from wganvo.training.distributed import DistContext
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob

@@ -31,7 +31,7 @@ import cv2
 import numpy as np
 
 from wganvo.config import DataConfig, SyntheticConfig, from_dict, sequence_id, to_dict
-from wganvo.cores import resolve_workers
+from wganvo.runtime import resolve_workers
 from wganvo.data import kitti
 from wganvo.data.synthetic import rig, sensor
 from wganvo.data.synthetic.motion import HIGHWAY, URBAN, Trajectory, make_trajectory
