@@ -225,10 +225,48 @@ def _shoelace(p: np.ndarray) -> np.ndarray:
 
 
 def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, motion: Motion | None = None):
+    """Draw the quads `q` into `img` and its z-buffer `inv_depth` (1/z, 0 for the sky), for a camera
+    at world-to-camera rotation R_c_w, translation t_c_w and centre `centre` (world), in four steps:
+
+    1. `_screen_extents`: which quads can show (in front of the near plane, facing the camera where
+       one-sided), their pixel bounding boxes and on-screen areas (clipped at the near plane);
+    2. the quads that show are ordered front to back, so that a hidden one costs one comparison;
+    3. `_texel_maps`: per quad the mip level and the homography from its box's pixels to texels,
+       and the four lines that bound it in the box;
+    4. quads with large boxes one by one (`_draw_large`), the small ones all at once (`_draw_small`).
+    """
     if not len(q):
         return
     # M = [R e1, R e2, R O + t] per quad: camera coordinates are M (a, b, 1).
     M = np.stack([q.e1 @ R_c_w.T, q.e2 @ R_c_w.T, q.origin @ R_c_w.T + t_c_w], axis=2)
+    keep, z, (x0, y0, x1, y1), screen, visible_uv = _screen_extents(q, M, centre)
+    idx = np.flatnonzero(keep)
+    if not idx.size:
+        return
+    # Front to back, so that hidden quads are rejected by one comparison (1/z is affine in the
+    # pixel, so its largest value on a quad is at a corner, or on the near plane where clipped).
+    nearest = np.maximum(z[idx].min(axis=1), NEAR)
+    order = np.argsort(nearest, kind="stable")
+    idx, nearest = idx[order], nearest[order]
+    box = np.stack([x0[idx], y0[idx], x1[idx], y1[idx]], axis=1).astype(int)
+    levels, G, Gb, warp, lines = _texel_maps(scene, q, idx, M, box, screen[idx], visible_uv[idx], motion)
+    # Quads with small boxes (far away, thin) cost more in Python than in pixels: they are drawn
+    # together, pixel by pixel (_draw_small), after the large ones (a z-buffer does not mind the order).
+    area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
+    small = area <= SMALL_BOX
+    large = ~small
+    w_max = (1.0 / nearest).astype(np.float32)
+    _draw_large(scene, q, idx[large], box[large], G.astype(np.float32)[large], warp[large], lines[large],
+                levels[large], w_max[large], img, inv_depth)  # fmt: skip
+    if small.any():
+        _draw_small(scene, q, idx[small], box[small], Gb[small], warp[small], levels[small], img, inv_depth)
+
+
+def _screen_extents(q: Quads, M: np.ndarray, centre: np.ndarray):
+    """Which quads may show and where: (N,) keep (in front of the near plane, facing the camera or
+    two-sided, not edge-on, with a pixel box on screen), (N, 4) the corners' depths z, the pixel
+    boxes (x0, y0, x1, y1) of the pixel centres they may cover (each (N,), stop exclusive), (N,) their
+    on-screen areas in px and (N,) the fraction of their (a, b) square in front of the near plane."""
     normal = q.normal  # view-independent: computed once per set of quads
     side = np.einsum("nj,nj->n", q.origin - centre, normal)  # > 0: the camera sees the front
     front = side > 0
@@ -260,33 +298,28 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     x1 = np.minimum(np.floor(hi[:, 0] + 0.5) + 1, WIDTH)
     y1 = np.minimum(np.floor(hi[:, 1] + 0.5) + 1, HEIGHT)
     keep &= (x1 > x0) & (y1 > y0)
-    idx = np.flatnonzero(keep)
-    if not idx.size:
-        return
-    # Front to back, so that hidden quads are rejected by one comparison (1/z is affine in the
-    # pixel, so its largest value on a quad is at a corner, or on the near plane where clipped).
-    # Textures with alpha (leaves, fences, rails, signs) are cut-outs: a pixel shows the surface
-    # where alpha >= 128, as an opaque one (the sensor's optical blur then softens the outlines).
-    nearest = np.maximum(z[idx].min(axis=1), NEAR)
-    order = np.argsort(nearest, kind="stable")
-    idx, nearest = idx[order], nearest[order]
-    cutout = scene.texture_alpha[q.texture[idx]]
+    return keep, z, (x0, y0, x1, y1), screen, visible_uv
+
+
+def _texel_maps(scene: Scene, q: Quads, idx, M, box, screen, visible_uv, motion: Motion | None):
+    """For the quads `idx` (their boxes, on-screen areas and visible fractions): (n,) the mip level
+    whose texels are about a pixel in size (or the pixel's motion during the exposure), (n, 3, 3) G:
+    pixel -> (a/z, b/z, 1/z), Gb: the same from the box's pixels, warp: box pixel -> texel of the
+    level (padded by PAD, Texture.padded: every quad pixel samples inside it), and (n, 4, 3) the
+    four lines l(x, y) >= 0 (or > 0) in box pixels that bound the quad."""
     G = np.linalg.inv(K @ M[idx])  # pixel -> (a/z, b/z, 1/z)
-    G32 = G.astype(np.float32)
     uv = q.uv[idx]
     du, dv = uv[:, 2] - uv[:, 0], uv[:, 3] - uv[:, 1]
-    texels = np.abs(du * dv) * visible_uv[idx] / np.maximum(screen[idx], 1e-9)
+    texels = np.abs(du * dv) * visible_uv / np.maximum(screen, 1e-9)
     if motion is not None:  # motion blur: a pixel sees `blur` pixels' worth of the surface along the motion
         texels *= np.maximum(motion.blur_px(M[idx] @ np.array([0.5, 0.5, 1.0])), 1.0)
     n_levels = scene.texture_levels[q.texture[idx]]
     levels = np.minimum(_level(np.sqrt(texels), 99), n_levels - 1)
     f = 2.0**-levels
     to_texel = np.zeros((len(idx), 3, 3))
-    # Texels of the level padded by PAD (Texture.padded: every quad pixel samples inside it).
     to_texel[:, 0, 0], to_texel[:, 0, 2] = du * f, uv[:, 0] * f + PAD
     to_texel[:, 1, 1], to_texel[:, 1, 2] = dv * f, uv[:, 1] * f + PAD
     to_texel[:, 2, 2] = 1
-    box = np.stack([x0[idx], y0[idx], x1[idx], y1[idx]], axis=1).astype(int)
     shift = np.zeros((len(idx), 3, 3))
     shift[:, 0, 0] = shift[:, 1, 1] = shift[:, 2, 2] = 1
     shift[:, 0, 2], shift[:, 1, 2] = box[:, 0], box[:, 1]
@@ -297,19 +330,26 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     # l(x, y) = G_0 p >= 0, (G_2 - G_0) p > 0, G_1 p >= 0, (G_2 - G_1) p > 0: on each row an
     # interval of x, exactly the pixel centres inside the quad's outline.
     lines = np.stack([Gb[:, 0], Gb[:, 2] - Gb[:, 0], Gb[:, 1], Gb[:, 2] - Gb[:, 1]], axis=1)  # (n, 4, 3)
-    w_max = (1.0 / nearest).astype(np.float32)
+    return levels, G, Gb, warp, lines
 
-    def draw(k: int) -> None:
-        i = idx[k]
+
+def _draw_large(scene: Scene, q: Quads, idx, box, G32, warp, lines, levels, w_max, img, inv_depth) -> None:
+    """Quads with large boxes, front to back, one warp each: a pixel of a quad's box is drawn where
+    it is inside the outline (_row_spans of `lines`), nearer than the z-buffer (1/z from G32, float32,
+    beats `inv_depth`) and, for cut-out textures, where alpha >= 128 (an opaque surface there; the
+    sensor's optical blur then softens the outlines). A quad whose nearest 1/z (`w_max`) cannot beat
+    any pixel of its box is skipped. Only the rectangle the quad shows in is textured."""
+    cutout = scene.texture_alpha[q.texture[idx]]
+    row_start, has_rows, first_row, last_row, span_lo, span_hi = _row_spans(lines, box)
+    for k, i in enumerate(idx):
         ax, ay, bx, by = box[k]
         zbuf = inv_depth[ay:by, ax:bx]
         if w_max[k] <= zbuf.min():
-            return  # everything in its box is nearer: hidden
-        j = slot[k]
-        if not has_rows[j]:
-            return
-        first = int(first_row[j])
-        r0, r1 = row_start[j] + first, row_start[j] + last_row[j] + 1
+            continue  # everything in its box is nearer: hidden
+        if not has_rows[k]:
+            continue
+        first = int(first_row[k])
+        r0, r1 = row_start[k] + first, row_start[k] + last_row[k] + 1
         lo, hi = span_lo[r0:r1, None], span_hi[r0:r1, None]
         g = G32[k]
         W = (g[2, 0] * _XS[ax:bx] + g[2, 2]) + g[2, 1] * _YS[ay + first : ay + first + len(lo)]  # 1/z
@@ -317,8 +357,7 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
         mask = (_IX[: bx - ax] >= lo) & (_IX[: bx - ax] <= hi) & (W > zb)
         rx, ry, rw, rh = cv2.boundingRect(mask.view(np.uint8))
         if rw == 0:
-            return
-        # Only the rectangle the quad shows in is textured.
+            continue
         mask, W = mask[ry : ry + rh, rx : rx + rw].view(np.uint8), W[ry : ry + rh, rx : rx + rw]
         y0 = ay + first + ry
         x0 = ax + rx
@@ -337,19 +376,6 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
             patch = cv2.convertScaleAbs(patch, alpha=float(q.shade[i]))
         cv2.copyTo(patch, mask, under)
         cv2.copyTo(W, mask, zb)
-
-    # Quads with small boxes (far away, thin) cost more in Python than in pixels: they are drawn
-    # together, pixel by pixel (_draw_small), after the large ones (a z-buffer does not mind the order).
-    area = (box[:, 2] - box[:, 0]) * (box[:, 3] - box[:, 1])
-    small = area <= SMALL_BOX
-    ks = np.arange(len(idx))
-    slot = np.cumsum(~small) - 1  # k -> row of the large quads' span tables
-    row_start, has_rows, first_row, last_row, span_lo, span_hi = _row_spans(lines[~small], box[~small])
-    for k in ks[~small]:
-        draw(k)
-    sel = ks[small]
-    if sel.size:
-        _draw_small(scene, q, idx[sel], box[sel], Gb[sel], warp[sel], levels[sel], img, inv_depth)
 
 
 def _draw_small(scene: Scene, q: Quads, idx, box, Gb, warp, levels, img, inv_depth) -> None:
