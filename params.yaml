@@ -1,5 +1,5 @@
 # WGANVO pipeline parameters: the CPU profile (runs the whole pipeline on the embedded synthetic
-# world in about 16 minutes on 2 cores). Sequence ids are strings: always quote them ('08', not 08).
+# world on 2 cores; README: The default run). Sequence ids are strings: always quote them ('08', not 08).
 
 folds: ['03', '07']          # held-out sequences, one fold each (leave-one-out); paper: all of 00-10
 runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]  # <variant>_<loss> per fold

@@ -37,7 +37,7 @@ from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
 from wganvo.runtime import available_cores, cpu_name  # noqa: E402
 
 SHARED = ROOT.parent / "shared" / "kitti"
-BEFORE = "81ef6f8"  # the last commit before the triangulation speed-up (issue 12, item 4)
+BEFORE = "81ef6f8"  # the last commit before the triangulation speed-up
 
 # Runs in a fresh interpreter with the code under test first on sys.path.
 RUNNER = """

@@ -1,6 +1,6 @@
 # The default CPU profile (the values params.yaml ships with): a narrow copy of the paper's
 # network and a short schedule, sized so that the whole default pipeline (2 folds, every
-# variant, the synthetic world) runs in about 16 minutes on 2 cores. Apply with
+# variant, the synthetic world) runs on 2 cores (README: The default run). Apply with
 #   wganvo profile cpu          (after `wganvo profile paper`, to switch back)
 folds: ['03', '07']
 model:

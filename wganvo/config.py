@@ -84,7 +84,7 @@ Beta = Annotated[float, Range(0.0, 1.0, open_high=True)]  # an Adam beta
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    frames: Count = 300  # frames per sequence, 10 Hz (sized for the 20-minute budget of the CPU profile)
+    frames: Count = 300  # frames per sequence, 10 Hz (sized for the CPU profile's run on 2 cores)
     seed: Seed = 0  # with the sequence id, determines trajectory, world, exposure and noise
     highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
     # The camera (data/synthetic/sensor.py), calibrated against the real KITTI slice (bench/bench_realism.py).
@@ -459,7 +459,7 @@ def _convert_sequence_id(value: Any, path: str) -> str:
     return value
 
 
-# Keys people will reach for that live elsewhere here (the issue tracker's and older names).
+# Keys people will reach for that live elsewhere here (older names, and names other projects use).
 MOVED_KEYS = {
     "data.kitti_root": "data.local.root, with data.source: local",
     "finetune.iterations_only_vo": "finetune.iterations.only_vo_L_beta",

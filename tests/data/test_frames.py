@@ -30,7 +30,7 @@ def test_round_trip_and_schema(tmp_path, rng):
     assert table.native_size == (1241, 376) and table.crop_box == (370, 0, 500, 375)
     assert table.image_size == (128, 96) and len(table) == 7
 
-    # The schema the issue specifies, read back with plain pyarrow.
+    # The schema the README documents (Data files), read back with plain pyarrow.
     schema = pa.ipc.open_file(pa.memory_map(str(path))).schema
     assert schema.field("frame").type == pa.int32()
     assert schema.field("image").type == pa.binary(96 * 128)

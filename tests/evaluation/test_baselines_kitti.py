@@ -40,8 +40,8 @@ def test_mono_vo_recovers_the_real_direction_of_sequence_00(shared_kitti):
     seq = shared_kitti / "sequences" / "00"
     calib = read_calib(seq / "calib.txt")
     # Frames 20-99 (about 60 m): in the first frames of 00 the car starts slowly and the ground
-    # truth's step lengths are less precise than the estimate (the issue tracker's observation;
-    # the estimated steps settle against them by frame 20).
+    # truth's step lengths are less precise than the estimate (the estimated
+    # steps settle against them by frame 20).
     first, last = 20, 100
     features, _ = detect_all(sorted((seq / "image_0").glob("*.png"))[first:last], 2000)
     result = run_mono_vo(features, calib["P0"][:, :3], MonoOptions())

@@ -2,7 +2,7 @@
 
 A pair of frames i and j = i + k of one table (a sequence or its mirror) is the network's input
 (frame i first, uint8 (2, H, W)) with the label of the relative motion T_i_j = inv(T_w_i) T_w_j:
-t (3) and q (4, w-first, w >= 0) (DESIGN.md conventions; geometry/quaternion.py). Strides k > 1
+t (3) and q (4, w-first, w >= 0) (README: Conventions; geometry/quaternion.py). Strides k > 1
 simulate a faster vehicle, the paper's proposed remedy for sequence 01 (Sec. 4.3). With points
 tables, a pair also carries the triangulated points of frame j in camera-j coordinates (padded,
 with a mask) for the reprojection loss L_p (paper, eq. 7-9).

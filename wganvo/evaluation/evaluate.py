@@ -2,7 +2,7 @@
 
 1. Every consecutive pair (i, i+1), i = 0..N-2, of the sequence's frames table goes through the
    critic's pose head in batches (the last, partial batch included: no pair is dropped), giving
-   t (3) and q (4, w first) of T_i_(i+1) (DESIGN.md conventions);
+   t (3) and q (4, w first) of T_i_(i+1) (README: Conventions);
 2. the motions accumulate to the full trajectory T_w_i, N poses, the first the identity
    (T_w_(i+1) = T_w_i @ T_i_(i+1));
 3. it is scored with the KITTI metric unaligned (the method claims metric scale) and, beside that,

@@ -48,8 +48,8 @@ from wganvo.geometry.se3 import accumulate
 
 GRAD_BINS = np.linspace(0.0, 128.0, 257)  # grey levels per pixel; larger gradients go to the last bin
 DEPTH_BINS = np.linspace(np.log(1.0), np.log(80.0), 65)  # log metres, the stereo baseline's depth range
-RELATIVE_TOLERANCE = 0.25  # image statistics: within 25 % of the reference (issue 13)
-ERROR_FACTOR = 2.0  # baseline errors: within a factor of 2 of the reference's (issue 13)
+RELATIVE_TOLERANCE = 0.25  # image statistics: within 25 % of the reference
+ERROR_FACTOR = 2.0  # baseline errors: within a factor of 2 of the reference's
 
 
 @dataclass(frozen=True)
