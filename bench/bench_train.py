@@ -4,7 +4,7 @@
                                 [--config KEY=VALUE,...] ... [--only pretrain,pose,simultaneous] [--pipeline]
 
 For every iteration kind of the profile in --params (model, train, pretrain and finetune sections, read
-with `wganvo.config.load_params`), run through the variants' own iteration functions:
+with `wganvo.config.load_params`), run through the training's own iteration functions (wganvo.training.kinds):
 
     pretrain      wgan_gp_iteration: n_critic critic steps (each with the gradient penalty's double
                   backward), then a generator step
@@ -58,9 +58,9 @@ from wganvo.models.critic import images_to_input  # noqa: E402
 from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
 from wganvo.training.job import PRETRAIN, Outputs, TrainData, TrainJob  # noqa: E402
+from wganvo.training.kinds import RunKind, run_kind_for  # noqa: E402
 from wganvo.training.scaffold import step_modules  # noqa: E402
 from wganvo.training.steps import StepModules  # noqa: E402
-from wganvo.training.variants import Variant, variant_for  # noqa: E402
 
 KINDS = {"pretrain": PRETRAIN, "pose": "only_vo_L_beta", "simultaneous": "simultaneous_L_beta"}
 
@@ -105,10 +105,10 @@ class ResidentFeed:
 
 @dataclass
 class Runner:
-    """One iteration kind under one config: the variant's modules, its StepModules and a feed."""
+    """One iteration kind under one config: the run kind's modules, its StepModules and a feed."""
 
     train: TrainConfig
-    variant: Variant
+    kind: RunKind
     m: StepModules
     feed: Feed
     step: int = 0
@@ -118,7 +118,7 @@ class Runner:
 
     def iterate(self, feed=None) -> None:
         self.step += 1
-        out = self.variant.iteration(self.step, self.m, feed or self.feed)
+        out = self.kind.iteration(self.step, self.m, feed or self.feed)
         for v in out.values():  # the loop checks losses in batches; a host read here ends the step's work
             v.item()
 
@@ -147,11 +147,11 @@ def build(params: Params, train: TrainConfig, kind: str, dataset: PairDataset, f
     ctx = DistContext(rank=0, world_size=1, local_rank=0, device=device)
     check_switches(train, device)
     torch.manual_seed(train.seed)
-    variant = variant_for(job)(job, ctx)
-    variant.start_fresh(dataset)
+    kind = run_kind_for(job)(job, ctx)
+    kind.start_fresh(dataset)
     sampler = BatchSampler(len(dataset), train.batch, train.seed)
     feed = Feed(dataset, sampler, device, train.channels_last, train.prefetch)
-    return Runner(train, variant, step_modules(variant, ctx, train, params.model.z_dim), feed)
+    return Runner(train, kind, step_modules(kind, ctx, train, params.model.z_dim), feed)
 
 
 def timed(fn, n: int) -> tuple[float, float]:

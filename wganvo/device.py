@@ -4,7 +4,7 @@
 - `channels_last`: NHWC memory layout for the convolutions (faster with cuDNN on tensor cores);
 - `bf16`: bfloat16 autocast for the forward passes (CUDA, or CPUs with AVX-512 bf16 or AMX; refused
   on a CPU without them, where bf16 is emulated: 29 GFLOP/s against fp32's 118 on such a Xeon);
-- `fused_adam`: Adam's fused kernel (variants.adam);
+- `fused_adam`: Adam's fused kernel (training.kinds.adam);
 - `compile`: torch.compile of the critic and the generator;
 - `deterministic`: PyTorch's deterministic algorithms (cuDNN and cuBLAS included) wherever it has them;
 - on CUDA, batches are copied from pinned host memory with non_blocking copies.

@@ -12,7 +12,8 @@ losses
 The paper's tables need wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta and wganvo_L_p.
 
 This is the one place that knows how a run's name is built and read (the config validates
-`runs` with it, training picks the variant by it, MLflow tags carry its parts).
+`runs` with it, training picks its kind of run by it, MLflow tags carry its parts). "Variant" means
+these three training schemes and nothing else.
 """
 
 from __future__ import annotations

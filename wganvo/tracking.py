@@ -160,7 +160,9 @@ def run_tags(
     *, stage: str, fold: str, variant: str, loss: str, method: str, params_hash: str, root: Path | None = None
 ) -> dict[str, str]:
     """The tags every run carries, for the UI's filters and Group by: stage (pretrain, finetune,
-    evaluate, baselines, report), fold, variant, loss and method (the run's name within its fold);
+    evaluate, baselines, report), fold, variant, loss and method (the run's name within its fold;
+    `variant` is the runs.py variant, the one a pretraining feeds (wganvo), or for the runs without
+    one the kind of run: 'baseline', 'report');
     the git commit and the DVC experiment that produced it ('workspace' for a plain `dvc repro`),
     DVC's stage address, and MLflow's own source tags (the runs table's Source column)."""
     commit = git_commit(root)

@@ -1,6 +1,6 @@
 """Scoring one estimated trajectory the same way for every method, and the metrics JSON it writes.
 
-Every method (the WGANVO variants and the baselines) is scored twice with the project's KITTI
+Every method (the WGANVO runs and the baselines) is scored twice with the project's KITTI
 metric: unaligned (`none`, for methods that claim metric scale) and after Sim(3) Umeyama alignment
 (`sim3`, as the paper scores monocular ORB-SLAM2). Which of the two is the method's headline
 figure is its `reported` alignment: `none` for everything but the monocular baseline.

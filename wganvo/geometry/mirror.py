@@ -38,7 +38,7 @@ def mirror_pose(T: np.ndarray, paper_translation: bool = False) -> np.ndarray:
 def mirror_trajectory(T_w: np.ndarray, paper_translation: bool = False) -> np.ndarray:
     """Absolute poses (N, 4, 4) of the mirrored sequence.
 
-    Consistent mirroring is M T_w_c M frame by frame. The paper's variant is defined on relative
+    Consistent mirroring is M T_w_c M frame by frame. The paper's version is defined on relative
     motions, so there the relative poses are mirrored its way and accumulated from M T_w_0 M.
     """
     T_w = np.asarray(T_w)

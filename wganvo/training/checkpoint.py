@@ -8,12 +8,13 @@ name, then rename), holding plain data only, so it loads with `torch.load(weight
     optimizers  {name: state_dict}            critic, generator, pose
     rng         torch CPU (+ CUDA) generator states and Python's `random` state
     sampler     the batch sampler's state_dict (so a resumed run draws the very same batches)
-    config      the resolved config (nested), and `identity`: its flattened keys that must match
+    config      the resolved config (nested), and `identity`: its resume keys (resume.resume_keys),
+                the flattened keys that must match
     extra       anything small the stage wants back (the MLflow run id, ...)
 
 On the CPU a run resumed from a checkpoint reaches bitwise the same weights as one that never
 stopped: the order of random draws is the same because every generator's state is restored.
-A checkpoint whose identity keys (architecture, data, losses, seeds) differ from the current
+A checkpoint whose resume keys (architecture, data, losses, seeds) differ from the current
 config is refused with one line naming the keys; schedule keys (iteration counts, logging and
 checkpoint cadence, the device) may change, so a finished run can be extended.
 """

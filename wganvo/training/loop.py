@@ -44,7 +44,12 @@ class Logger(Protocol):
 
 
 class NullLogger:
-    """Logs nothing (ranks other than 0)."""
+    """The run of ranks other than 0: it has no MLflow run and logs nothing."""
+
+    run_id: str | None = None
+
+    def end(self, status: str = "FINISHED") -> None:
+        pass
 
     def log_metrics(self, metrics: Mapping[str, float], step: int) -> None:
         pass
@@ -93,7 +98,7 @@ class TrainState:
     optimizers: dict[str, torch.optim.Optimizer]
     feed: Feed
     config: dict[str, Any]  # the resolved config, nested
-    identity: dict[str, Any]  # flattened keys a resumed run must share
+    identity: dict[str, Any]  # the resume keys (resume.resume_keys): flattened keys a resumed run must share
     extra: dict[str, Any] = field(default_factory=dict)
     step: int = 0
 

@@ -1,8 +1,9 @@
 """Resuming a run: which checkpoint continues it, and which config keys must match.
 
-A run's identity is its resolved config (flattened) minus the keys that may change between a
-checkpoint and the run resuming it (`SCHEDULE_KEYS`); the data fingerprint is part of it, so a
-checkpoint of other data is never resumed. At start, `resume`:
+A run's resume keys are its resolved config (flattened) minus the keys that may change between a
+checkpoint and the run resuming it (`SCHEDULE_KEYS`); the data fingerprint is one of them, so a
+checkpoint of other data is never resumed. (A checkpoint stores them as its `identity`, the name
+its file format keeps; a table's identity is another thing, data/identity.py.) At start, `resume`:
 
 - removes temporaries of a checkpoint save cut short by a kill;
 - with `fresh`, removes every checkpoint and starts over;
@@ -48,7 +49,7 @@ SCHEDULE_KEYS = frozenset(
 )  # fmt: skip
 
 
-def identity(config: Mapping[str, Any]) -> dict[str, Any]:
+def resume_keys(config: Mapping[str, Any]) -> dict[str, Any]:
     """The resolved config less SCHEDULE_KEYS (a key's sub-keys too: finetune.iterations.<run>)."""
     return {k: v for k, v in flatten(config).items() if not _scheduled(k)}
 

@@ -1,12 +1,12 @@
 """The one run scaffold: every pretrain and finetune run is `train(job)`.
 
     check the job, join the process group (torchrun), open the fold's training pairs
-    seed train.seed; build the variant's modules and optimisers (variants.py)
+    seed train.seed; build the modules and optimisers of the job's kind of run (kinds.py)
     resume from the newest compatible checkpoint (resume.py), or start fresh and seed
         train.seed + 1 + rank for the training randomness (noise, interpolation weights,
         dropout, reversed pairs)
     open the MLflow run (rank 0; a resumed run continues its own)
-    run the loop (loop.py) over the variant's iteration
+    run the loop (loop.py) over that kind's iteration
     export the model, log it, write mlflow_run.json; end the MLflow run FINISHED (or FAILED/KILLED)
 
 Seeds: `train.seed` initialises the weights (the same on every rank) and the batch sampler; the
@@ -39,11 +39,11 @@ from wganvo.timings import process_times
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
+from wganvo.training.kinds import RunKind, run_kind_for
 from wganvo.training.loop import NullLogger, TrainState, run_loop
-from wganvo.training.resume import Notice, identity, resume
+from wganvo.training.resume import Notice, resume, resume_keys
 from wganvo.training.samples import generated_grid, real_grid
 from wganvo.training.steps import StepModules
-from wganvo.training.variants import Variant, variant_for
 
 
 @dataclass(frozen=True)
@@ -59,43 +59,43 @@ class RunResult:
 def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | None = None) -> RunResult:
     """Run `job` to its last step (resuming where it stopped) and export its model."""
     notice = notice or (lambda _: None)
-    variant_cls = variant_for(job)  # refuses a job without the inputs its run needs
+    kind_cls = run_kind_for(job)  # refuses a job without the inputs its run needs
     spec = job.spec
     ctx = _join(job.train)
     dataset = job.dataset(with_points=spec is not None and spec.needs_points)
     _check_batch(job.train, len(dataset), job.fold, ctx)
     torch.manual_seed(job.train.seed)
-    variant = variant_cls(job, ctx)
+    kind = kind_cls(job, ctx)
     sampler = BatchSampler(len(dataset), job.train.batch, job.train.seed, ctx.rank, ctx.world_size)
     feed = Feed(dataset, sampler, ctx.device, job.train.channels_last, job.train.prefetch)
     tables = [table_identity(t) for t in [*dataset.tables, *(dataset.point_tables or [])]]
-    config = {**job.config(dataset, tables), **variant.config()}
-    state = TrainState(variant.modules, variant.optimizers, feed, config, identity(config))
+    config = {**job.config(dataset, tables), **kind.config()}
+    state = TrainState(kind.modules, kind.optimizers, feed, config, resume_keys(config))
     start = resume(state, job.out.checkpoints, job.resume, job.fresh, ctx, notice)
     if not start:
-        variant.start_fresh(dataset)
+        kind.start_fresh(dataset)
         torch.manual_seed(job.train.seed + 1 + ctx.rank)
     params_hash = config_hash(config)
-    run = _open_run(job, config, params_hash, variant, state.extra.get("mlflow_run_id"), ctx)
+    run = _open_run(job, config, params_hash, kind, state.extra.get("mlflow_run_id"), ctx)
     if ctx.is_main and run.run_id != state.extra.get("mlflow_run_id"):
         run.log_datasets(tables, "training")  # a new MLflow run (a resumed one has them)
-    state.extra["mlflow_run_id"] = getattr(run, "run_id", None)
+    state.extra["mlflow_run_id"] = run.run_id
     logger = History(run, state.extra.setdefault("history", []))
     try:
-        m = step_modules(variant, ctx, job.train, job.model.z_dim)
-        schedule = variant.schedule()
+        m = step_modules(kind, ctx, job.train, job.model.z_dim)
+        schedule = kind.schedule()
         sample = None
-        if variant.generator is not None:
-            sample = generated_grid(variant.generator, job.pretrain.samples, job.train.seed, ctx.device)
+        if kind.generator is not None:
+            sample = generated_grid(kind.generator, job.pretrain.samples, job.train.seed, ctx.device)
             if ctx.is_main and not start and schedule.sample_every:
                 run.log_image(real_grid(dataset, job.pretrain.samples, job.train.seed), "samples/real.png")
         t0 = time.perf_counter()
         with run.system_metrics() if ctx.is_main else contextlib.nullcontext():
-            run_loop(lambda step: variant.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
+            run_loop(lambda step: kind.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
                      logger, job.stage if spec is None else f"finetune {spec.name}", progress, sample)  # fmt: skip
         seconds = time.perf_counter() - t0
         if ctx.is_main:
-            variant.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset, tables))
+            kind.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset, tables))
             run.log_artifact(job.out.model, "model")
             wall, cpu = process_times()  # the whole stage process, start-up included
             run.log_metrics({"train_seconds": seconds, "stage.wall_seconds": wall, "stage.cpu_seconds": cpu},
@@ -137,16 +137,16 @@ def _check_batch(train: TrainConfig, n: int, fold: str, ctx: DistContext) -> Non
         )
 
 
-def step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
+def step_modules(kind: RunKind, ctx: DistContext, train: TrainConfig, z_dim: int) -> StepModules:
     """The modules as the steps run them: DDP-wrapped and compiled where asked, the plain critic beside."""
-    critic, generator = variant.modules["critic"], variant.generator
+    critic, generator = kind.modules["critic"], kind.generator
     return StepModules(
         critic=maybe_compile(wrap(critic, ctx, find_unused=True), train),  # a step uses one head only
         critic_plain=critic,
         generator=None if generator is None else maybe_compile(wrap(generator, ctx), train),
-        opt_critic=variant.optimizers.get("critic"),
-        opt_generator=variant.optimizers.get("generator"),
-        opt_pose=variant.optimizers.get("pose"),
+        opt_critic=kind.optimizers.get("critic"),
+        opt_generator=kind.optimizers.get("generator"),
+        opt_pose=kind.optimizers.get("pose"),
         z_dim=z_dim,
         device=ctx.device,
         bf16=train.bf16,
@@ -155,17 +155,17 @@ def step_modules(variant: Variant, ctx: DistContext, train: TrainConfig, z_dim: 
 
 
 def _open_run(
-    job: TrainJob, config: Mapping[str, Any], params_hash: str, variant: Variant, resume_id: str | None,
+    job: TrainJob, config: Mapping[str, Any], params_hash: str, kind: RunKind, resume_id: str | None,
     ctx: DistContext,
 ):  # fmt: skip
     """The run's MLflow run (rank 0), created or continued; a logger that drops everything elsewhere."""
     if not ctx.is_main:
         return NullLogger()
     spec = job.spec
-    variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)
+    variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)  # pretrain feeds wganvo
     tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, method=job.run,
                              params_hash=params_hash, root=tracking.project_root())  # fmt: skip
-    pretrain_run = getattr(variant, "pretrained", {}).get("mlflow_run_id")
+    pretrain_run = kind.pretrained.get("mlflow_run_id")
     if pretrain_run:
         tags["pretrain_run_id"] = str(pretrain_run)
     uri = tracking.tracking_uri(configured=job.tracking.uri)
@@ -190,12 +190,11 @@ def _meta(
     return meta
 
 
-def _end(run, status: str) -> None:
-    if hasattr(run, "end"):
-        try:
-            run.end(status)
-        except Exception:  # never hide the training error behind a tracking one
-            pass
+def _end(run: tracking.TrackedRun | NullLogger, status: str) -> None:
+    try:
+        run.end(status)
+    except Exception:  # never hide the training error behind a tracking one
+        pass
 
 
 class History:

@@ -8,8 +8,10 @@
     simultaneous_*   critic and generator, scratch   critic (trunk + value head),         simultaneous_iteration
                                                      pose (pose head), generator
 
-`scaffold.train` runs any of them; a variant only builds its modules and optimisers, says what
-it adds to the resolved config, and names its iteration (a top-level function below).
+`scaffold.train` runs any of them; a kind of run (`RunKind`) only builds its modules and
+optimisers, says what it adds to the resolved config, and names its iteration (a top-level
+function below). (A *variant* is the training scheme of a finetune run, runs.py: wganvo, only_vo
+or simultaneous; the pretraining is a kind of run but no variant.)
 
 The simultaneous variant ("the adversarial training and the pose regression on the
 Discriminator, simultaneously and in the same step"): every step is one critic update on
@@ -119,10 +121,10 @@ def adam(params, lr: float, betas: Sequence[float], fused: bool = False) -> torc
 
 
 # --------------------------------------------------------------------------------------------
-# Variants
+# Kinds of run
 
 
-class Variant:
+class RunKind:
     """A kind of run: modules and optimisers (built on the device from the job), and its iteration."""
 
     modules: dict[str, torch.nn.Module]
@@ -131,13 +133,14 @@ class Variant:
     def __init__(self, job: TrainJob, ctx: DistContext):
         self.job, self.ctx = job, ctx
         self.share = job.train.batch // ctx.world_size  # this process's part of every batch
+        self.pretrained: dict[str, Any] = {}  # what identifies the pretrained GAN a run starts from, if any
 
     @property
     def generator(self) -> Generator | None:
         return self.modules.get("generator")  # type: ignore[return-value]
 
     def config(self) -> dict[str, Any]:
-        """What the variant adds to the job's resolved config."""
+        """What this kind of run adds to the job's resolved config."""
         return {}
 
     def schedule(self) -> Schedule:
@@ -154,7 +157,7 @@ class Variant:
         raise NotImplementedError
 
 
-class Pretrain(Variant):
+class Pretrain(RunKind):
     """WGANVO's first phase: the WGAN-GP of critic and generator on the fold's pairs."""
 
     def __init__(self, job: TrainJob, ctx: DistContext):
@@ -184,7 +187,7 @@ class Pretrain(Variant):
             write_png(self.job.out.samples, sample())
 
 
-class PoseRegression(Variant):
+class PoseRegression(RunKind):
     """Supervised pose regression of the critic: `wganvo` from the fold's pretrained critic, `only_vo`
     from scratch (the same network, never trained adversarially)."""
 
@@ -194,7 +197,6 @@ class PoseRegression(Variant):
         self.total = job.finetune.iterations[spec.name]
         self.objective = PoseObjective(spec.loss, job.finetune.beta)
         critic = Critic(job.model)  # drawn even when replaced: the RNG then stands where it always does
-        self.pretrained: dict[str, Any] = {}
         if spec.needs_pretrain:
             critic, self.pretrained = load_pretrained(job.pretrained, job.model, job.fold)
         critic = prepare_module(critic, ctx.device, job.train)
@@ -257,8 +259,8 @@ class Simultaneous(PoseRegression):
                                       p.n_critic, p.gp_lambda, self.share)  # fmt: skip
 
 
-def variant_for(job: TrainJob) -> type[Variant]:
-    """The variant of the job's run, once the job is checked to have the inputs it needs."""
+def run_kind_for(job: TrainJob) -> type[RunKind]:
+    """The kind of the job's run, once the job is checked to have the inputs it needs."""
     spec = job.spec
     if spec is None:
         return Pretrain
