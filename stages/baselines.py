@@ -28,16 +28,13 @@ def main(
     import time
 
     from wganvo.config import config_hash, flatten, load_params, to_dict
-    from wganvo.data.kitti import list_frames, sequence_dir
     from wganvo.evaluation import record
-    from wganvo.evaluation.baselines.fold import run_fold_baselines, write_fold_outputs
+    from wganvo.evaluation.baselines.fold import progress_units, run_fold_baselines, write_fold_outputs
 
     p = load_params(params)
     cfg = p.baselines
     scored = fold if sequence is None else sequence
-    cams = [sequence_dir(raw, scored) / c for c in ("image_0", "image_1")]
-    n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
-    steps = 2 * n_left + 2 * min(n_left, n_right) - 2
+    steps = progress_units(raw, scored)
     handles = {}
     params_hash = config_hash({"sequences": list(p.data.sequences), "baselines": to_dict(cfg)})
     if track:
@@ -51,7 +48,7 @@ def main(
         for handle in handles.values():  # each ended FINISHED, or FAILED if the stage fails
             stack.enter_context(record.tracked(handle))
         label = f"baselines {fold}" + (f" on {sequence}" if sequence else "")
-        with progress_bar(label, steps if n_left else None, "steps") as advance:
+        with progress_bar(label, steps, "steps") as advance:
             result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance, scored=sequence)
         paths = write_fold_outputs(out, result)
         metrics = result.metrics()

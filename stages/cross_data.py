@@ -18,12 +18,15 @@ def main(
     params: ParamsOption = Path("params.yaml"),
 ) -> None:
     check_ids(sequence=sequence)
+    import os
+
     from wganvo.config import load_params
     from wganvo.data.cross import prepare_cross_sequence
 
     p = load_params(params)
+    project = Path(os.environ.get("DVC_ROOT", Path.cwd()))  # DVC runs every stage in the project root
     with progress_bar(f"cross {sequence}", None, "frames") as advance:
-        table, notes = prepare_cross_sequence(p, sequence, raw, out, progress=advance)
+        table, notes = prepare_cross_sequence(p.cross, p.preprocess, project, sequence, raw, out, progress=advance)
     for note in notes:
         echo(note)
     echo(f"{out}: {len(table)} frames of {p.cross.root} sequence {sequence} "

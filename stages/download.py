@@ -79,7 +79,7 @@ def main(
     import dataclasses
 
     from wganvo.config import DataConfig, load_section
-    from wganvo.data.sources import output_cameras, with_ground_truth
+    from wganvo.data.sources import plan_raw
     from wganvo.errors import ConfigError
 
     if params is not None or Path("params.yaml").is_file():
@@ -102,35 +102,13 @@ def main(
                                   ("--root", root, "local"), ("--base-url", base_url, "kitti")):
         if value is not None and cfg.source != wanted:
             raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
-    seqs = ", ".join(cfg.sequences)
-
-    if cfg.source == "synthetic":
-        from wganvo.data.sources import build_synthetic, synthetic_frames
-
-        n = synthetic_frames(cfg)
-        with progress_bar("render", total=len(cfg.sequences) * n, unit="frame") as advance:
-            build_synthetic(cfg, out, advance)
-        echo(f"synthetic sequences {seqs} ({n} frames each, seed {cfg.synthetic.seed}) -> {out}")
-    elif cfg.source == "kitti":
-        from wganvo.data.download import fetch_kitti, plan_kitti
-
-        cams = output_cameras(cfg)
-        echo(f"reading the archive indexes at {cfg.kitti.base_url}")
-        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout,
-                          max_frames=cfg.max_frames)  # fmt: skip
-        with _bytes_bar("download", total=plan.fetch_bytes) as advance:
-            notes = fetch_kitti(plan, out, advance)
-        _say(notes)
-        echo(f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})")
-    else:
-        from wganvo.data.local import count_files, link_local
-
-        total = count_files(cfg.local.root, cfg.sequences, cfg.cameras, cfg.max_frames)
-        with progress_bar("check", total=total, unit="frame") as advance:
-            notes = link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), advance,
-                               cfg.max_frames)  # fmt: skip
-        _say(notes)
-        echo(f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)")
+    build = plan_raw(cfg, out, cache, notice=echo)
+    bar = _bytes_bar(build.label, build.total) if build.unit == "byte" else progress_bar(build.label, build.total,
+                                                                                          build.unit)  # fmt: skip
+    with bar as advance:
+        notes = build.run(advance)
+    _say(notes)
+    echo(build.summary)
 
 
 if __name__ == "__main__":

@@ -9,10 +9,9 @@ The folder is validated like a local source (partial and mono folders included) 
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
-from wganvo.config import KITTI_SEQUENCES, Params
+from wganvo.config import KITTI_SEQUENCES, CrossConfig, PreprocessConfig
 from wganvo.data.frames import FrameTable
 from wganvo.data.local import link_local
 from wganvo.data.preprocess import preprocess_sequence
@@ -22,21 +21,29 @@ from wganvo.progress import ProgressFn
 CAMERAS = ("image_0", "image_1")  # the grey pair: the networks see the left, the stereo baseline both
 
 
-def cross_root(p: Params, project: Path | None = None) -> Path:
-    """cross.root as an absolute path (a relative one is the project's: DVC runs stages there)."""
-    root = Path(p.cross.root)
-    return root if root.is_absolute() else (project or Path(os.environ.get("DVC_ROOT", Path.cwd()))) / root
+def cross_root(cross: CrossConfig, project: Path) -> Path:
+    """cross.root as an absolute path: a relative one is relative to `project`, the project root
+    (where DVC runs the stages)."""
+    root = Path(cross.root)
+    return root if root.is_absolute() else Path(project) / root
 
 
 def prepare_cross_sequence(
-    p: Params, sequence: str, raw: Path, out: Path, progress: ProgressFn | None = None
+    cross: CrossConfig,
+    preprocess: PreprocessConfig,
+    project: Path,
+    sequence: str,
+    raw: Path,
+    out: Path,
+    progress: ProgressFn | None = None,
 ) -> tuple[FrameTable, list[str]]:
-    """Link `sequence` of cross.root into `raw` and write its frames table `out`; returns the table
-    and the lines the local source says about partial sequences."""
-    if sequence not in p.cross.sequences:
-        raise ConfigError(f"--sequence {sequence} is not one of cross.sequences ({', '.join(p.cross.sequences)})")
-    root = cross_root(p)
+    """Link `sequence` of cross.root (relative to `project`) into `raw` and write its frames table
+    `out`, preprocessed with `preprocess`; returns the table and the lines the local source says
+    about partial sequences."""
+    if sequence not in cross.sequences:
+        raise ConfigError(f"--sequence {sequence} is not one of cross.sequences ({', '.join(cross.sequences)})")
+    root = cross_root(cross, project)
     with_poses = [sequence] if sequence in KITTI_SEQUENCES or (root / "poses" / f"{sequence}.txt").is_file() else []
-    notes = link_local(root, raw, [sequence], CAMERAS, with_poses, progress, p.cross.max_frames)
-    table = preprocess_sequence(raw, sequence, out, p.preprocess)
+    notes = link_local(root, raw, [sequence], CAMERAS, with_poses, progress, cross.max_frames)
+    table = preprocess_sequence(raw, sequence, out, preprocess)
     return table, notes

@@ -5,13 +5,15 @@
     local       an existing KITTI folder, linked file by file (`wganvo.data.local`)
 
 KITTI odometry has sequences 00-21, of which 00-10 have ground-truth poses. The output of every
-source is validated the same way (`local.validate_tree`) before it appears, atomically.
+source is validated the same way (`local.validate_tree`) before it appears, atomically; `plan_raw`
+plans the build of whichever source `data.source` names.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 from wganvo.config import KITTI_SEQUENCES, DataConfig
@@ -60,3 +62,52 @@ def build_synthetic(cfg: DataConfig, out: str | os.PathLike[str], progress: Prog
     with atomic_dir(out) as tmp, renamed_errors(tmp, out):
         render_dataset(tmp, cfg.sequences, cfg.cameras, synthetic, progress)
         validate_tree(tmp, cfg.sequences, cfg.cameras, with_ground_truth(cfg))
+
+
+@dataclass(frozen=True)
+class RawBuild:
+    """Building the raw dataset from `data.source`, planned: what to show while it runs, and the run."""
+
+    label: str  # 'render', 'download' or 'check'
+    total: int  # progress units in all
+    unit: str  # 'frame' or 'byte'
+    run: Callable[[ProgressFn | None], list[str]]  # builds it; returns lines to say (partial sequences)
+    summary: str  # what was built, where
+
+
+def plan_raw(
+    cfg: DataConfig, out: Path, cache: Path, notice: Callable[[str], None] | None = None
+) -> RawBuild:
+    """The build of `out` from `cfg.source` (the kitti source reads the archive indexes here, saying so
+    through `notice`; `cache` is its download cache)."""
+    seqs = ", ".join(cfg.sequences)
+    if cfg.source == "synthetic":
+        n = synthetic_frames(cfg)
+
+        def render(progress: ProgressFn | None) -> list[str]:
+            build_synthetic(cfg, out, progress)
+            return []  # every sequence rendered whole: nothing to say
+
+        return RawBuild("render", len(cfg.sequences) * n, "frame", render,
+                        f"synthetic sequences {seqs} ({n} frames each, seed {cfg.synthetic.seed}) -> {out}")  # fmt: skip
+    if cfg.source == "kitti":
+        from wganvo.data.download import fetch_kitti, plan_kitti
+
+        cams = output_cameras(cfg)
+        if notice is not None:
+            notice(f"reading the archive indexes at {cfg.kitti.base_url}")
+        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout,
+                          max_frames=cfg.max_frames)  # fmt: skip
+        return RawBuild(
+            "download", plan.fetch_bytes, "byte", lambda progress: fetch_kitti(plan, out, progress),
+            f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})",
+        )  # fmt: skip
+    from wganvo.data.local import count_files, link_local
+
+    total = count_files(cfg.local.root, cfg.sequences, cfg.cameras, cfg.max_frames)
+    return RawBuild(
+        "check", total, "frame",
+        lambda progress: link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), progress,
+                                    cfg.max_frames),
+        f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)",
+    )  # fmt: skip

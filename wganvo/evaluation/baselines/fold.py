@@ -28,7 +28,7 @@ import numpy as np
 
 from wganvo.config import BaselinesConfig
 from wganvo.data.frames import open_frames
-from wganvo.data.kitti import read_sequence, write_poses
+from wganvo.data.kitti import list_frames, read_sequence, sequence_dir, write_poses
 from wganvo.data.pairs import check_names, training_tables
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
@@ -74,6 +74,20 @@ def training_motion(tables: Sequence[Path]) -> np.ndarray:
             raise DataError(f"{path}: no poses (a sequence without ground truth cannot train constant motion)")
         trajectories.append(table.poses)
     return mean_relative_motion(trajectories)
+
+
+def progress_units(raw: Path, sequence: str) -> int | None:
+    """The progress units `run_fold_baselines` reports on `sequence` of `raw`, counted from its image
+    files before anything is read: one per image (left, and right of the M stereo frames), then one
+    per pair of each VO, 2 N + 2 M - 2 (run_baselines). None when it has no left images."""
+    n_left, n_right = (
+        len(list_frames(cams)) if cams.is_dir() else 0
+        for cams in (sequence_dir(raw, sequence) / c for c in ("image_0", "image_1"))
+    )
+    if not n_left:
+        return None
+    n, m = n_left, min(n_left, n_right)
+    return 2 * n + 2 * m - 2
 
 
 def run_fold_baselines(
