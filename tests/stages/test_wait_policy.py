@@ -99,14 +99,13 @@ COMMANDS = {
     "report": ["report", "--eval", "eval", "--gt", "poses", "--models", "models", "--out", "reports"],
 }
 READS_PARAMS = {"pretrain", "finetune", "evaluate", "cross_evaluate", "report"}
-PORTABLE = {"pretrain", "finetune", "evaluate", "cross_evaluate"}  # the commands that read train.portable
+# With train.portable, the pins too: pretrain (finetune shares its set-up, stages/_training.py) and
+# evaluate (cross_evaluate is the same command); infer and report read no train section.
+CASES = [(command, False) for command in COMMANDS] + [("pretrain", True), ("evaluate", True)]
 
 
-@pytest.mark.parametrize("portable", [False, True])
-@pytest.mark.parametrize("command", list(COMMANDS))
+@pytest.mark.parametrize(("command", "portable"), CASES)
 def test_torch_loads_with_sleeping_threads(command, portable, tmp_path):
-    if portable and command not in PORTABLE:
-        pytest.skip(f"{command} does not read train.portable")
     (tmp_path / "params.yaml").write_text(PARAMS.format(portable=str(portable).lower()))
     if command == "report":
         report_inputs(tmp_path)
