@@ -14,7 +14,6 @@ stages:
       - stages/download.py
       - wganvo/__init__.py
       - wganvo/config.py
-      - wganvo/cores.py
       - wganvo/data/__init__.py
       - wganvo/data/download.py
       - wganvo/data/http_range.py
@@ -32,6 +31,7 @@ stages:
       - wganvo/geometry/se3.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
     params:
@@ -60,7 +60,6 @@ stages:
         - stages/preprocess.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -75,6 +74,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/schema.py
         - wganvo/timings.py
       params:
@@ -131,7 +131,6 @@ stages:
         - stages/triangulate.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -147,6 +146,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/schema.py
         - wganvo/timings.py
       params:
@@ -186,13 +186,14 @@ stages:
         - wganvo/data/identity.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
+        - wganvo/device.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry
         - wganvo/models
-        - wganvo/numerics.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/schema.py
         - wganvo/timings.py
         - wganvo/tracking.py
@@ -244,13 +245,14 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
       - wganvo/models
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
@@ -314,6 +316,7 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -330,14 +333,12 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - wganvo/training/__init__.py
-      - wganvo/training/device.py
     params:
       - evaluate
       - train.device
@@ -449,7 +450,6 @@ stages:
         - stages/cross_data.py
         - wganvo/__init__.py
         - wganvo/config.py
-        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/cross.py
         - wganvo/data/frames.py
@@ -466,6 +466,7 @@ stages:
         - wganvo/geometry/se3.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/schema.py
         - wganvo/timings.py
       params:
@@ -501,6 +502,7 @@ stages:
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
       - wganvo/data/points.py
+      - wganvo/device.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -517,14 +519,12 @@ stages:
       - wganvo/models/export.py
       - wganvo/models/generator.py
       - wganvo/models/layers.py
-      - wganvo/numerics.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
-      - wganvo/training/__init__.py
-      - wganvo/training/device.py
     params:
       - evaluate
       - train.device
@@ -641,6 +641,7 @@ stages:
       - wganvo/models/layers.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py

@@ -68,7 +68,7 @@ SYNTHETIC_CAMERAS = ("image_0", "image_1")  # the rendered grey pair
 
 @dataclass(frozen=True)
 class SyntheticConfig:
-    frames: Count = 300  # frames per sequence, 10 Hz (sized for the 20-minute budget of the CPU profile)
+    frames: Count = 300  # frames per sequence, 10 Hz (sized for the CPU profile's run on 2 cores)
     seed: Seed = 0  # with the sequence id, determines trajectory, world, exposure and noise
     highway: tuple[SequenceId, ...] = ("01",)  # motorway sequences, 21-25 m/s (as KITTI 01); others urban
     # The camera (data/synthetic/sensor.py), calibrated against the real KITTI slice (bench/bench_realism.py).
@@ -203,7 +203,7 @@ class TrainConfig:
     prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
     threads: Workers = 0  # torch CPU threads; 0 = torch's default
     # Pin MKL's and oneDNN's code paths and the thread count, so that every x86 CPU with AVX2 trains
-    # the same bits (numerics.py; slower on AVX-512 machines). Off: the fastest kernels of the machine.
+    # the same bits (runtime.py; slower on AVX-512 machines). Off: the fastest kernels of the machine.
     portable: bool = False
     keep_checkpoints: Count = 2  # newest checkpoints kept per run
 
@@ -354,7 +354,7 @@ class Params:
 # Loading
 
 
-# Keys people will reach for that live elsewhere here (the issue tracker's and older names).
+# Keys people will reach for that live elsewhere here (older names, and names other projects use).
 MOVED_KEYS = {
     "data.kitti_root": "data.local.root, with data.source: local",
     "finetune.iterations_only_vo": "finetune.iterations.only_vo_L_beta",

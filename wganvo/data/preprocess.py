@@ -23,13 +23,13 @@ import cv2
 import numpy as np
 
 from wganvo.config import PreprocessConfig, validate
-from wganvo.cores import resolve_workers
 from wganvo.data.frames import FrameTable, open_frames, write_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
 from wganvo.errors import DataError
 from wganvo.geometry.projection import crop_intrinsics, scale_intrinsics
 from wganvo.progress import ProgressFn
+from wganvo.runtime import resolve_workers
 
 # --------------------------------------------------------------------------------------------
 # Geometry of the crop

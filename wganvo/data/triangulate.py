@@ -33,7 +33,6 @@ import cv2
 import numpy as np
 
 from wganvo.config import TriangulateConfig, validate
-from wganvo.cores import resolve_workers
 from wganvo.data.frames import open_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence, stereo_scale
@@ -42,6 +41,7 @@ from wganvo.errors import DataError
 from wganvo.geometry.mirror import mirror_points
 from wganvo.geometry.projection import band_candidates
 from wganvo.progress import ProgressFn
+from wganvo.runtime import resolve_workers
 
 SEARCH_MARGIN = 16  # px around a search region, so that SIFT's border does not eat keypoints near the box
 # SIFT doubles the image before detection; by default OpenCV maps the doubled pixel X back to X / 2,

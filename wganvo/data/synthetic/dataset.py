@@ -30,7 +30,6 @@ import cv2
 import numpy as np
 
 from wganvo.config import DataConfig, SyntheticConfig, sequence_id, validate
-from wganvo.cores import resolve_workers
 from wganvo.data import kitti
 from wganvo.data.synthetic import rig, sensor
 from wganvo.data.synthetic.motion import HIGHWAY, URBAN, Trajectory, make_trajectory
@@ -39,6 +38,7 @@ from wganvo.data.synthetic.scene import Scene
 from wganvo.data.synthetic.streets import build_scene
 from wganvo.data.synthetic.textures import value_noise
 from wganvo.progress import ProgressFn
+from wganvo.runtime import resolve_workers
 
 _STREAM_MOTION, _STREAM_SCENE, _STREAM_EXPOSURE, _STREAM_NOISE = range(4)
 
