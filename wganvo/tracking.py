@@ -13,7 +13,9 @@ Artifacts of a SQLite store go to `<store folder>/mlartifacts/` (absolute), neve
 Concurrency. `init_store` creates the database (MLflow runs its schema migrations on first use)
 and the experiment under a file lock beside the database, so parallel `dvc repro -s` processes
 never race the first migration; afterwards SQLite serialises the writers (writes are retried a
-few times when the database is busy).
+few times when the database is busy). The database is built aside and renamed into place, so a
+kill during the migrations (seconds) never leaves a half-built `mlflow.db`; a half-built one from
+elsewhere is rebuilt when it holds no runs and upgraded when it does (never deleted).
 
 Runs. `start_run` creates a run (or reopens one by id, to resume), `TrackedRun` logs params,
 buffered metrics, images and files, and `write_run_info` leaves `mlflow_run.json` beside a model
@@ -108,8 +110,84 @@ def init_store(uri: str, experiment: str) -> str:
         raise ConfigError(f"tracking store {uri}: folder {db.parent} does not exist")
     from filelock import FileLock
 
+    artifacts = (db.parent / ARTIFACTS_DIR).as_uri()
     with FileLock(str(db) + "-lock", timeout=600):
-        return _get_or_create_experiment(uri, experiment, (db.parent / ARTIFACTS_DIR).as_uri())
+        _ensure_sqlite_store(db, uri, artifacts)
+        return _get_or_create_experiment(uri, experiment, artifacts)
+
+
+def _schema_state(db: Path) -> tuple[str | None, int]:
+    """(alembic revision or None, number of runs) of an SQLite store, read with sqlite3 (no migration)."""
+    import sqlite3
+
+    # Read-write: a writer killed mid-transaction left a hot journal, which SQLite rolls back on open.
+    con = sqlite3.connect(db)
+    try:
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        revision = None
+        if "alembic_version" in tables:
+            row = con.execute("SELECT version_num FROM alembic_version").fetchone()
+            revision = row[0] if row else None
+        runs = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] if "runs" in tables else 0
+        return revision, int(runs)
+    except sqlite3.DatabaseError as e:
+        raise ConfigError(f"tracking store {db}: not an SQLite database ({e}); move it away") from None
+    finally:
+        con.close()
+
+
+def _build_store(path: Path, artifacts: str) -> None:
+    """A fresh store with MLflow's full schema at `path` (the migrations run here, seconds)."""
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+    store = SqlAlchemyStore(f"sqlite:///{path}", artifacts)
+    store.engine.dispose()  # closes the file before it is renamed
+
+
+def _ensure_sqlite_store(db: Path, uri: str, artifacts: str) -> None:
+    """Make `db` a complete store. Built aside and renamed into place, so a kill during MLflow's
+    schema migrations leaves no half-built store under the real name; one left by an older
+    version (or another tool) is rebuilt when it holds no runs, upgraded in place when it does
+    (a store with runs is never deleted). Called under the store's lock."""
+    from mlflow.store.db.utils import _get_latest_schema_revision
+
+    from wganvo.fsutil import remove_stale_temporaries
+
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    remove_stale_temporaries(db)  # a build killed earlier (we hold the lock: nobody else builds)
+    if db.exists() and db.stat().st_size > 0:
+        revision, runs = _schema_state(db)
+        if revision == _get_latest_schema_revision():
+            return
+        if runs:
+            _upgrade_store(db, uri, revision, runs)
+            return
+        # Half-built (a kill during its first migration) and empty: rebuilt below, replacing it.
+    tmp = db.parent / f".{db.name}.{os.getpid()}.tmp"
+    try:
+        _build_store(tmp, artifacts)
+        os.replace(tmp, db)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _upgrade_store(db: Path, uri: str, revision: str | None, runs: int) -> None:
+    """`mlflow db upgrade` on a store that holds runs but an older (or half-migrated) schema."""
+    import sqlalchemy
+    from mlflow.store.db.utils import _upgrade_db
+
+    engine = sqlalchemy.create_engine(f"sqlite:///{db}")
+    try:
+        _upgrade_db(engine)
+    except Exception as e:
+        raise ConfigError(
+            f"tracking store {uri}: holds {runs} run(s) but its schema (revision {revision}) cannot be upgraded "
+            f"({type(e).__name__}); back it up and run `mlflow db upgrade {uri}`"
+        ) from None
+    finally:
+        engine.dispose()
 
 
 def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None) -> str:
