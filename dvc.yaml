@@ -15,6 +15,7 @@ stages:
       - wganvo/data/__init__.py
       - wganvo/data/download.py
       - wganvo/data/http_range.py
+      - wganvo/data/images.py
       - wganvo/data/kitti.py
       - wganvo/data/local.py
       - wganvo/data/sources.py

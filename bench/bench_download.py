@@ -33,7 +33,7 @@ def kitti_like_frames(root: Path, frames: int) -> None:
     base = cv2.resize(rng.integers(0, 256, (94, 310), dtype=np.uint8), (1241, 376), interpolation=cv2.INTER_CUBIC)
     for png in root.rglob("image_*/*.png"):
         noise = rng.integers(0, 24, base.shape, dtype=np.uint8)
-        cv2.imwrite(str(png), cv2.add(base, noise))
+        png.write_bytes(cv2.imencode(".png", cv2.add(base, noise))[1].tobytes())
 
 
 def main() -> None:
@@ -79,7 +79,7 @@ def main() -> None:
         structural = len(files) / (time.perf_counter() - t)
         t = time.perf_counter()
         for p in files:
-            cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
+            cv2.imdecode(np.frombuffer(p.read_bytes(), np.uint8), cv2.IMREAD_UNCHANGED)  # from bytes, as the stages do
         decode = len(files) / (time.perf_counter() - t)
         print(
             f"PNG check: structural {structural:,.0f} files/s, full decode {decode:,.0f} files/s "

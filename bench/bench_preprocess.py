@@ -26,6 +26,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from wganvo.config import PreprocessConfig  # noqa: E402
 from wganvo.cores import available_cores  # noqa: E402
+from wganvo.data.images import read_grey  # noqa: E402
 from wganvo.data.kitti import poses_path, sequence_dir, write_calib, write_poses  # noqa: E402
 from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
 
@@ -35,7 +36,7 @@ SHARED = Path(__file__).resolve().parents[2] / "shared" / "kitti"
 def source_frames() -> tuple[list[np.ndarray], str]:
     files = sorted(SHARED.glob("sequences/00/image_0/*.png"))
     if files:
-        return [cv2.imread(str(f), cv2.IMREAD_GRAYSCALE) for f in files], f"real KITTI 00 frames ({len(files)} cycled)"
+        return [read_grey(f) for f in files], f"real KITTI 00 frames ({len(files)} cycled)"
     rng = np.random.default_rng(0)
     base = cv2.resize(rng.integers(0, 256, (94, 310), dtype=np.uint8), (1241, 376), interpolation=cv2.INTER_CUBIC)
     return [cv2.add(base, rng.integers(0, 24, base.shape, dtype=np.uint8)) for _ in range(5)], "textured frames"

@@ -28,9 +28,19 @@ def main(
 ) -> None:
     if (images is None) == (video is None):
         raise fail("give exactly one of --images DIR or --video FILE")
+    # Before torch loads (seconds): a bad value is refused at once.
+    if batch < 1:
+        raise fail(f"--batch: {batch}, expected a whole number >= 1 (pairs per forward pass)")
+    if min(crop) < 1:
+        raise fail(f"--crop: {crop[0]} {crop[1]}, expected a width and a height >= 1")
+    if crop_tolerance < 0:
+        raise fail(f"--crop-tolerance: {crop_tolerance}, expected >= 0")
+    if device not in ("auto", "cpu", "cuda"):
+        raise fail(f"--device: {device!r}, expected auto, cpu or cuda")
     from wganvo.data.kitti import write_poses
     from wganvo.evaluation.infer import infer, iter_folder, iter_video, list_images, video_frame_count
     from wganvo.evaluation.plots import plot_trajectories_topdown
+    from wganvo.fsutil import atomic_paths
     from wganvo.models import load_pose_model
     from wganvo.training.device import resolve_device
 
@@ -43,11 +53,14 @@ def main(
         frames, total, source = iter_video(video), video_frame_count(video), str(video)
     with progress_bar("infer", total, "frames") as advance:
         result = infer(critic, frames, source, tuple(crop), crop_tolerance, torch_device, batch, advance)
-    write_poses(out, result.poses)
     trained = f"fold {meta['fold']}, {meta.get('run', '?')}" if "fold" in meta else "?"
-    if plot is not None:
-        title = f"{Path(source).name}: {len(result.poses)} frames"
-        plot_trajectories_topdown(plot, None, {"estimate": result.poses}, title=title)
+    if plot is None:
+        write_poses(out, result.poses)
+    else:  # the trajectory and its plot belong together: renamed into place as a set, the trajectory last
+        with atomic_paths([plot, out]) as (tmp_plot, tmp_out):
+            write_poses(tmp_out, result.poses)
+            title = f"{Path(source).name}: {len(result.poses)} frames"
+            plot_trajectories_topdown(tmp_plot, None, {"estimate": result.poses}, title=title)
     x0, y0, w, h = result.crop_box
     echo(
         f"{out}: {len(result.poses)} poses from {source} ({result.native_size[0]}x{result.native_size[1]}, "

@@ -227,13 +227,36 @@ def write_json(path: str | os.PathLike[str], data: Any) -> None:
         f.write("\n")
 
 
+def read_bytes(path: str | os.PathLike[str], what: str = "file", error: type[Exception] = DataError) -> bytes:
+    """A file's bytes; one `error` line naming it when it is missing, a dangling link or a link loop,
+    a folder, or unreadable. (The file name may be any bytes: Python opens it, never a C++ library.)"""
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        dangling = " (a dangling symbolic link)" if path.is_symlink() else ""
+        raise error(f"{path}: no such {what}{dangling}") from None
+    except IsADirectoryError:
+        raise error(f"{path}: is a folder, expected a {what}") from None
+    except OSError as e:  # ELOOP (a symbolic link loop), EACCES, EIO, ...
+        raise error(f"{path}: cannot read this {what} ({e.strerror or e})") from None
+
+
+def read_text(path: str | os.PathLike[str], what: str = "file", error: type[Exception] = DataError) -> str:
+    """A UTF-8 text file's text (newlines as written); one `error` line as `read_bytes`, or when it is not UTF-8."""
+    data = read_bytes(path, what, error)
+    try:
+        return data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line = data.count(b"\n", 0, e.start) + 1
+        raise error(f"{path}:{line}: not UTF-8 text (byte 0x{data[e.start]:02x}), expected a {what}") from None
+
+
 def read_json(path: str | os.PathLike[str]) -> Any:
     """Parsed JSON; a one-line `DataError` naming the file (and line) when missing or malformed."""
     path = Path(path)
     try:
-        return json.loads(path.read_text())
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such file") from None
+        return json.loads(read_text(path, "JSON file"))
     except json.JSONDecodeError as e:
         raise DataError(f"{path}:{e.lineno}: not valid JSON ({e.msg})") from None
 

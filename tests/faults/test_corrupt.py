@@ -53,7 +53,8 @@ def project(tmp_path_factory):
         mirror_table(root / "frames" / f"{seq}.arrow", root / "frames" / f"{seq}m.arrow")
     cfg = ModelConfig(width=0.125)
     torch.manual_seed(0)
-    save_pose_model(root / "model.pt", Critic(cfg), cfg, {"fold": "01", "run": "only_vo_L_beta"})
+    save_pose_model(root / "model.pt", Critic(cfg), cfg,
+                    {"fold": "01", "run": "only_vo_L_beta", "tables": [], "frame_digests": ""})  # fmt: skip
     save_gan(root / "gan.pt", Critic(cfg), Generator(cfg), cfg, {"fold": "01"})
     state = {"critic": {k: v.clone() for k, v in Critic(cfg).state_dict().items()}}
     save_checkpoint(root / "ckpt", Checkpoint(step=1, models=state, optimizers={}, rng={}, sampler={}, config={},

@@ -56,7 +56,7 @@ def project(tmp_path_factory):
     torch.manual_seed(0)
     model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta"
     save_pose_model(model_dir / "model.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
-                    {"fold": "03", "run": "wganvo_L_beta"})  # fmt: skip
+                    {"fold": "03", "run": "wganvo_L_beta", **provenance(root / "frames", ["00", "00m"])})  # fmt: skip
     uri = f"sqlite:///{root / 'mlflow.db'}"
     experiment = tracking.init_store(uri, "wganvo")
     tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta",
@@ -67,6 +67,16 @@ def project(tmp_path_factory):
     run.end()
     tracking.write_run_info(model_dir / "mlflow_run.json", run)
     return root, uri
+
+
+def provenance(folder, names):
+    """What finetune's export records of the tables a model trained on (training/scaffold.py `_meta`)."""
+    from wganvo.data.frames import open_frames
+    from wganvo.data.identity import frame_digests, pack_digests, short, table_identity
+
+    tables = [open_frames(folder / f"{name}.arrow") for name in names]
+    digests = np.unique(np.concatenate([frame_digests(t.images) for t in tables]))
+    return {"tables": [short(table_identity(t)) for t in tables], "frame_digests": pack_digests(digests)}
 
 
 def invoke(root, uri, *args):
@@ -174,7 +184,7 @@ def test_evaluate_refuses_a_model_that_saw_the_held_out_sequence(project, tmp_pa
     else:
         identity = {**identity, "name": "01 frames", "sequence": "01"}  # relabelled, same bytes
     save_pose_model(tmp_path / "leaky.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
-                    {"fold": "03", "run": "wganvo_L_beta", "tables": [identity]})  # fmt: skip
+                    {"fold": "03", "run": "wganvo_L_beta", "tables": [identity], "frame_digests": ""})  # fmt: skip
     frames = str(root / "frames/03.arrow")
     res = invoke(root, uri, "evaluate", "--model", str(tmp_path / "leaky.pt"), "--frames", frames,
                  "--fold", "03", "--run", "wganvo_L_beta", "--out", str(tmp_path / "eval"))  # fmt: skip

@@ -140,7 +140,10 @@ def content_digest(*arrays: np.ndarray | None) -> str:
 def verify_checksum(meta: Mapping[str, Any], path: Path, *arrays: np.ndarray | None) -> None:
     """A one-line DataError when the table's content does not match the checksum it was written with."""
     expected = meta.get("checksum")
-    if expected is not None and content_digest(*arrays) != expected:
+    if not isinstance(expected, str):
+        raise DataError(f"{path}: no content checksum in its metadata (edited, or not written by wganvo; "
+                        "run its stage again)")
+    if content_digest(*arrays) != expected:
         raise DataError(f"{path}: its content does not match its checksum (the file is corrupt; run its stage again)")
 
 

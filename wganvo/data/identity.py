@@ -7,18 +7,25 @@
 A model records the identity of every table it was trained on, a checkpoint resumes only on the
 same bytes (the fingerprint of the identities), and MLflow shows them as the run's datasets: the
 SHA-256 as the dataset digest and the MD5, which is the hash DVC records for the file in dvc.lock.
-The name on disk is never trusted: `sequence` and `mirrored` come from the table's metadata.
+The name on disk is never trusted: `sequence` and `mirrored` come from the table's metadata, and what
+decides whether two tables share data is their content: the `checksum` of their data (stored in the
+table, verified when it is opened; metadata edits leave it unchanged) and, frame by frame, the
+`frame_digests` of their images (a prefix or a part of a table, mirrored or not, shares them).
 """
 
 from __future__ import annotations
 
+import base64
 import hashlib
 import os
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+import numpy as np
+
 from wganvo.data.frames import FrameTable
 from wganvo.data.points import PointTable
+from wganvo.errors import DataError
 
 CHUNK = 1 << 22
 
@@ -44,6 +51,7 @@ def table_identity(table: FrameTable | PointTable) -> dict[str, Any]:
         "sequence": table.sequence,
         "mirrored": table.mirrored,
         "rows": len(table),
+        "checksum": table.metadata["checksum"],  # of the data alone: a metadata edit leaves it unchanged
     }
     if isinstance(table, FrameTable):
         out["image_size"] = list(table.image_size)
@@ -66,4 +74,36 @@ def sequences_of(identities: Iterable[Mapping[str, Any]]) -> set[str]:
 
 def short(identity: Mapping[str, Any]) -> dict[str, Any]:
     """What an exported model keeps of a table's identity (no path: the file may move)."""
-    return {k: identity[k] for k in ("name", "sequence", "mirrored", "rows", "sha256")}
+    return {k: identity[k] for k in ("name", "sequence", "mirrored", "rows", "checksum", "sha256")}
+
+
+def frame_digests(images: np.ndarray) -> np.ndarray:
+    """(N, H, W) uint8 -> sorted unique uint64 digests of the frames, the same for a frame and its
+    mirror image (the smaller of the two BLAKE2b digests); uniform frames (a blank image could be
+    anyone's) are left out. Two tables share frames exactly when these sets meet (~20 us a frame)."""
+    out = []
+    for image in images:
+        if image.size == 0 or image.min() == image.max():
+            continue
+        a = hashlib.blake2b(np.ascontiguousarray(image).tobytes(), digest_size=8).digest()
+        b = hashlib.blake2b(np.ascontiguousarray(image[:, ::-1]).tobytes(), digest_size=8).digest()
+        out.append(int.from_bytes(min(a, b), "little"))
+    return np.unique(np.asarray(out, dtype=np.uint64))
+
+
+def pack_digests(digests: np.ndarray) -> str:
+    """Frame digests as text (base64 of their bytes): JSON-able, for a model's meta (8 bytes a frame)."""
+    return base64.b64encode(np.asarray(digests, dtype="<u8").tobytes()).decode("ascii")
+
+
+def unpack_digests(text: object, path: str | os.PathLike[str]) -> np.ndarray:
+    """The digests `pack_digests` wrote; a DataError naming `path` when the text is not that."""
+    try:
+        if not isinstance(text, str):
+            raise ValueError(type(text).__name__)
+        raw = base64.b64decode(text.encode("ascii"), validate=True)
+        if len(raw) % 8:
+            raise ValueError("length")
+    except (ValueError, UnicodeEncodeError):
+        raise DataError(f"{path}: its frame_digests are not what finetune writes (the file was edited?)") from None
+    return np.frombuffer(raw, dtype="<u8").astype(np.uint64)

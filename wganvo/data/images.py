@@ -12,12 +12,12 @@ import os
 import zlib
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
-from pathlib import Path
 
 import cv2
 import numpy as np
 
 from wganvo.errors import DataError
+from wganvo.fsutil import read_bytes
 from wganvo.progress import ProgressFn
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -53,19 +53,78 @@ def check_png(data: bytes | memoryview, path: str | os.PathLike[str]) -> None:
         pos = end
 
 
+_PNG_COLOUR = {0: "grey", 2: "colour (RGB)", 3: "palette", 4: "grey + alpha", 6: "colour (RGBA)"}
+
+
+def check_grey_header(data: bytes | memoryview, path: str | os.PathLike[str]) -> None:
+    """A grey camera's frame is an 8-bit grey PNG: its IHDR (bytes 8..33) says so, or a DataError.
+
+    Decoding with IMREAD_GRAYSCALE would quietly turn a colour frame grey and a 16-bit one into its
+    high byte: a frame of another camera, or another format, never reaches the network unnoticed."""
+    head = bytes(memoryview(data)[:33])
+    if len(head) < 33 or head[12:16] != b"IHDR":
+        raise DataError(f"{path}: truncated PNG (no IHDR chunk)")
+    depth, colour = head[24], head[25]
+    if (depth, colour) != (8, 0):
+        kind = f"{depth}-bit {_PNG_COLOUR.get(colour, f'colour type {colour}')}"
+        raise DataError(f"{path}: a {kind} PNG, but a grey camera's frames are 8-bit grey")
+
+
 def read_grey(path: str | os.PathLike[str]) -> np.ndarray:
-    """(H, W) uint8 grey image of a PNG file; DataError naming the file when missing or corrupt."""
-    try:
-        data = Path(path).read_bytes()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such image") from None
-    except IsADirectoryError:
-        raise DataError(f"{path}: is a folder, expected a PNG image") from None
+    """(H, W) uint8 grey image of an 8-bit grey PNG file; DataError naming the file when missing,
+    corrupt or of another kind (colour, 16-bit). Decoded from bytes: OpenCV never sees the name."""
+    data = read_bytes(path, "image")
     check_png(data, path)
+    check_grey_header(data, path)
     image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_GRAYSCALE)
     if image is None:
         raise DataError(f"{path}: cannot decode the PNG image")
     return image
+
+
+def opencv_path(path: str | os.PathLike[str]) -> str:
+    """`path` as the str an OpenCV function may be given: OpenCV's Python binding crashes the process
+    (SIGSEGV, no message) on a name that is not UTF-8, so such a name is one DataError line instead.
+    Only for what OpenCV must open itself (a video); images are decoded from bytes."""
+    text = os.fspath(path)
+    try:
+        text.encode("utf-8")
+    except UnicodeEncodeError:
+        raise DataError(f"{text!r}: the file name is not UTF-8, which OpenCV cannot open (rename it)") from None
+    return text
+
+
+def check_jpeg(data: bytes | memoryview, path: str | os.PathLike[str]) -> None:
+    """A JPEG starts with SOI and ends with EOI (after optional padding); libjpeg decodes a truncated
+    one anyway, grey below the cut, with only a warning on stderr."""
+    view = bytes(data[:2]), bytes(data[-64:]).rstrip(b"\x00\r\n ")
+    if view[0] != b"\xff\xd8":
+        raise DataError(f"{path}: not a JPEG file (bad signature)")
+    if not view[1].endswith(b"\xff\xd9"):
+        raise DataError(f"{path}: truncated JPEG ({len(data)} bytes, no end-of-image marker)")
+
+
+def read_image_grey(path: str | os.PathLike[str]) -> np.ndarray:
+    """(H, W) uint8 grey image of any 8-bit image file OpenCV decodes (colour is converted, as a video's
+    frames are); one DataError line naming the file when it is missing, truncated, undecodable or
+    not 8-bit. Decoded from bytes: OpenCV never sees the file name."""
+    data = read_bytes(path, "image")
+    suffix = os.path.splitext(os.fspath(path))[1].lower()
+    if suffix == ".png":
+        check_png(data, path)
+    elif suffix in (".jpg", ".jpeg"):
+        check_jpeg(data, path)
+    image = cv2.imdecode(np.frombuffer(data, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    if image is None:
+        raise DataError(f"{path}: not a readable image")
+    if image.dtype != np.uint8:
+        raise DataError(f"{path}: a {image.dtype} image ({image.dtype.itemsize * 8}-bit), expected 8-bit")
+    if image.ndim == 3 and image.shape[2] == 1:
+        image = image[:, :, 0]
+    elif image.ndim == 3:
+        code = cv2.COLOR_BGRA2GRAY if image.shape[2] == 4 else cv2.COLOR_BGR2GRAY
+        image = cv2.cvtColor(image, code)
+    return np.ascontiguousarray(image)
 
 
 # --------------------------------------------------------------------------------------------

@@ -25,7 +25,7 @@ import numpy as np
 
 from wganvo.config import KITTI_CAMERAS
 from wganvo.errors import DataError, where
-from wganvo.fsutil import atomic_open
+from wganvo.fsutil import atomic_open, read_text
 from wganvo.geometry.se3 import from_kitti_rows, orthonormality_error, to_kitti_rows
 
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted in a pose file
@@ -65,12 +65,7 @@ def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True, li
     """Read a KITTI pose file (12 numbers a line, or 13 with a leading frame index); with `limit` > 0,
     only its first `limit` poses (the lines after them are not parsed)."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such pose file") from None
-    except UnicodeDecodeError:
-        raise DataError(f"{path}: not a text file") from None
+    text = read_text(path, "pose file")
     rows: list[list[float]] = []
     frames: list[int] = []
     lines: list[int] = []
@@ -232,10 +227,7 @@ def _not_rectified(why: str) -> float:
 def read_calib(path: str | os.PathLike[str]) -> Calibration:
     """Parse calib.txt: lines 'KEY: 12 numbers'. Keys other than P0..P3 and Tr are kept too."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such calibration file") from None
+    text = read_text(path, "calibration file")
     matrices: dict[str, np.ndarray] = {}
     lines: dict[str, int] = {}
     for lineno, raw in enumerate(text.splitlines(), start=1):
@@ -273,10 +265,7 @@ def write_calib(path: str | os.PathLike[str], calib: Mapping[str, np.ndarray]) -
 def read_times(path: str | os.PathLike[str]) -> np.ndarray:
     """times.txt: (N,) float64 seconds, non-decreasing."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise DataError(f"{path}: no such times file") from None
+    text = read_text(path, "times file")
     values = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         tokens = raw.split()

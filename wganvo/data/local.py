@@ -32,11 +32,14 @@ deleted from the user's folder makes DVC fail loudly (a dangling link).
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import stat
 import struct
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
+from wganvo.data.images import check_grey_header, read_grey
 from wganvo.data.kitti import (
     KittiSequence,
     poses_path,
@@ -47,7 +50,7 @@ from wganvo.data.kitti import (
     write_prefix,
 )
 from wganvo.errors import ConfigError, DataError, WganvoError
-from wganvo.fsutil import atomic_dir
+from wganvo.fsutil import atomic_dir, read_bytes
 from wganvo.progress import ProgressFn
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -60,13 +63,19 @@ def png_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     Reads the first 33 bytes (signature and IHDR) and the last 12 (IEND): a file cut short anywhere
     loses its IEND chunk.
     """
-    fd = os.open(path, os.O_RDONLY)
     try:
-        size = os.fstat(fd).st_size
-        head = os.pread(fd, 33, 0)
-        tail = os.pread(fd, 12, max(0, size - 12))
-    finally:
-        os.close(fd)
+        fd = os.open(path, os.O_RDONLY)
+        try:
+            if stat.S_ISDIR(os.fstat(fd).st_mode):
+                raise IsADirectoryError(errno.EISDIR, "is a folder")
+            size = os.fstat(fd).st_size
+            head = os.pread(fd, 33, 0)
+            tail = os.pread(fd, 12, max(0, size - 12))
+        finally:
+            os.close(fd)
+    except OSError as e:
+        read_bytes(path, "PNG frame")  # the one-line message for a dangling link, a loop, a folder, ...
+        raise DataError(f"{path}: cannot read this PNG frame ({e.strerror or e})") from None
     if head[:8] != PNG_SIGNATURE:
         raise DataError(f"{path}: not a PNG file (bad signature)")
     if len(head) < 33 or head[12:16] != b"IHDR":
@@ -76,14 +85,12 @@ def png_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     width, height = struct.unpack(">II", head[16:24])
     if width == 0 or height == 0:
         raise DataError(f"{path}: PNG of size {width}x{height}")
+    check_grey_header(head, path)
     return width, height
 
 
 def _decodes(path: Path) -> None:
-    import cv2
-
-    if cv2.imread(str(path), cv2.IMREAD_UNCHANGED) is None:
-        raise DataError(f"{path}: OpenCV cannot decode this PNG")
+    read_grey(path)  # from bytes: OpenCV never sees the file name (a non-UTF-8 one crashes cv2.imread)
 
 
 def required_calib_keys(cameras: Sequence[str]) -> dict[str, str]:

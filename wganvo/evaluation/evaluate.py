@@ -28,13 +28,13 @@ import torch
 
 from wganvo.config import EvaluateConfig
 from wganvo.data.frames import FrameTable, open_frames
-from wganvo.data.identity import file_digests
+from wganvo.data.identity import frame_digests, unpack_digests
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.kitti_metric import SegmentErrors
 from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown, trajectory_columns
 from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, split_numbers, timing_summary
-from wganvo.fsutil import write_csv, write_json
+from wganvo.fsutil import atomic_paths, write_csv, write_json
 from wganvo.geometry.quaternion import label_to_pose
 from wganvo.geometry.se3 import accumulate
 from wganvo.models import images_to_input, load_pose_model
@@ -124,6 +124,10 @@ def throughput(model: torch.nn.Module, images: np.ndarray, device: torch.device,
     return batch * repeats / (time.perf_counter() - t0)
 
 
+# What a pose model must say about its training for its score to be checked (training/scaffold.py `_meta`).
+PROVENANCE = ("fold", "tables", "frame_digests")
+
+
 def open_evaluation(
     model_path: Path, frames_path: Path, fold: str, device: torch.device, cross: str | None = None
 ) -> tuple[torch.nn.Module, dict[str, Any], FrameTable]:
@@ -132,7 +136,9 @@ def open_evaluation(
     By content, not by file name: the table must say (in its own metadata) that it holds sequence
     `fold` (or `cross`, a sequence of another dataset), unmirrored; the model must have been trained
     for that fold, and none of the tables it was trained on (their identities are in the model
-    file) may hold that sequence (of the same dataset) or these very bytes.
+    file) may hold that sequence (of the same dataset) or this content (the data's checksum), and
+    none of its frames may be among the model's training frames (frame digests: a prefix, a part or
+    a mirror image of a training table). A model without this provenance is refused.
     """
     table = open_frames(frames_path)
     expected = fold if cross is None else cross
@@ -144,19 +150,36 @@ def open_evaluation(
     if (h, w) != IMAGE_SIZE:
         raise DataError(f"{frames_path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]}")
     critic, meta = load_pose_model(model_path, map_location=device)
-    held_out = meta.get("fold")
-    if held_out is not None and str(held_out) != fold:
+    missing = [k for k in PROVENANCE if k not in meta]
+    if missing:
+        raise DataError(
+            f"{model_path}: its provenance lacks {', '.join(missing)} (what it was trained on decides whether "
+            "a score is fair; export it again with this version's finetune)"
+        )
+    held_out = str(meta["fold"])
+    if held_out != fold:
         raise DataError(f"{model_path}: trained for fold {held_out}, evaluated on {fold} (would leak training data)")
-    trained = meta.get("tables") or []
-    # Another dataset's sequence 00 is not the training set's 00: there, only identical bytes leak.
-    seen = [t["name"] for t in trained if str(t.get("sequence")) == fold] if cross is None else []
-    if not seen and trained:
-        sha, _ = file_digests(frames_path)
-        seen = [t["name"] for t in trained if t.get("sha256") == sha]
+    trained = meta["tables"] if isinstance(meta["tables"], list) else []
+    trained = [t for t in trained if isinstance(t, dict)]
+    # By content first: the data's checksum, whatever the metadata says (a relabelled copy has the same).
+    checksum = table.metadata["checksum"]
+    seen = [str(t.get("name")) for t in trained if t.get("checksum") == checksum]
+    # Another dataset's sequence 00 is not the training set's 00: there, only shared content leaks.
+    if cross is None:
+        by_label = [str(t.get("name")) for t in trained if str(t.get("sequence")) == fold]
+        seen += [name for name in by_label if name not in seen]
     if seen:
         raise DataError(
             f"{model_path}: trained on {', '.join(seen)}, which holds the sequence {frames_path} scores "
             f"({expected}): its score would measure training data"
+        )
+    # Frame by frame: a prefix, a part or a mirror image of a training table shares frames with it.
+    scored = frame_digests(table.images)
+    shared = int(np.isin(scored, unpack_digests(meta["frame_digests"], model_path)).sum())
+    if shared:
+        raise DataError(
+            f"{model_path}: {shared} of the {len(scored)} frames of {frames_path} were among its training frames "
+            "(by content): its score would measure training data"
         )
     return critic, meta, table
 
@@ -206,7 +229,7 @@ def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None
     """Write trajectory.txt, metrics.json (numbers), info.json (identifiers), timings.json and
     plots/{trajectory,errors}.png under `out`.
 
-    Each file is written atomically; returns their paths by name.
+    The set appears as a whole or not at all; returns the paths by name.
     """
     out = Path(out)
     paths = {
@@ -220,21 +243,23 @@ def write_outputs(out: Path, ev: Evaluation, extra: dict[str, Any] | None = None
         "t_rel_series": out / "series" / "t_rel_by_length.csv",
         "r_rel_series": out / "series" / "r_rel_by_length.csv",
     }
-    write_poses(paths["trajectory"], ev.poses)
-    numbers, identifiers = split_numbers(ev.metrics(extra))
-    write_json(paths["metrics"], numbers)
-    write_json(paths["info"], identifiers)
-    timings = {"method": ev.method, "device": ev.device, "ms_per_frame": (ev.seconds * 1e3).tolist()}
-    write_json(paths["timings"], timings)
-    head = ev.score.headline
-    plot_trajectories_topdown(
-        paths["trajectory_plot"],
-        ev.gt,
-        {ev.method: ev.poses},
-        title=f"sequence {ev.sequence}: {ev.method}  (t_rel {_fmt(head.t_rel)} %, r_rel {_fmt(head.r_rel)} deg/100m)",
-    )
-    plot_errors_by_length(paths["errors_plot"], head.errors, title=f"sequence {ev.sequence}: {ev.method}, unaligned")
-    write_series(paths, ev.poses, head.errors)
+    names = list(paths)
+    # The files belong together: written aside, renamed into place as a set (fsutil.atomic_paths), so a
+    # failure or a kill never leaves a new trajectory beside old plots or metrics.
+    with atomic_paths([paths[n] for n in names]) as temps:
+        tmp = dict(zip(names, temps, strict=True))
+        write_poses(tmp["trajectory"], ev.poses)
+        numbers, identifiers = split_numbers(ev.metrics(extra))
+        write_json(tmp["metrics"], numbers)
+        write_json(tmp["info"], identifiers)
+        timings = {"method": ev.method, "device": ev.device, "ms_per_frame": (ev.seconds * 1e3).tolist()}
+        write_json(tmp["timings"], timings)
+        head = ev.score.headline
+        scores = f"t_rel {_fmt(head.t_rel)} %, r_rel {_fmt(head.r_rel)} deg/100m"
+        title = f"sequence {ev.sequence}: {ev.method}  ({scores})"
+        plot_trajectories_topdown(tmp["trajectory_plot"], ev.gt, {ev.method: ev.poses}, title=title)
+        plot_errors_by_length(tmp["errors_plot"], head.errors, title=f"sequence {ev.sequence}: {ev.method}, unaligned")
+        write_series(tmp, ev.poses, head.errors)
     return paths
 
 

@@ -18,9 +18,11 @@ import cv2
 import numpy as np
 import torch
 
+from wganvo.data.images import opencv_path, read_image_grey
 from wganvo.data.preprocess import central_crop_box, crop_and_resize
 from wganvo.errors import DataError
 from wganvo.evaluation.evaluate import predict_trajectory
+from wganvo.fsutil import read_bytes
 from wganvo.models.critic import IMAGE_SIZE
 from wganvo.progress import ProgressFn
 
@@ -33,7 +35,11 @@ def list_images(folder: Path) -> list[Path]:
     folder = Path(folder)
     if not folder.is_dir():
         raise DataError(f"{folder}: no such image folder")
-    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES and p.is_file())
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES)
+    for p in files:  # a folder, a dangling link or a link loop where a frame should be
+        if not p.is_file():
+            read_bytes(p, "image")
+            raise DataError(f"{p}: not a regular file, expected an image")
     if len(files) < 2:
         raise DataError(f"{folder}: {len(files)} image(s) found, need at least 2 ({', '.join(IMAGE_SUFFIXES)})")
     return files
@@ -41,14 +47,11 @@ def list_images(folder: Path) -> list[Path]:
 
 def iter_folder(files: list[Path]) -> Iterator[np.ndarray]:
     for path in files:
-        image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-        if image is None:
-            raise DataError(f"{path}: not a readable image")
-        yield image
+        yield read_image_grey(path)
 
 
 def video_frame_count(path: Path) -> int | None:
-    cap = cv2.VideoCapture(str(path))
+    cap = cv2.VideoCapture(opencv_path(path))
     try:
         n = int(cap.get(cv2.CAP_PROP_FRAME_COUNT)) if cap.isOpened() else 0
     finally:
@@ -61,7 +64,7 @@ def iter_video(path: Path) -> Iterator[np.ndarray]:
     path = Path(path)
     if not path.is_file():
         raise DataError(f"{path}: no such video file")
-    cap = cv2.VideoCapture(str(path))
+    cap = cv2.VideoCapture(opencv_path(path))
     if not cap.isOpened():
         raise DataError(f"{path}: OpenCV cannot open this video")
     try:

@@ -59,7 +59,11 @@ def tensor_digest(tree: Any) -> str:
 
 
 def verify_digest(path: Path, tree: Any, expected: str | None, error: type = DataError) -> None:
-    if expected is not None and tensor_digest(tree) != expected:
+    """The weights match the checksum the file was written with; a file without one is refused too
+    (edited, or not written by wganvo): its weights could be anything."""
+    if not isinstance(expected, str):
+        raise error(f"{path}: no checksum of its weights (edited, or not written by wganvo; run its stage again)")
+    if tensor_digest(tree) != expected:
         raise error(f"{path}: its weights do not match their checksum (the file is corrupt)")
 
 

@@ -28,7 +28,7 @@ import torch
 
 from wganvo import tracking
 from wganvo.config import TrainConfig, config_hash, flatten
-from wganvo.data.identity import short, table_identity
+from wganvo.data.identity import frame_digests, pack_digests, short, table_identity
 from wganvo.data.pairs import BatchSampler, PairDataset
 from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
@@ -187,6 +187,9 @@ def _meta(
         meta.update(variant=job.spec.variant, loss=job.spec.loss)
     meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=dataset.names,
                 tables=[short(t) for t in tables])  # fmt: skip
+    # Every frame it saw, by content: evaluate refuses a table sharing any of them, whatever its metadata says.
+    seen = np.unique(np.concatenate([frame_digests(t.images) for t in dataset.tables] or [np.zeros(0, np.uint64)]))
+    meta["frame_digests"] = pack_digests(seen)
     return meta
 
 

@@ -33,7 +33,7 @@ import torch
 from wganvo.config import ModelConfig, to_dict
 from wganvo.data.pairs import PairDataset
 from wganvo.errors import ConfigError
-from wganvo.fsutil import write_png
+from wganvo.fsutil import atomic_paths, write_png
 from wganvo.models import Critic, Generator, load_gan, save_gan, save_pose_model
 from wganvo.training.augment import random_reversal
 from wganvo.training.device import prepare_module
@@ -178,10 +178,16 @@ class Pretrain(Variant):
         return wgan_gp_iteration(m, feed, p.n_critic, p.gp_lambda, self.share)
 
     def export(self, meta: dict[str, Any]) -> None:
-        save_gan(self.job.out.model, self.modules["critic"], self.modules["generator"], self.job.model, meta)
-        if self.job.out.samples is not None:
+        """The GAN and its samples belong together: written aside, renamed into place as a set (the
+        GAN last, the commit point), so a failure never leaves new samples beside an old GAN."""
+        out = self.job.out
+        if out.samples is None:
+            save_gan(out.model, self.modules["critic"], self.modules["generator"], self.job.model, meta)
+            return
+        with atomic_paths([out.samples, out.model]) as (tmp_samples, tmp_model):
+            save_gan(tmp_model, self.modules["critic"], self.modules["generator"], self.job.model, meta)
             sample = generated_grid(self.generator, self.job.pretrain.samples, self.job.train.seed, self.ctx.device)
-            write_png(self.job.out.samples, sample())
+            write_png(tmp_samples, sample())
 
 
 class PoseRegression(Variant):
