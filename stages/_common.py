@@ -24,19 +24,36 @@ def fail(message: str, code: int = 2) -> typer.Exit:
     return typer.Exit(code)
 
 
-def check_ids(**options: str | None) -> None:
-    """Validate command-line ids before they become paths: fold= / sequence= / cross= as sequence ids ('03'),
-    run= as a run name ('wganvo_L_beta'); one ConfigError line naming the option otherwise."""
+def check_ids(**options: str | list[str] | None) -> None:
+    """Validate command-line ids before they become paths: fold= / sequence= / cross= / seq= as sequence ids
+    ('03'; a repeatable option's every value), run= as a run name ('wganvo_L_beta'); one ConfigError line
+    naming the option otherwise."""
     from wganvo.config import sequence_id
     from wganvo.runs import parse_run
 
     for name, value in options.items():
-        if value is None:
-            continue
-        if name == "run":
-            parse_run(value, "--run")
-        else:
-            sequence_id(value, f"--{name}")
+        for one in value if isinstance(value, list | tuple) else [value]:
+            if one is None:
+                continue
+            if name == "run":
+                parse_run(one, "--run")
+            else:
+                sequence_id(one, f"--{name}")
+
+
+DEVICES = ("auto", "cpu", "cuda")
+
+
+def check_options(device: str | None = None, **counts: int | None) -> None:
+    """Command-line numbers and the device, checked before torch loads (seconds) so that a bad value is
+    refused at once: every count >= 1 (`iterations=...`, named `--iterations`), the device one of DEVICES."""
+    from wganvo.errors import ConfigError
+
+    for name, value in counts.items():
+        if value is not None and value < 1:
+            raise ConfigError(f"--{name.replace('_', '-')}: {value}, expected a whole number >= 1")
+    if device is not None and device not in DEVICES:
+        raise ConfigError(f"--device: {device!r}, expected one of {', '.join(DEVICES)}")
 
 
 def stage(fn: F) -> F:
@@ -63,6 +80,12 @@ def stage(fn: F) -> F:
             raise fail(str(e), 1) from None
         except KeyboardInterrupt:
             raise fail("interrupted", 130) from None
+        except OSError as e:  # a path that cannot be used (a file where a folder must be, no permission...)
+            from wganvo.fsutil import PATH_ERRNOS
+
+            if not e.filename or e.errno not in PATH_ERRNOS:
+                raise
+            raise fail(f"{e.filename}: {e.strerror}", 2) from None
         finally:
             with contextlib.suppress(Exception):  # the timing log never fails a stage
                 record_stage(fn.__module__.rsplit(".", 1)[-1], ok)

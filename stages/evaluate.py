@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, echo, progress_bar, stage
+from stages._common import ParamsOption, check_ids, check_options, echo, progress_bar, stage
 
 
 @stage
@@ -28,6 +28,7 @@ def main(
     ] = None,
 ) -> None:
     check_ids(fold=fold, run=run, cross=cross)
+    check_options(device)
     import time
 
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict

@@ -8,7 +8,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import stage
+from stages._common import check_ids, stage
 
 
 class Align(StrEnum):
@@ -29,6 +29,7 @@ def main(
     json_out: Annotated[Path | None, typer.Option("--json", help="write the scores as JSON here")] = None,
     plots: Annotated[Path | None, typer.Option("--plots", help="write per-sequence PNG plots here")] = None,
 ) -> None:
+    check_ids(seq=seq)  # ids, before they become paths: '../gt/00' is no sequence
     import json
 
     from rich.console import Console

@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, echo, stage
+from stages._common import ParamsOption, check_ids, check_options, echo, stage
 from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
 
 
@@ -37,6 +37,7 @@ def main(
     fresh: FreshOption = False,
 ) -> None:
     check_ids(fold=fold)
+    check_options(device, iterations=iterations)
     from wganvo.config import load_params, replace
     from wganvo.numerics import pin
 

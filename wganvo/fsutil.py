@@ -94,9 +94,45 @@ def _parents_undone_on_error(path: Path) -> Iterator[None]:
         raise
 
 
+# Why an output cannot be created where it was asked for: its path, not the machine, is wrong.
+PATH_ERRNOS = (errno.ENOTDIR, errno.EEXIST, errno.EISDIR, errno.EACCES, errno.EPERM, errno.EROFS, errno.ELOOP,
+                errno.ENAMETOOLONG)  # fmt: skip
+
+
+def blocked_output(path: Path, error: OSError) -> OutputError | None:
+    """The one line for an output that cannot be created at `path` (a file where a folder must be, a
+    folder that is not writable, a read-only file system...), or None for other errors."""
+    if error.errno not in PATH_ERRNOS:
+        return None
+    above = path.parent
+    while not above.exists() and not above.is_symlink() and above != above.parent:
+        above = above.parent
+    if above.exists() and not above.is_dir():
+        why = f"{above} is a file, not a folder"
+    elif error.errno in (errno.EACCES, errno.EPERM):
+        why = f"no permission to write in {above}"
+    elif error.errno == errno.EROFS:
+        why = f"{above} is on a read-only file system"
+    else:
+        why = error.strerror or str(error)
+    return OutputError(f"{path}: cannot write this output ({why}); nothing was written")
+
+
+@contextlib.contextmanager
+def _creating(path: Path) -> Iterator[None]:
+    try:
+        yield
+    except OSError as e:
+        blocked = blocked_output(path, e)
+        if blocked is None:
+            raise
+        raise blocked from None
+
+
 def _tmp_sibling(path: Path, suffix: str = "") -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
+    with _creating(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f".{path.name}.", suffix=f".tmp{suffix}", dir=path.parent)
     # mkstemp makes the file 0600; the output gets the permissions any new file of the user gets.
     os.fchmod(fd, 0o666 & ~umask())
     os.close(fd)
@@ -104,7 +140,8 @@ def _tmp_sibling(path: Path, suffix: str = "") -> Path:
 
 
 def _tmp_dir(path: Path, suffix: str) -> Path:
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent))
+    with _creating(path):
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent))
     tmp.chmod(0o777 & ~umask())  # mkdtemp makes it 0700
     return tmp
 
@@ -144,8 +181,10 @@ def atomic_paths(paths: list[str | os.PathLike[str]]) -> Iterator[list[Path]]:
         if path.is_dir() and not path.is_symlink():
             raise DataError(_FOLDER_NOT_FILE.format(path=path))
         remove_stale_temporaries(path)
-    temps = [_tmp_sibling(path, suffix=path.suffix) for path in targets]
+    temps: list[Path] = []
     try:
+        for path in targets:  # one by one: when the second cannot be made, the first is removed again
+            temps.append(_tmp_sibling(path, suffix=path.suffix))
         yield temps
         for path in reversed(targets):
             path.unlink(missing_ok=True)
@@ -178,7 +217,8 @@ def atomic_dir(path: str | os.PathLike[str]) -> Iterator[Path]:
     if path.is_file() and not path.is_symlink():
         raise DataError(f"{path}: is a file, but this output is a folder (move the file away or name another path)")
     with _parents_undone_on_error(path):
-        path.parent.mkdir(parents=True, exist_ok=True)
+        with _creating(path):
+            path.parent.mkdir(parents=True, exist_ok=True)
         remove_stale_temporaries(path)
         tmp = _tmp_dir(path, ".tmp")
         try:

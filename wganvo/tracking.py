@@ -28,6 +28,7 @@ import contextlib
 import json
 import logging
 import os
+import re
 import subprocess
 import tempfile
 import time
@@ -102,6 +103,11 @@ def init_store(uri: str, experiment: str) -> str:
     Safe under concurrent first use: for a SQLite store the work happens under a file lock
     (`mlflow.db-lock` beside the database), so only one process runs MLflow's migrations.
     """
+    if not experiment.strip() or len(experiment) > 500 or _printable(experiment) != experiment:
+        raise ConfigError(
+            f"tracking.experiment: {mlflow_value(experiment, 80)!r} is not a name MLflow stores "
+            "(1 to 500 characters of UTF-8 text, no NUL)"
+        )
     db = sqlite_path(uri)
     if db is None:
         return _get_or_create_experiment(uri, experiment, None)
@@ -302,7 +308,7 @@ class TrackedRun:
         from mlflow.entities import Param
 
         existing = self._client.get_run(self.run_id).data.params
-        items = [(k, _param_text(v)) for k, v in params.items()]
+        items = [(mlflow_key(k), _param_text(v)) for k, v in params.items()]
         new = [Param(k, v) for k, v in items if k not in existing]
         for k in range(0, len(new), 100):  # MLflow's batch limit for params
             _retry(self._client.log_batch, self.run_id, params=new[k : k + 100])
@@ -310,7 +316,7 @@ class TrackedRun:
     def set_tags(self, tags: Mapping[str, Any]) -> None:
         from mlflow.entities import RunTag
 
-        items = [RunTag(k, str(v)) for k, v in tags.items()]
+        items = [RunTag(mlflow_key(k), mlflow_value(v, MAX_TAG)) for k, v in tags.items()]
         for k in range(0, len(items), 100):
             _retry(self._client.log_batch, self.run_id, tags=items[k : k + 100])
 
@@ -318,7 +324,7 @@ class TrackedRun:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        self._metrics.extend(Metric(k, float(v), now, int(step)) for k, v in metrics.items())
+        self._metrics.extend(Metric(mlflow_key(k), float(v), now, int(step)) for k, v in metrics.items())
         if len(self._metrics) >= self._flush_every:
             self.flush()
 
@@ -409,10 +415,37 @@ class TrackedRun:
         _retry(self._client.set_terminated, self.run_id, status)
 
 
+# MLflow's limits (mlflow.utils.validation): longer or other values make it refuse the whole batch.
+MAX_KEY, MAX_PARAM, MAX_TAG = 250, 6000, 8000
+_BAD_KEY_CHARS = re.compile(r"[^/\w.\- :]")
+
+
+def mlflow_key(key: str) -> str:
+    """A param, tag or metric key MLflow accepts: its characters (slashes, alphanumerics, _ . - : and
+    spaces), no empty or `..` path parts, at most 250 characters; others become '_'."""
+    text = _BAD_KEY_CHARS.sub("_", _printable(str(key)))
+    parts = [part if part not in ("", ".", "..") else "_" for part in text.split("/")]
+    return "/".join(parts)[:MAX_KEY] or "_"
+
+
+def mlflow_value(value: Any, limit: int) -> str:
+    """A param or tag value MLflow stores: valid UTF-8 (a non-UTF-8 path's bytes escaped), no NUL,
+    cut to `limit` characters with a note of how much was cut (a path or list that long)."""
+    text = _printable(str(value))
+    if len(text) > limit:
+        note = f"... [{len(text) - limit + 40} more characters]"
+        text = text[: limit - len(note)] + note
+    return text
+
+
+def _printable(text: str) -> str:
+    return text.encode("utf-8", "backslashreplace").decode("utf-8").replace("\x00", "\\0")
+
+
 def _param_text(value: Any) -> str:
     if isinstance(value, list | tuple):
-        return json.dumps(list(value))
-    return str(value)
+        return mlflow_value(json.dumps(list(value)), MAX_PARAM)
+    return mlflow_value(value, MAX_PARAM)
 
 
 def start_run(
@@ -429,7 +462,8 @@ def start_run(
     its own run. A finished run is never reopened (a later experiment must not change what an
     earlier one recorded): continuing it starts a new run tagged `continues_run_id`."""
     client = _client(uri)
-    tags = dict(tags)
+    tags = {mlflow_key(k): mlflow_value(v, MAX_TAG) for k, v in tags.items()}
+    run_name = mlflow_value(run_name, MAX_KEY)
     if resume_run_id:
         try:
             existing = client.get_run(resume_run_id)

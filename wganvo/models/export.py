@@ -107,6 +107,37 @@ def safe_load(path: Path, what: str, error: type = DataError, map_location: str 
         raise error(f"{path}: not a {what} of this project ({why})") from None
 
 
+def _is_state(value: Any) -> bool:
+    return isinstance(value, dict) and all(isinstance(k, str) and isinstance(v, torch.Tensor) for k, v in value.items())
+
+
+# What a file's entries must be, by kind: a well-formed file with a wrong inner type (a list where
+# the weights go, a number for the config) is one line, not a traceback from deep in torch.
+_KINDS: dict[str, tuple[str, Any]] = {
+    "state": ("a state dict (names -> tensors)", _is_state),
+    "states": ("state dicts by module", lambda v: isinstance(v, dict) and all(_is_state(x) for x in v.values())),
+    "dict": ("a mapping", lambda v: isinstance(v, dict) and all(isinstance(k, str) for k in v)),
+    "str": ("text", lambda v: isinstance(v, str)),
+    "int": ("a whole number", lambda v: isinstance(v, int) and not isinstance(v, bool)),
+}
+
+
+def check_layout(path: Path, blob: Mapping[str, Any], layout: Mapping[str, str], error: type = DataError) -> None:
+    """Every key of `layout` is in `blob` with the kind it names (`_KINDS`); one `error` line otherwise."""
+    for key, kind in layout.items():
+        what, ok = _KINDS[kind]
+        if key not in blob:
+            raise error(f"{path}: no {key!r} entry (edited, or not written by wganvo)")
+        if not ok(blob[key]):
+            raise error(f"{path}: its {key!r} entry is {type(blob[key]).__name__}, expected {what} (edited?)")
+
+
+_LAYOUTS = {
+    POSE_FORMAT: {"model": "dict", "state_dict": "state", "meta": "dict", "checksum": "str"},
+    GAN_FORMAT: {"model": "dict", "critic": "state", "generator": "state", "meta": "dict", "checksum": "str"},
+}
+
+
 def _read(path: Path, fmt: str, map_location: str | torch.device) -> dict[str, Any]:
     blob = safe_load(path, "model file", DataError, map_location)
     if not isinstance(blob, dict) or blob.get("format") != fmt:
@@ -114,6 +145,7 @@ def _read(path: Path, fmt: str, map_location: str | torch.device) -> dict[str, A
         raise DataError(f"{path}: expected a {fmt} file, found {found!r}")
     if blob.get("version") != VERSION:
         raise DataError(f"{path}: {fmt} version {blob.get('version')}, this code reads {VERSION}")
+    check_layout(path, blob, _LAYOUTS[fmt])
     return blob
 
 

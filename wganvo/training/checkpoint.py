@@ -32,10 +32,12 @@ import torch
 
 from wganvo.errors import TrainingError
 from wganvo.fsutil import atomic_path
-from wganvo.models.export import safe_load, tensor_digest, verify_digest
+from wganvo.models.export import check_layout, safe_load, tensor_digest, verify_digest
 
 FORMAT = "wganvo-checkpoint"
 VERSION = 1
+LAYOUT = {"step": "int", "models": "states", "optimizers": "dict", "rng": "dict", "sampler": "dict",
+          "config": "dict", "identity": "dict", "checksum": "str"}  # fmt: skip
 _NAME_RE = re.compile(r"^step_(\d+)\.pt$")
 
 
@@ -133,6 +135,9 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
         raise TrainingError(f"{path}: not a wganvo training checkpoint")
     if blob.get("version") != VERSION:
         raise TrainingError(f"{path}: checkpoint version {blob.get('version')}, this code reads {VERSION}")
+    check_layout(path, blob, LAYOUT, TrainingError)
+    if blob["step"] < 0:
+        raise TrainingError(f"{path}: step {blob['step']} (edited?)")
     tensors = {"models": blob.get("models"), "optimizers": blob.get("optimizers")}
     verify_digest(path, tensors, blob.get("checksum"), TrainingError)
     return Checkpoint(
@@ -143,7 +148,7 @@ def load_checkpoint(path: str | os.PathLike[str], map_location: str | torch.devi
         sampler=blob["sampler"],
         config=blob["config"],
         identity=blob["identity"],
-        extra=blob.get("extra", {}),
+        extra=blob["extra"] if isinstance(blob.get("extra"), dict) else {},
     )
 
 

@@ -120,13 +120,19 @@ class TrainState:
         for name, opt in self.optimizers.items():
             if name not in ckpt.optimizers:
                 raise TrainingError(f"{path}: checkpoint has no {name} optimiser state")
-            opt.load_state_dict(ckpt.optimizers[name])
+            try:
+                opt.load_state_dict(ckpt.optimizers[name])
+            except Exception as e:  # a crafted or edited file: wrong inner types, torch raises anything
+                raise TrainingError(f"{path}: {name} optimiser state does not fit ({type(e).__name__})") from None
         try:
             self.feed.load_state_dict(ckpt.sampler)
-        except (ValueError, KeyError) as e:
-            raise TrainingError(f"{path}: sampler state does not fit ({e})") from None
-        ranks = ckpt.rng["ranks"]
-        restore_rng(ranks[ctx.rank] if len(ranks) == ctx.world_size else ranks[0])
+        except Exception as e:
+            raise TrainingError(f"{path}: sampler state does not fit ({type(e).__name__}: {e})") from None
+        try:
+            ranks = ckpt.rng["ranks"]
+            restore_rng(ranks[ctx.rank] if len(ranks) == ctx.world_size else ranks[0])
+        except Exception as e:
+            raise TrainingError(f"{path}: random-generator state does not fit ({type(e).__name__})") from None
         self.extra.update(ckpt.extra)
         self.step = ckpt.step
 
