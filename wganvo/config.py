@@ -30,7 +30,7 @@ from wganvo.runs import parse_run
 # Marks a string field as a KITTI-style sequence id ('00', '08', '21').
 SEQUENCE_ID = "sequence_id"
 SequenceId = Annotated[str, SEQUENCE_ID]
-_SEQUENCE_ID_RE = re.compile(r"^\d{2}$")
+_SEQUENCE_ID_RE = re.compile(r"[0-9]{2}")  # fullmatch, ASCII: "$" lets "00\n" through, \d lets "٠٠" through
 
 KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # sequences with ground truth
 KITTI_ALL_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(22))  # 00-21
@@ -454,7 +454,7 @@ def _convert_sequence_id(value: Any, path: str) -> str:
             f"{path}: expected a quoted sequence id such as '{value:02d}', got the number {value} "
             f"(YAML reads unquoted {value:02d} as a number; write '{value:02d}')"
         )
-    if not isinstance(value, str) or not _SEQUENCE_ID_RE.match(value):
+    if not isinstance(value, str) or not _SEQUENCE_ID_RE.fullmatch(value):
         raise ConfigError(f"{path}: expected a two-digit sequence id such as '08', got {_describe(value)}")
     return value
 
