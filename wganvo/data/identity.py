@@ -80,7 +80,7 @@ def short(identity: Mapping[str, Any]) -> dict[str, Any]:
 def frame_digests(images: np.ndarray) -> np.ndarray:
     """(N, H, W) uint8 -> sorted unique uint64 digests of the frames, the same for a frame and its
     mirror image (the smaller of the two BLAKE2b digests); uniform frames (a blank image could be
-    anyone's) are left out. Two tables share frames exactly when these sets meet (~20 us a frame)."""
+    anyone's) are left out. Two tables share frames exactly when these sets meet (~0.1 ms a frame)."""
     out = []
     for image in images:
         if image.size == 0 or image.min() == image.max():
