@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, echo, stage
+from stages._common import ParamsOption, check_ids, check_options, echo, stage
 from stages._training import (
     CheckpointsOption,
     CurvesOption,
@@ -52,6 +52,7 @@ def main(
     fresh: FreshOption = False,
 ) -> None:
     check_ids(fold=fold, run=run)
+    check_options(device, iterations=iterations)
     result = train_run(
         params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
         description=f"finetune {fold} {run}",

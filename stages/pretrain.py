@@ -12,7 +12,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, echo, stage
+from stages._common import ParamsOption, check_ids, check_options, echo, stage
 from stages._training import (
     CheckpointsOption,
     CurvesOption,
@@ -46,6 +46,7 @@ def main(
     fresh: FreshOption = False,
 ) -> None:
     check_ids(fold=fold)
+    check_options(device, iterations=iterations)
     result = train_run(
         params, fold=fold, run="pretrain", frames=frames, description=f"pretrain {fold}",
         outputs={"model": model, "checkpoints": checkpoints, "samples": samples, "curves": curves},

@@ -13,7 +13,9 @@ Artifacts of a SQLite store go to `<store folder>/mlartifacts/` (absolute), neve
 Concurrency. `init_store` creates the database (MLflow runs its schema migrations on first use)
 and the experiment under a file lock beside the database, so parallel `dvc repro -s` processes
 never race the first migration; afterwards SQLite serialises the writers (writes are retried a
-few times when the database is busy).
+few times when the database is busy). The database is built aside and renamed into place, so a
+kill during the migrations (seconds) never leaves a half-built `mlflow.db`; a half-built one from
+elsewhere is rebuilt when it holds no runs and upgraded when it does (never deleted).
 
 Runs. `start_run` creates a run (or reopens one by id, to resume), `TrackedRun` logs params,
 buffered metrics, images and files, and `write_run_info` leaves `mlflow_run.json` beside a model
@@ -26,6 +28,7 @@ import contextlib
 import json
 import logging
 import os
+import re
 import subprocess
 import tempfile
 import time
@@ -100,6 +103,11 @@ def init_store(uri: str, experiment: str) -> str:
     Safe under concurrent first use: for a SQLite store the work happens under a file lock
     (`mlflow.db-lock` beside the database), so only one process runs MLflow's migrations.
     """
+    if not experiment.strip() or len(experiment) > 500 or _printable(experiment) != experiment:
+        raise ConfigError(
+            f"tracking.experiment: {mlflow_value(experiment, 80)!r} is not a name MLflow stores "
+            "(1 to 500 characters of UTF-8 text, no NUL)"
+        )
     db = sqlite_path(uri)
     if db is None:
         return _get_or_create_experiment(uri, experiment, None)
@@ -108,8 +116,84 @@ def init_store(uri: str, experiment: str) -> str:
         raise ConfigError(f"tracking store {uri}: folder {db.parent} does not exist")
     from filelock import FileLock
 
+    artifacts = (db.parent / ARTIFACTS_DIR).as_uri()
     with FileLock(str(db) + "-lock", timeout=600):
-        return _get_or_create_experiment(uri, experiment, (db.parent / ARTIFACTS_DIR).as_uri())
+        _ensure_sqlite_store(db, uri, artifacts)
+        return _get_or_create_experiment(uri, experiment, artifacts)
+
+
+def _schema_state(db: Path) -> tuple[str | None, int]:
+    """(alembic revision or None, number of runs) of an SQLite store, read with sqlite3 (no migration)."""
+    import sqlite3
+
+    # Read-write: a writer killed mid-transaction left a hot journal, which SQLite rolls back on open.
+    con = sqlite3.connect(db)
+    try:
+        tables = {r[0] for r in con.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+        revision = None
+        if "alembic_version" in tables:
+            row = con.execute("SELECT version_num FROM alembic_version").fetchone()
+            revision = row[0] if row else None
+        runs = con.execute("SELECT COUNT(*) FROM runs").fetchone()[0] if "runs" in tables else 0
+        return revision, int(runs)
+    except sqlite3.DatabaseError as e:
+        raise ConfigError(f"tracking store {db}: not an SQLite database ({e}); move it away") from None
+    finally:
+        con.close()
+
+
+def _build_store(path: Path, artifacts: str) -> None:
+    """A fresh store with MLflow's full schema at `path` (the migrations run here, seconds)."""
+    from mlflow.store.tracking.sqlalchemy_store import SqlAlchemyStore
+
+    store = SqlAlchemyStore(f"sqlite:///{path}", artifacts)
+    store.engine.dispose()  # closes the file before it is renamed
+
+
+def _ensure_sqlite_store(db: Path, uri: str, artifacts: str) -> None:
+    """Make `db` a complete store. Built aside and renamed into place, so a kill during MLflow's
+    schema migrations leaves no half-built store under the real name; one left by an older
+    version (or another tool) is rebuilt when it holds no runs, upgraded in place when it does
+    (a store with runs is never deleted). Called under the store's lock."""
+    from mlflow.store.db.utils import _get_latest_schema_revision
+
+    from wganvo.fsutil import remove_stale_temporaries
+
+    logging.getLogger("mlflow.store.db.utils").setLevel(logging.WARNING)
+    logging.getLogger("alembic").setLevel(logging.WARNING)
+    remove_stale_temporaries(db)  # a build killed earlier (we hold the lock: nobody else builds)
+    if db.exists() and db.stat().st_size > 0:
+        revision, runs = _schema_state(db)
+        if revision == _get_latest_schema_revision():
+            return
+        if runs:
+            _upgrade_store(db, uri, revision, runs)
+            return
+        # Half-built (a kill during its first migration) and empty: rebuilt below, replacing it.
+    tmp = db.parent / f".{db.name}.{os.getpid()}.tmp"
+    try:
+        _build_store(tmp, artifacts)
+        os.replace(tmp, db)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _upgrade_store(db: Path, uri: str, revision: str | None, runs: int) -> None:
+    """`mlflow db upgrade` on a store that holds runs but an older (or half-migrated) schema."""
+    import sqlalchemy
+    from mlflow.store.db.utils import _upgrade_db
+
+    engine = sqlalchemy.create_engine(f"sqlite:///{db}")
+    try:
+        _upgrade_db(engine)
+    except Exception as e:
+        raise ConfigError(
+            f"tracking store {uri}: holds {runs} run(s) but its schema (revision {revision}) cannot be upgraded "
+            f"({type(e).__name__}); back it up and run `mlflow db upgrade {uri}`"
+        ) from None
+    finally:
+        engine.dispose()
 
 
 def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None) -> str:
@@ -226,7 +310,7 @@ class TrackedRun:
         from mlflow.entities import Param
 
         existing = self._client.get_run(self.run_id).data.params
-        items = [(k, _param_text(v)) for k, v in params.items()]
+        items = [(mlflow_key(k), _param_text(v)) for k, v in params.items()]
         new = [Param(k, v) for k, v in items if k not in existing]
         for k in range(0, len(new), 100):  # MLflow's batch limit for params
             _retry(self._client.log_batch, self.run_id, params=new[k : k + 100])
@@ -234,7 +318,7 @@ class TrackedRun:
     def set_tags(self, tags: Mapping[str, Any]) -> None:
         from mlflow.entities import RunTag
 
-        items = [RunTag(k, str(v)) for k, v in tags.items()]
+        items = [RunTag(mlflow_key(k), mlflow_value(v, MAX_TAG)) for k, v in tags.items()]
         for k in range(0, len(items), 100):
             _retry(self._client.log_batch, self.run_id, tags=items[k : k + 100])
 
@@ -242,7 +326,7 @@ class TrackedRun:
         from mlflow.entities import Metric
 
         now = int(time.time() * 1000)
-        self._metrics.extend(Metric(k, float(v), now, int(step)) for k, v in metrics.items())
+        self._metrics.extend(Metric(mlflow_key(k), float(v), now, int(step)) for k, v in metrics.items())
         if len(self._metrics) >= self._flush_every:
             self.flush()
 
@@ -333,10 +417,37 @@ class TrackedRun:
         _retry(self._client.set_terminated, self.run_id, status)
 
 
+# MLflow's limits (mlflow.utils.validation): longer or other values make it refuse the whole batch.
+MAX_KEY, MAX_PARAM, MAX_TAG = 250, 6000, 8000
+_BAD_KEY_CHARS = re.compile(r"[^/\w.\- :]")
+
+
+def mlflow_key(key: str) -> str:
+    """A param, tag or metric key MLflow accepts: its characters (slashes, alphanumerics, _ . - : and
+    spaces), no empty or `..` path parts, at most 250 characters; others become '_'."""
+    text = _BAD_KEY_CHARS.sub("_", _printable(str(key)))
+    parts = [part if part not in ("", ".", "..") else "_" for part in text.split("/")]
+    return "/".join(parts)[:MAX_KEY] or "_"
+
+
+def mlflow_value(value: Any, limit: int) -> str:
+    """A param or tag value MLflow stores: valid UTF-8 (a non-UTF-8 path's bytes escaped), no NUL,
+    cut to `limit` characters with a note of how much was cut (a path or list that long)."""
+    text = _printable(str(value))
+    if len(text) > limit:
+        note = f"... [{len(text) - limit + 40} more characters]"
+        text = text[: limit - len(note)] + note
+    return text
+
+
+def _printable(text: str) -> str:
+    return text.encode("utf-8", "backslashreplace").decode("utf-8").replace("\x00", "\\0")
+
+
 def _param_text(value: Any) -> str:
     if isinstance(value, list | tuple):
-        return json.dumps(list(value))
-    return str(value)
+        return mlflow_value(json.dumps(list(value)), MAX_PARAM)
+    return mlflow_value(value, MAX_PARAM)
 
 
 def start_run(
@@ -353,7 +464,8 @@ def start_run(
     its own run. A finished run is never reopened (a later experiment must not change what an
     earlier one recorded): continuing it starts a new run tagged `continues_run_id`."""
     client = _client(uri)
-    tags = dict(tags)
+    tags = {mlflow_key(k): mlflow_value(v, MAX_TAG) for k, v in tags.items()}
+    run_name = mlflow_value(run_name, MAX_KEY)
     if resume_run_id:
         try:
             existing = client.get_run(resume_run_id)
