@@ -90,7 +90,7 @@ def external(urls: list[str]) -> list[str]:
     out = []
     for url in urls:
         parts = urlsplit(url)
-        if parts.scheme in ("file", "data", "blob", "about", "chrome", "devtools"):
+        if parts.scheme in ("file", "data", "blob", "about", "chrome", "chrome-untrusted", "devtools"):
             continue
         if (parts.hostname or "") in LOCAL_HOSTS:
             continue

@@ -99,7 +99,7 @@ def test_pretrain_keeps_the_old_gan_and_samples_when_one_fails(tmp_path, monkeyp
     from wganvo.config import ModelConfig
     from wganvo.models import Critic
     from wganvo.models.generator import Generator
-    from wganvo.training import variants
+    from wganvo.training import kinds
 
     cfg = ModelConfig(width=0.125)
     torch.manual_seed(0)
@@ -110,13 +110,13 @@ def test_pretrain_keeps_the_old_gan_and_samples_when_one_fails(tmp_path, monkeyp
         modules={"critic": critic, "generator": generator}, generator=generator,
         ctx=SimpleNamespace(device=torch.device("cpu")),
     )  # fmt: skip
-    variants.Pretrain.export(fake, {"fold": "03"})
+    kinds.Pretrain.export(fake, {"fold": "03"})
     old = _snapshot(tmp_path / "out")
     assert set(old) == {"gan.pt", "samples.png"}
     with torch.no_grad():
         for p in generator.parameters():
             p.add_(1.0)
-    _fail_on(monkeypatch, variants, writer)
+    _fail_on(monkeypatch, kinds, writer)
     with pytest.raises(Injected):
-        variants.Pretrain.export(fake, {"fold": "03"})
+        kinds.Pretrain.export(fake, {"fold": "03"})
     assert _snapshot(tmp_path / "out") == old
