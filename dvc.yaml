@@ -109,11 +109,50 @@ stages:
       outs:
         - data/frames/${item}m.arrow
 
+  features:
+    # SIFT once per frame of both cameras at native resolution, read by triangulate and baselines.
+    foreach: ${data.sequences}
+    do:
+      cmd: >-
+        wganvo features --raw data/raw --sequence ${item} --out data/features/${item}
+      deps:
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/features.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/cores.py
+        - wganvo/data/__init__.py
+        - wganvo/data/features.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
+        - wganvo/data/kitti.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/timings.py
+        - data/raw/sequences/${item}/image_0
+        - data/raw/sequences/${item}/image_1
+      params:
+        - features.features
+        - features.precise_upscale
+        - features.workers
+      outs:
+        - data/features/${item}
+
   triangulate:
     foreach: ${data.sequences}
     do:
       cmd: >-
         wganvo triangulate --raw data/raw --sequence ${item} --frames data/frames/${item}.arrow
+        --features data/features/${item}
         --out data/points/${item}.arrow --out-mirrored data/points/${item}m.arrow
       deps:
         - stages/__init__.py
@@ -123,8 +162,10 @@ stages:
         - wganvo/config.py
         - wganvo/cores.py
         - wganvo/data/__init__.py
+        - wganvo/data/features.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
+        - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
         - wganvo/data/points.py
         - wganvo/data/triangulate.py
@@ -138,12 +179,10 @@ stages:
         - wganvo/progress.py
         - wganvo/runs.py
         - wganvo/timings.py
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
         - data/frames/${item}.arrow
+        - data/features/${item}
       params:
-        - triangulate.features
         - triangulate.ratio
         - triangulate.max_dy
         - triangulate.min_depth
@@ -364,15 +403,20 @@ stages:
     foreach: ${folds}
     do:
       cmd: >-
-        wganvo baselines --raw data/raw --frames data/frames --fold ${item} --out eval/${item}/baselines
+        wganvo baselines --raw data/raw --frames data/frames --features data/features/${item} --fold ${item}
+        --out eval/${item}/baselines
       deps:
         - stages/__init__.py
         - stages/_common.py
         - stages/baselines.py
         - wganvo/__init__.py
         - wganvo/config.py
+        - wganvo/cores.py
         - wganvo/data/__init__.py
+        - wganvo/data/features.py
         - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
@@ -394,13 +438,13 @@ stages:
         - wganvo/runs.py
         - wganvo/timings.py
         - wganvo/tracking.py
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
         - data/raw/poses/${item}.txt
         - data/frames
+        - data/features/${item}
       params:
         - data.sequences
+        - features
         - baselines
         - tracking
       outs:
@@ -523,7 +567,8 @@ stages:
 
   cross_baselines:
     # The baselines on the same cross sequences: constant motion of the fold's training tables,
-    # classical mono and stereo VO on the cross folder's native images.
+    # classical mono and stereo VO on the cross folder's native images (SIFT detected here, as
+    # params' features section says: the cross sequences have no features stage).
     matrix:
       fold: ${folds}
       seq: ${cross.sequences}
@@ -536,8 +581,12 @@ stages:
       - stages/baselines.py
       - wganvo/__init__.py
       - wganvo/config.py
+      - wganvo/cores.py
       - wganvo/data/__init__.py
+      - wganvo/data/features.py
       - wganvo/data/frames.py
+      - wganvo/data/images.py
+      - wganvo/data/keypoints.py
       - wganvo/data/kitti.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
@@ -563,6 +612,7 @@ stages:
       - data/frames
     params:
       - data.sequences
+      - features
       - baselines
       - tracking
     outs:
@@ -585,14 +635,18 @@ stages:
       - stages/report.py
       - wganvo/__init__.py
       - wganvo/config.py
+      - wganvo/cores.py
       - wganvo/data/__init__.py
+      - wganvo/data/features.py
+      - wganvo/data/frames.py
+      - wganvo/data/images.py
+      - wganvo/data/keypoints.py
       - wganvo/data/kitti.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
       - wganvo/evaluation/baselines/__init__.py
       - wganvo/evaluation/baselines/constant_motion.py
-      - wganvo/evaluation/baselines/features.py
       - wganvo/evaluation/baselines/mono.py
       - wganvo/evaluation/baselines/sequence.py
       - wganvo/evaluation/baselines/stereo.py

@@ -44,8 +44,12 @@ preprocess:
 mirror:
   paper_translation: false   # true: the paper's eq. 5 (t unchanged; inconsistent with the images)
 
-triangulate:
+features:                    # SIFT once per frame of both cameras (data/features), read by triangulate and baselines
   features: 2000
+  precise_upscale: true      # OpenCV's unbiased upscale (keypoints 0.25 px off without it)
+  workers: 0
+
+triangulate:
   ratio: 0.8
   max_dy: 1.0
   min_depth: 3.0             # m; the ground is >= 6 m away inside the centred crop
@@ -116,7 +120,6 @@ evaluate:
   throughput_batch: 256
 
 baselines:
-  features: 2000             # SIFT features per native-resolution image
   ratio: 0.8                 # Lowe's ratio test
   ransac_threshold: 1.0      # px, essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
   max_dy: 1.0                # px, stereo matches on the same rectified row

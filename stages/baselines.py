@@ -17,6 +17,10 @@ def main(
     frames: Annotated[Path, typer.Option("--frames", help="folder of the frames tables (XX.arrow, XXm.arrow)")],
     fold: Annotated[str, typer.Option("--fold", help="held-out sequence id, e.g. 03")],
     out: Annotated[Path, typer.Option("--out", help="output folder, e.g. eval/03/baselines")],
+    features: Annotated[
+        Path | None,
+        typer.Option("--features", help="the scored sequence's features tables (data/features/XX); none: detect"),
+    ] = None,
     params: ParamsOption = Path("params.yaml"),
     track: Annotated[bool, typer.Option("--track/--no-track", help="log to MLflow")] = True,
     sequence: Annotated[
@@ -28,6 +32,7 @@ def main(
     import time
 
     from wganvo.config import config_hash, flatten, load_params, to_dict
+    from wganvo.data.features import DetectOptions
     from wganvo.data.kitti import list_frames, sequence_dir
     from wganvo.evaluation import record
     from wganvo.evaluation.baselines.fold import run_fold_baselines, write_fold_outputs
@@ -39,7 +44,9 @@ def main(
     n_left, n_right = (len(list_frames(c)) if c.is_dir() else 0 for c in cams)
     steps = 2 * n_left + 2 * min(n_left, n_right) - 2
     handles = {}
-    params_hash = config_hash({"sequences": list(p.data.sequences), "baselines": to_dict(cfg)})
+    params_hash = config_hash(
+        {"sequences": list(p.data.sequences), "features": to_dict(p.features), "baselines": to_dict(cfg)}
+    )
     if track:
         from wganvo.evaluation.baselines.sequence import METHODS
 
@@ -52,7 +59,8 @@ def main(
             stack.enter_context(record.tracked(handle))
         label = f"baselines {fold}" + (f" on {sequence}" if sequence else "")
         with progress_bar(label, steps if n_left else None, "steps") as advance:
-            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, progress=advance, scored=sequence)
+            found = features or DetectOptions(p.features.features, p.features.precise_upscale)
+            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, found, advance, scored=sequence)
         paths = write_fold_outputs(out, result)
         metrics = result.metrics()
         for name, m in metrics.items():

@@ -26,6 +26,7 @@ COMMANDS = {
     "download": "stages.download",
     "preprocess": "stages.preprocess",
     "mirror": "stages.mirror",
+    "features": "stages.features",
     "triangulate": "stages.triangulate",
     "pretrain": "stages.pretrain",
     "finetune": "stages.finetune",

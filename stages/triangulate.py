@@ -15,6 +15,7 @@ def main(
     raw: Annotated[Path, typer.Option("--raw", help="KITTI odometry folder (holds sequences/)")],
     sequence: Annotated[str, typer.Option("--sequence", help="sequence id, e.g. 08")],
     frames: Annotated[Path, typer.Option("--frames", help="the sequence's frames table (gives the crop box)")],
+    features: Annotated[Path, typer.Option("--features", help="the sequence's features tables (data/features/XX)")],
     out: Annotated[Path, typer.Option("--out", help="points table to write (XX.arrow)")],
     out_mirrored: Annotated[Path, typer.Option("--out-mirrored", help="mirrored points table (XXm.arrow)")],
     params: ParamsOption = Path("params.yaml"),
@@ -33,7 +34,7 @@ def main(
     total = len(open_frames(frames))
     start = time.perf_counter()
     with progress_bar(f"triangulate {sequence}", total, "frames") as advance:
-        points, _ = triangulate_sequence(raw, sequence, frames, out, out_mirrored, cfg, progress=advance)
+        points, _ = triangulate_sequence(raw, sequence, frames, features, out, out_mirrored, cfg, progress=advance)
     seconds = time.perf_counter() - start
     counts = points.counts if len(points) else np.zeros(1, np.int32)
     echo(

@@ -168,8 +168,14 @@ class MirrorConfig:
 
 
 @dataclass(frozen=True)
+class FeaturesConfig:
+    features: Count = 2000  # SIFT features per native-resolution image, both cameras
+    precise_upscale: bool = True  # OpenCV's unbiased upscale (data/features.py)
+    workers: Workers = 0  # threads; 0 = one per core
+
+
+@dataclass(frozen=True)
 class TriangulateConfig:
-    features: Count = 2000  # SIFT features per image
     ratio: Fraction = 0.8  # Lowe's ratio test
     max_dy: NonNegative = 1.0  # rectified rows: |y_left - y_right| <= max_dy px
     min_depth: Positive = 3.0  # metres (nearer points are rare in a centred crop; the right-image search shrinks)
@@ -270,7 +276,6 @@ class EvaluateConfig:
 
 @dataclass(frozen=True)
 class BaselinesConfig:
-    features: Count = 2000  # SIFT features per native-resolution image
     ratio: Fraction = 0.8  # Lowe's ratio test
     ransac_threshold: Positive = 1.0  # px: essential-matrix RANSAC (mono) and PnP RANSAC (stereo)
     max_dy: NonNegative = 1.0  # px: stereo matches on the same rectified row
@@ -325,6 +330,7 @@ class Params:
     data: DataConfig = field(default_factory=DataConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     mirror: MirrorConfig = field(default_factory=MirrorConfig)
+    features: FeaturesConfig = field(default_factory=FeaturesConfig)
     triangulate: TriangulateConfig = field(default_factory=TriangulateConfig)
     pairs: PairsConfig = field(default_factory=PairsConfig)
     model: ModelConfig = field(default_factory=ModelConfig)

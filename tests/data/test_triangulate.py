@@ -5,9 +5,10 @@ import numpy as np
 import pytest
 
 from tests.data.kitti_fixture import BASELINE, F, calib, intrinsics, shift_left, texture
+from wganvo.data.features import Features, MatchPolicy, match_ratio
 from wganvo.data.images import read_grey
 from wganvo.data.kitti import read_calib, read_poses
-from wganvo.data.triangulate import ratio_matches, stereo_points, triangulate_stereo
+from wganvo.data.triangulate import stereo_points, triangulate_stereo
 from wganvo.errors import DataError
 from wganvo.geometry.projection import project
 from wganvo.geometry.se3 import inverse, transform_points
@@ -95,7 +96,9 @@ def test_real_kitti_points_land_on_their_matches_in_the_next_frame(shared_kitti)
     sp = stereo_points(left, right, c["P0"], c["P1"])
     keypoints, desc = cv2.SIFT_create(nfeatures=4000).detectAndCompute(nxt, None)
     uv13 = np.array([kp.pt for kp in keypoints])
-    ia, ib = ratio_matches(sp.descriptors, desc, 0.8)
+    pairs = match_ratio(Features(sp.left, sp.descriptors), Features(uv13.astype(np.float32), desc),
+                        MatchPolicy(0.8, one_to_one="none"))  # fmt: skip
+    ia, ib = pairs[:, 0], pairs[:, 1]
     assert len(ia) > 100
     K0 = c.intrinsics("P0")
 
@@ -109,7 +112,8 @@ def test_real_kitti_points_land_on_their_matches_in_the_next_frame(shared_kitti)
 
 def test_sequence_tables_do_not_depend_on_the_thread_count(tmp_path):
     from tests.data.kitti_fixture import write_sequence
-    from wganvo.config import PreprocessConfig, TriangulateConfig
+    from wganvo.config import FeaturesConfig, PreprocessConfig, TriangulateConfig
+    from wganvo.data.keypoints import detect_sequence
     from wganvo.data.preprocess import preprocess_sequence
     from wganvo.data.triangulate import triangulate_sequence
 
@@ -117,9 +121,16 @@ def test_sequence_tables_do_not_depend_on_the_thread_count(tmp_path):
     preprocess_sequence(tmp_path / "raw", "00", tmp_path / "00.arrow", PreprocessConfig())
     blobs = []
     for workers in (1, 2):
-        cfg = TriangulateConfig(features=800, max_points=40, workers=workers)
-        a, m = triangulate_sequence(tmp_path / "raw", "00", tmp_path / "00.arrow", tmp_path / f"{workers}.arrow",
+        feats = tmp_path / f"features{workers}"
+        detect_sequence(tmp_path / "raw", "00", feats, FeaturesConfig(features=800, workers=workers))
+        cfg = TriangulateConfig(max_points=40, workers=workers)
+        a, m = triangulate_sequence(tmp_path / "raw", "00", tmp_path / "00.arrow", feats, tmp_path / f"{workers}.arrow",
                                     tmp_path / f"{workers}m.arrow", cfg)  # fmt: skip
         assert (a.counts == 40).all() and m.mirrored
         blobs.append((a.path.read_bytes(), m.path.read_bytes()))
     assert blobs[0] == blobs[1]
+    from wganvo.data.keypoints import open_features
+
+    for c in ("image_0", "image_1"):  # the same keypoints (the detection times differ)
+        one, two = (open_features(tmp_path / f"features{w}" / f"{c}.arrow") for w in (1, 2))
+        assert one.metadata["checksum"] == two.metadata["checksum"]

@@ -1,30 +1,26 @@
 """Stereo triangulation: 3-D points per frame from the rectified stereo pair (for L_p, paper eq. 7-9).
 
-For each frame, at native resolution: SIFT keypoints in the left and right images; each left
-keypoint is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
-positive disparity) with Lowe's ratio test inside the band and a mutual-best check
-(`band_matches`); then linear triangulation with `cv2.triangulatePoints` and the projection matrices
-P0, P1 of calib.txt, a depth range, and, given the crop box, only points that project inside it
-(those the 128x96 frames see). At most `max_points` are kept, a seeded random subset of the points
-sorted by pixel position, so the choice depends on neither thread timing nor keypoint order.
+For each frame, at native resolution: the SIFT keypoints of the left and right images (detected once
+per frame by the features stage, data/keypoints.py); each left keypoint that can project into the
+crop box is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
+positive disparity) with the `TRIANGULATION` policy of data/features.py: Lowe's ratio test inside
+the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
+whole image, so the ratio test alone passes more wrong matches whose true partner went undetected);
+then linear triangulation with `cv2.triangulatePoints` and the projection matrices P0, P1 of
+calib.txt, a depth range, and, given the crop box, only points that project inside it (those the
+128x96 frames see). At most `max_points` are kept, a seeded random subset of the points sorted by
+pixel position, so the choice depends on neither thread timing nor keypoint order.
 
 Points are in camera-0 coordinates (the frame of P0 = K [I | 0]), metres. The mirrored table holds
 the same points with x -> -x (geometry/mirror.py), as the flipped frames see them. A frame without
 its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 of 300) has no points.
-
-Where the work goes (bench/bench_triangulate.py, profiled on KITTI 00): OpenCV's SIFT is about 90 %
-of a frame, and most of it is the pyramid of the image doubled before detection (Lowe's first
-octave) and the descriptors. So SIFT looks only where a kept point can come from: the box (plus a
-margin) in the left image, and in the right image the box shifted left by the disparities the depth
-range allows. Describing only the keypoints that could survive would need a second SIFT pass
-(`compute` rebuilds the pyramid), which costs more than it saves; the matching, once a 2000 x 2000
-product, is a few candidates per keypoint. Frames run on a thread pool (OpenCV releases the GIL)
-with OpenCV's own pool limited to one thread, and no BLAS product in a worker, so the workers,
-OpenCV's threads and BLAS's threads do not multiply.
+The depth range is applied to the triangulated points, not to the band: a true partner can lie
+outside it, and the ratio test must see it there.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -34,22 +30,15 @@ import numpy as np
 
 from wganvo.config import TriangulateConfig
 from wganvo.cores import resolve_workers
+from wganvo.data.features import TRIANGULATION, DetectOptions, Features, detect, match_band
 from wganvo.data.frames import open_frames
-from wganvo.data.images import map_ordered, read_grey
+from wganvo.data.images import map_ordered
+from wganvo.data.keypoints import features_path, open_features
 from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
 from wganvo.errors import ConfigError, DataError
 from wganvo.geometry.mirror import mirror_points
-from wganvo.geometry.projection import band_candidates
 from wganvo.progress import ProgressFn
-
-SEARCH_MARGIN = 16  # px around a search region, so that SIFT's border does not eat keypoints near the box
-# SIFT doubles the image before detection; by default OpenCV maps the doubled pixel X back to X / 2,
-# which puts every keypoint 0.25 px right of and below where it is in this project's convention
-# (pixel centres at integers): a flipped image's keypoints, flipped back, land 0.5 px off the
-# original's (measured on KITTI 00). The precise upscale maps x to 2x and has no such bias, at the
-# same cost.
-PRECISE_UPSCALE = True
 
 
 @dataclass(frozen=True)
@@ -62,89 +51,6 @@ class StereoPoints:
     descriptors: np.ndarray  # (N, 128) float32 SIFT descriptors of the left keypoints
 
 
-def _sift(
-    image: np.ndarray, features: int, x_range: tuple[int, int], y_range: tuple[int, int]
-) -> tuple[np.ndarray, np.ndarray]:
-    """SIFT keypoint positions (n, 2) float32 and descriptors (n, 128) float32 in the window
-    x_range x y_range of `image` (positions in the whole image's pixels)."""
-    (a, b), (c, d) = x_range, y_range
-    if b - a < 2 or d - c < 2:
-        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
-    sift = cv2.SIFT_create(nfeatures=features, enable_precise_upscale=PRECISE_UPSCALE)
-    keypoints, desc = sift.detectAndCompute(image[c:d, a:b], None)
-    if desc is None or not keypoints:
-        return np.zeros((0, 2), np.float32), np.zeros((0, 128), np.float32)
-    uv = cv2.KeyPoint_convert(keypoints).astype(np.float32).reshape(-1, 2)
-    uv += np.float32([a, c])
-    return uv, desc.astype(np.float32, copy=False)
-
-
-def ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest neighbours a -> b passing Lowe's ratio test: (ia, ib) index arrays.
-
-    Exact squared L2 distances through one matrix product (|a|^2 + |b|^2 - 2 a.b), then the best and
-    second-best per row by two reductions (cheaper than a partial sort). For matching a whole image
-    against another (stereo pairs use `band_matches`).
-    """
-    if len(desc_a) == 0 or len(desc_b) < 2:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    a = np.asarray(desc_a, dtype=np.float32)
-    b = np.asarray(desc_b, dtype=np.float32)
-    d2 = a @ b.T  # (na, nb), built in place below to avoid temporaries
-    d2 *= -2.0
-    d2 += np.einsum("ij,ij->i", a, a)[:, None]
-    d2 += np.einsum("ij,ij->i", b, b)[None, :]
-    rows = np.arange(len(a))
-    best = d2.argmin(axis=1)
-    d_best = d2[rows, best]
-    d2[rows, best] = np.inf
-    d_second = d2.min(axis=1)
-    keep = np.maximum(d_best, 0.0) < (ratio * ratio) * np.maximum(d_second, 0.0)  # squared distances
-    ia = np.flatnonzero(keep)
-    return ia, best[ia]
-
-
-def band_matches(
-    uv_l: np.ndarray, desc_l: np.ndarray, uv_r: np.ndarray, desc_r: np.ndarray, ratio: float, max_dy: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Stereo matches of a rectified pair: each left keypoint against the right keypoints of its row
-    band only (`band_candidates`), Lowe's ratio test between the nearest and the second-nearest of
-    them. A keypoint with a single candidate has no second to compare with: it is dropped (where the
-    true partner was not detected, a lone candidate is a wrong one). A match is kept only if the
-    left keypoint is also the nearest of the right keypoint's own candidates (a mutual best): a
-    band holds fewer distractors than the whole image, so the ratio test alone passes more wrong
-    matches whose true partner went undetected. Returns (il, ir), sorted by il.
-
-    The band is the rectified rows with any positive disparity, not only the disparities a depth
-    range allows: a true partner can lie outside that range (a nearer or farther object), and the
-    ratio test must see it there, or the best wrong candidate inside the range would pass for it.
-    The depth range is applied to the triangulated points afterwards."""
-    li, ri = band_candidates(uv_l, uv_r, max_dy)
-    if len(li) == 0:
-        return li, ri
-    diff = desc_l[li] - desc_r[ri]
-    d2 = np.einsum("ij,ij->i", diff, diff)  # squared descriptor distances of the candidates only
-    order = np.lexsort((d2, li))  # by left keypoint, nearest first
-    li, ri, d2 = li[order], ri[order], d2[order]
-    first = np.ones(len(li), bool)
-    first[1:] = li[1:] != li[:-1]
-    starts = np.flatnonzero(first)
-    nxt = starts + 1
-    has_second = nxt < len(li)
-    has_second[has_second] = li[nxt[has_second]] == li[starts[has_second]]
-    ok = np.zeros(len(starts), bool)
-    ok[has_second] = d2[starts[has_second]] < (ratio * ratio) * d2[nxt[has_second]]
-    il, ir = li[starts[ok]], ri[starts[ok]]
-    # The nearest left keypoint of every right keypoint, over the same candidate pairs.
-    order = np.lexsort((d2, ri))
-    lead = np.ones(len(order), bool)
-    lead[1:] = ri[order[1:]] != ri[order[:-1]]
-    nearest_left = np.full(len(uv_r), -1, np.int64)
-    nearest_left[ri[order[lead]]] = li[order[lead]]
-    mutual = nearest_left[ir] == il
-    return il[mutual], ir[mutual]
-
-
 def stereo_points(
     left: np.ndarray,
     right: np.ndarray,
@@ -152,6 +58,24 @@ def stereo_points(
     P1: np.ndarray,
     *,
     features: int = 2000,
+    precise_upscale: bool = True,
+    **opts,
+) -> StereoPoints:
+    """Triangulate a rectified grey stereo pair (H, W) uint8 with its 3x4 projections P0 (left), P1:
+    SIFT on both images (`detect`), then `features_points` with the other options."""
+    if left.shape != right.shape or left.ndim != 2:
+        raise DataError(f"stereo images must be two grey images of one size, got {left.shape} and {right.shape}")
+    det = DetectOptions(features=features, precise_upscale=precise_upscale)
+    return features_points(detect(left, det), detect(right, det), left.shape, P0, P1, **opts)
+
+
+def features_points(
+    left: Features,
+    right: Features,
+    shape: tuple[int, int],
+    P0: np.ndarray,
+    P1: np.ndarray,
+    *,
     ratio: float = 0.8,
     max_dy: float = 1.0,
     min_depth: float = 1.0,
@@ -160,32 +84,25 @@ def stereo_points(
     max_points: int | None = None,
     seed: int | Sequence[int] = 0,
 ) -> StereoPoints:
-    """Triangulate a rectified grey stereo pair (H, W) uint8 with its 3x4 projections P0 (left), P1.
+    """Triangulate the keypoints of a rectified stereo pair of images of `shape` (H, W) with its 3x4
+    projections P0 (left), P1.
 
     box (x0, y0, w, h): keep only points that project inside it (with P0); None keeps every point.
     max_points: keep a seeded random subset of at most this many (None keeps all).
     """
-    if left.shape != right.shape or left.ndim != 2:
-        raise DataError(f"stereo images must be two grey images of one size, got {left.shape} and {right.shape}")
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
-    fb = stereo_scale(P0, P1)
-    H, W = left.shape
+    stereo_scale(P0, P1)  # refuses a pair that is not rectified
+    H, W = shape
     x0, y0, bw, bh = box if box is not None else (0, 0, W, H)
-    d_min, d_max = fb / max_depth, fb / min_depth  # the disparities the depth range allows
-    # Where a kept point can come from: a left pixel in the box (its projection lies within max_dy / 2
-    # of it), and a right pixel d_min..d_max to its left, on the same rows within max_dy.
-    m = SEARCH_MARGIN + int(np.ceil(max_dy))
-    rows = (max(0, y0 - m), min(H, y0 + bh + m))
-    uv_l, desc_l = _sift(left, features, (max(0, x0 - m), min(W, x0 + bw + m)), rows)
-    right_cols = (max(0, int(np.floor(x0 - d_max)) - m), min(W, int(np.ceil(x0 + bw - d_min)) + m))
-    uv_r, desc_r = _sift(right, features, right_cols, rows)
+    uv_l, desc_l, uv_r = left.points, left.descriptors, right.points
+    # A left keypoint whose point can project into the box (within max_dy / 2 of it).
     near = max_dy / 2 + 0.5
     inside = ((uv_l[:, 0] >= x0 - near) & (uv_l[:, 0] < x0 + bw - 1 + near)
               & (uv_l[:, 1] >= y0 - near) & (uv_l[:, 1] < y0 + bh - 1 + near))  # fmt: skip
     cand = np.flatnonzero(inside)
-    il, ir = band_matches(uv_l[cand], desc_l[cand], uv_r, desc_r, ratio, max_dy)
-    il = cand[il]
+    pairs = match_band(left.subset(cand), right, dataclasses.replace(TRIANGULATION, ratio=ratio), max_dy)
+    il, ir = cand[pairs[:, 0]], pairs[:, 1]
     pl, pr = uv_l[il], uv_r[ir]
     if len(il):
         X = cv2.triangulatePoints(P0, P1, pl.T.astype(np.float64), pr.T.astype(np.float64))
@@ -218,7 +135,8 @@ def stereo_points(
 def triangulate_stereo(left: np.ndarray, right: np.ndarray, P0: np.ndarray, P1: np.ndarray, **opts) -> np.ndarray:
     """(N, 3) float64 points in camera-0 coordinates (metres) of a rectified stereo pair.
 
-    Options as `stereo_points`: features, ratio, max_dy, min_depth, max_depth, box, max_points, seed.
+    Options as `stereo_points` and `features_points`: features, precise_upscale, ratio, max_dy, min_depth,
+    max_depth, box, max_points, seed.
     """
     return stereo_points(left, right, P0, P1, **opts).points
 
@@ -226,7 +144,6 @@ def triangulate_stereo(left: np.ndarray, right: np.ndarray, P0: np.ndarray, P1: 
 def check_config(cfg: TriangulateConfig) -> None:
     """ConfigError naming the key of the first out-of-range `triangulate` value."""
     checks = [
-        ("features", cfg.features >= 1, "at least 1"),
         ("ratio", 0 < cfg.ratio <= 1, "in (0, 1]"),
         ("max_dy", cfg.max_dy >= 0, ">= 0"),
         ("min_depth", cfg.min_depth > 0, "> 0 metres"),
@@ -244,15 +161,17 @@ def triangulate_sequence(
     raw: str | os.PathLike[str],
     sequence: str,
     frames_path: str | os.PathLike[str],
+    features_dir: str | os.PathLike[str],
     out: str | os.PathLike[str],
     out_mirrored: str | os.PathLike[str],
     cfg: TriangulateConfig,
     progress: ProgressFn | None = None,
 ) -> tuple[PointTable, PointTable]:
-    """Triangulate every frame of a raw sequence; write the points table and its mirror atomically.
+    """Triangulate every frame of a raw sequence from its features tables (`features_dir`, the
+    features stage's data/features/XX); write the points table and its mirror atomically.
 
     The crop box comes from the sequence's frames table (`frames_path`), so the points are those its
-    128x96 frames see. Frame k is subsampled with the seed (cfg.seed, k).
+    128x96 frames see. Frame k is subsampled with the seed (cfg.seed, k). Reads calib.txt of `raw`.
     """
     check_config(cfg)
     seq = read_sequence(raw, sequence, cameras=("image_0", "image_1"))
@@ -261,15 +180,23 @@ def triangulate_sequence(
         raise DataError(f"{frames_path}: holds sequence {table.name}, expected {sequence}")
     if len(table) != len(seq):
         raise DataError(f"{frames_path}: {len(table)} frames but {len(seq)} in {seq.path} (preprocess again)")
-    lefts, rights = seq.images["image_0"], seq.images["image_1"]
+    native = table.native_size
     stereo = seq.stereo_frames  # frames 0..stereo-1 have a right image; the others get no points
+    lefts = open_features(features_path(features_dir, "image_0"), sequence, "image_0")
+    rights = open_features(features_path(features_dir, "image_1"), sequence, "image_1")
+    for feats, want in ((lefts, len(seq)), (rights, stereo)):
+        if len(feats) != want:
+            raise DataError(f"{feats.path}: {len(feats)} frames but {want} in {seq.path} (run features again)")
+        if len(feats) and feats.image_size != native:
+            raise DataError(
+                f"{feats.path}: images of {feats.image_size[0]}x{feats.image_size[1]}, but the sequence's frames "
+                f"are {native[0]}x{native[1]} ({frames_path})"
+            )
     if stereo:
         calib = seq.calib()
         P0, P1 = calib["P0"], calib["P1"]
         calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
-    native = table.native_size
     opts = dict(
-        features=cfg.features,
         ratio=cfg.ratio,
         max_dy=cfg.max_dy,
         min_depth=cfg.min_depth,
@@ -277,33 +204,23 @@ def triangulate_sequence(
         box=table.crop_box,
         max_points=cfg.max_points,
     )
+    shape = (native[1], native[0])
     results: list[np.ndarray] = [np.zeros((0, 3), np.float32)] * len(seq)
 
     def one(k: int) -> None:
-        left, right = read_grey(lefts[k]), read_grey(rights[k])
-        for path, image in ((lefts[k], left), (rights[k], right)):
-            if (image.shape[1], image.shape[0]) != native:
-                raise DataError(
-                    f"{path}: image is {image.shape[1]}x{image.shape[0]}, but the sequence's frames are "
-                    f"{native[0]}x{native[1]} ({frames_path})"
-                )
-        pts = stereo_points(left, right, P0, P1, seed=(cfg.seed, int(table.frames[k])), **opts).points
+        seed = (cfg.seed, int(table.frames[k]))
+        pts = features_points(lefts.features(k), rights.features(k), shape, P0, P1, seed=seed, **opts).points
         results[k] = pts.astype(np.float32)
 
-    # With a pool, one OpenCV thread per worker: the pool already keeps every core busy, and
-    # OpenCV's own threads on top cost ~20% (bench/bench_triangulate.py).
+    # Matching is numpy (it releases the GIL in its large operations): a small pool still helps.
     workers = max(1, min(resolve_workers(cfg.workers), stereo))
-    threads = cv2.getNumThreads()
-    if workers > 1:
-        cv2.setNumThreads(1)
-    try:
-        map_ordered(one, stereo, workers, progress)
-    finally:
-        cv2.setNumThreads(threads)
+    map_ordered(one, stereo, workers, progress)
     if progress is not None and len(seq) > stereo:
         progress(len(seq) - stereo)
+    det = lefts.detect_options
     extra = {
-        "features": cfg.features,
+        "features": det.features,
+        "precise_upscale": det.precise_upscale,
         "ratio": cfg.ratio,
         "max_dy": cfg.max_dy,
         "min_depth": cfg.min_depth,

@@ -9,7 +9,7 @@ partners of its first frames). `measure` computes, at native resolution:
   non-overlapping 2x2 blocks (HH has the noise's standard deviation for white noise; texture only
   inflates a minority of the coefficients, which the median ignores);
 - SIFT keypoints per frame, every keypoint OpenCV finds (no cap: how much texture there is);
-- with the classical baselines' features (SIFT capped at `n_features`, baselines/features.py): the
+- with the classical baselines' features (SIFT capped at `n_features`, data/features.py): the
   ratio-test match rate between consecutive left frames (matches / keypoints), the inlier ratio of
   the essential matrix (recoverPose inliers / matches, baselines/mono.py), the stereo matches per
   frame and the depths they triangulate to (baselines/stereo.py);
@@ -38,8 +38,9 @@ import cv2
 import numpy as np
 
 from wganvo.data import kitti
+from wganvo.data.features import DetectOptions, detect, match_ratio
+from wganvo.data.images import read_grey
 from wganvo.errors import DataError
-from wganvo.evaluation.baselines.features import detect, match_temporal
 from wganvo.evaluation.baselines.mono import MonoOptions, estimate_pair, run_mono_vo
 from wganvo.evaluation.baselines.stereo import StereoOptions, run_stereo_vo, triangulate_frame
 from wganvo.evaluation.kitti_metric import score_trajectory, segment_errors, trajectory_distances
@@ -66,28 +67,17 @@ class FrameSet:
 
 def kitti_frames(root: str | Path, sequence: str, frames: int | None = None, name: str = "") -> FrameSet:
     """The left frames of a KITTI-layout sequence (the first `frames`, default all present), the right
-    frames present for a prefix of them, and their ground truth."""
-    folder = kitti.sequence_dir(root, sequence)
-    left_paths = kitti.list_frames(folder / "image_0")
-    right_paths = kitti.list_frames(folder / "image_1") if (folder / "image_1").is_dir() else []
-    if frames is not None:
-        left_paths = left_paths[:frames]
-    right_paths = right_paths[: len(left_paths)]
-    for paths in (left_paths, right_paths):
-        for i, p in enumerate(paths):
-            if p.name != f"{i:06d}.png":
-                raise DataError(f"{p.parent}: frames must run from 000000.png without gaps ({i:06d}.png missing)")
-    if len(left_paths) < 2:
-        raise DataError(f"{folder / 'image_0'}: need at least 2 frames, found {len(left_paths)}")
-    poses = kitti.read_poses(kitti.poses_path(root, sequence))
-    if len(poses) < len(left_paths):
-        raise DataError(f"{kitti.poses_path(root, sequence)}: {len(poses)} poses for {len(left_paths)} frames")
-    calib = kitti.read_calib(folder / "calib.txt")
+    frames present for a prefix of them, and their ground truth (listed by `kitti.read_sequence`)."""
+    seq = kitti.read_sequence(root, sequence, cameras=("image_0", "image_1"), require_poses=True,
+                              max_frames=frames or 0)  # fmt: skip
+    if len(seq) < 2:
+        raise DataError(f"{seq.path / 'image_0'}: need at least 2 frames, found {len(seq)}")
+    calib = seq.calib()
     return FrameSet(
         name=name or f"KITTI {sequence}",
-        left=[_read(p) for p in left_paths],
-        right=[_read(p) for p in right_paths],
-        poses=poses[: len(left_paths)],
+        left=[read_grey(p) for p in seq.images["image_0"]],
+        right=[read_grey(p) for p in seq.images["image_1"]],
+        poses=seq.poses(),
         P0=calib["P0"],
         P1=calib["P1"],
     )
@@ -109,13 +99,6 @@ def synthetic_frames(cfg, sequence: str, frames: int, stereo_frames: int, name: 
             right.append(images["image_1"])
     P = rig.calibration()
     return FrameSet(name or f"synthetic {sequence}", left, right, seq.trajectory.poses, P["P0"], P["P1"])
-
-
-def _read(path: Path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise DataError(f"{path}: not a readable image")
-    return image
 
 
 # --------------------------------------------------------------------------------------------
@@ -225,12 +208,13 @@ def measure(
 
     sift = cv2.SIFT_create()
     keypoints = np.array([len(sift.detect(img, None)) for img in frames.left[::keypoint_every]], float)
-    left = [detect(img, n_features) for img in frames.left]
-    right = [detect(img, n_features) for img in frames.right]
+    opts = DetectOptions(features=n_features)  # as the features stage detects them
+    left = [detect(img, opts) for img in frames.left]
+    right = [detect(img, opts) for img in frames.right]
     say(f"{frames.name}: SIFT on {len(left)} left and {len(right)} right frames")
 
     mono_opts, stereo_opts = MonoOptions(), StereoOptions()
-    matches = [match_temporal(left[i], left[i + 1], mono_opts.ratio) for i in range(n - 1)]
+    matches = [match_ratio(left[i], left[i + 1], mono_opts.policy) for i in range(n - 1)]
     match_rate = np.array([len(m) / max(min(len(left[i]), len(left[i + 1])), 1) for i, m in enumerate(matches)])
     K = frames.P0[:, :3].copy()
     ratios = []

@@ -27,13 +27,21 @@ from pathlib import Path
 import numpy as np
 
 from wganvo.config import BaselinesConfig
+from wganvo.data.features import DetectOptions
 from wganvo.data.frames import open_frames
 from wganvo.data.kitti import read_sequence, write_poses
 from wganvo.data.pairs import check_names, training_tables
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import mean_relative_motion
 from wganvo.evaluation.baselines.mono import MonoOptions
-from wganvo.evaluation.baselines.sequence import METHODS, REPORTED_ALIGNMENT, BaselineResult, run_baselines
+from wganvo.evaluation.baselines.sequence import (
+    METHODS,
+    REPORTED_ALIGNMENT,
+    BaselineResult,
+    detect_features,
+    read_features,
+    run_baselines,
+)
 from wganvo.evaluation.baselines.stereo import StereoOptions
 from wganvo.evaluation.plots import plot_errors_by_length, plot_trajectories_topdown, trajectory_columns
 from wganvo.evaluation.scoring import MethodScore, metrics_dict, score_method, split_numbers, timing_summary
@@ -82,12 +90,14 @@ def run_fold_baselines(
     sequences: Sequence[str],
     held_out: str,
     cfg: BaselinesConfig,
+    features: Path | DetectOptions,
     progress: ProgressFn | None = None,
     scored: str | None = None,
 ) -> FoldBaselines:
     """Run and score every baseline on the held-out sequence `held_out` of `raw` (KITTI layout), or,
     for a cross evaluation, on sequence `scored` of `raw` (another dataset); constant motion always
-    averages the fold's training tables."""
+    averages the fold's training tables. `features`: the folder of the scored sequence's features
+    tables (data/features/XX), or, for a sequence without them, the options to detect SIFT with."""
     tables = [Path(frames_dir) / f"{n}.arrow" for n in training_tables(sequences, held_out, cfg.mirrored)]
     motion = training_motion(tables)
     scored = held_out if scored is None else scored
@@ -101,7 +111,11 @@ def run_fold_baselines(
         min_depth=cfg.min_depth,
         max_depth=cfg.max_depth,
     )
-    results = run_baselines(seq, motion, cfg.features, mono, stereo, progress)
+    if isinstance(features, DetectOptions):
+        feats = detect_features(seq, features, progress)
+    else:
+        feats = read_features(features, seq, progress)
+    results = run_baselines(seq, motion, feats, mono, stereo, progress)
     # The stereo baseline may cover only the first frames (a right camera shorter than the left).
     scores = {
         name: score_method(gt[: len(res.poses)], res.poses, name, REPORTED_ALIGNMENT[name])

@@ -1,7 +1,7 @@
 """Classical monocular feature VO (OpenCV): SIFT, essential matrix with RANSAC, recoverPose.
 
 Per consecutive pair (i, i+1) of the left camera:
-1. SIFT matches with the ratio test (features.py);
+1. SIFT matches with the ratio test (`MonoOptions.policy`, data/features.py);
 2. if the median image motion is below `min_parallax` px the camera is taken to stand still
    (an essential matrix of a zero baseline is meaningless) and the motion is the identity;
 3. `cv2.findEssentialMat` (RANSAC, then a least-median refit on its inliers) and
@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from wganvo.evaluation.baselines.features import Features, match_temporal
+from wganvo.data.features import Features, MatchPolicy, match_ratio
 from wganvo.geometry.se3 import inverse, make_pose
 
 
@@ -37,6 +37,16 @@ class MonoOptions:
     min_inliers: int = 15  # fewer recoverPose inliers: a failure frame
     min_parallax: float = 0.5  # px, median motion below which the camera stands still
     min_common: int = 8  # points shared with the previous pair needed to propagate the scale
+
+    @property
+    def policy(self) -> MatchPolicy:
+        """The baselines' matching rules (the package docstring says why)."""
+        return baseline_policy(self.ratio)
+
+
+def baseline_policy(ratio: float) -> MatchPolicy:
+    """Ratio test, lone candidates accepted, one source per target: the classical VOs' matching."""
+    return MatchPolicy(ratio=ratio, lone=True, one_to_one="unique")
 
 
 @dataclass(frozen=True)
@@ -81,11 +91,11 @@ def estimate_pair(
 
     `matches` (k, 2) are the recoverPose inliers (indices into a and b) and `depths` (k,) their
     depths in camera a at unit baseline (nan where not triangulated). `pairs`: the matches of a
-    and b when already computed (features.match_temporal with the same ratio).
+    and b when already computed (`match_ratio` with `opts.policy`).
     """
     empty = np.zeros((0, 2), np.int64)
     if pairs is None:
-        pairs = match_temporal(a, b, opts.ratio)
+        pairs = match_ratio(a, b, opts.policy)
     if len(pairs) < opts.min_matches:
         return "failure", None, empty, np.zeros(0)
     p1 = a.points[pairs[:, 0]].astype(np.float64)

@@ -1,27 +1,32 @@
 """The three baselines on one KITTI-layout sequence, at native resolution.
 
-`run_baselines` reads the sequence's left and right frames and calib.txt, detects SIFT features
-once per image (the monocular and the stereo baseline share the left features), runs both
-classical VOs, and applies the constant motion of the training set. Where the right camera holds
+`run_baselines` takes the SIFT features of the sequence's left and right frames, read from the
+features stage's tables (`read_features`; the baselines stage detects nothing) or detected here
+(`detect_features`, for a sequence without tables: a cross evaluation, the benchmarks), reads
+calib.txt, runs both classical VOs (the monocular and the stereo baseline share the left features
+and the temporal matches), and applies the constant motion of the training set. Where the right camera holds
 fewer frames than the left (a partial folder), the stereo baseline runs on the frames both have,
 0..M-1, and its trajectory has M poses; `counts["frames"]` says how many frames each method covered.
-Per-frame times are what a method spends on a frame: its feature detection plus its pair
-estimation (the paper's timing boxplot); constant motion costs nothing and has no timings.
+Per-frame times are what a method spends on a frame: its feature detection (as timed when it ran,
+stored in the features tables) plus its pair estimation (the paper's timing boxplot); constant
+motion costs nothing and has no timings.
 """
 
 from __future__ import annotations
 
+import os
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import cv2
 import numpy as np
 
+from wganvo.data.features import DetectOptions, Features, detect, match_ratio
+from wganvo.data.images import read_grey
+from wganvo.data.keypoints import features_path, open_features
 from wganvo.data.kitti import KittiSequence
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import constant_motion_trajectory
-from wganvo.evaluation.baselines.features import Features, detect, match_temporal
 from wganvo.evaluation.baselines.mono import MonoOptions, VOResult, run_mono_vo
 from wganvo.evaluation.baselines.stereo import StereoOptions, run_stereo_vo
 from wganvo.geometry.se3 import accumulate
@@ -41,15 +46,18 @@ class BaselineResult:
     counts: dict[str, int]  # pairs, failures, ...
 
 
-def read_grey(path) -> np.ndarray:
-    image = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if image is None:
-        raise DataError(f"{path}: not a readable image")
-    return image
+@dataclass(frozen=True)
+class SequenceFeatures:
+    """SIFT features of a sequence's left frames (N) and right frames (M), and each detection's seconds."""
+
+    left: Sequence[Features]
+    right: Sequence[Features]
+    left_seconds: np.ndarray  # (N,)
+    right_seconds: np.ndarray  # (M,)
 
 
-def detect_all(
-    paths: Sequence, n_features: int, progress: ProgressFn | None = None
+def _detect_all(
+    paths: Sequence, opts: DetectOptions, progress: ProgressFn | None = None
 ) -> tuple[list[Features], np.ndarray]:
     """SIFT features of every image and the seconds each detection took."""
     features, seconds = [], np.zeros(len(paths))
@@ -61,11 +69,40 @@ def detect_all(
         elif image.shape != size:
             raise DataError(f"{path}: image is {image.shape[1]}x{image.shape[0]}, earlier frames {size[1]}x{size[0]}")
         t0 = time.perf_counter()
-        features.append(detect(image, n_features))
+        features.append(detect(image, opts))
         seconds[k] = time.perf_counter() - t0
         if progress is not None:
             progress(1)
     return features, seconds
+
+
+def detect_features(
+    sequence: KittiSequence, opts: DetectOptions | None = None, progress: ProgressFn | None = None
+) -> SequenceFeatures:
+    """Detect SIFT on every left frame and on the right frames 0..M-1 (progress: one unit per image)."""
+    opts = opts or DetectOptions()
+    left, t_left = _detect_all(sequence.images["image_0"], opts, progress)
+    right, t_right = _detect_all(sequence.images["image_1"][: sequence.stereo_frames], opts, progress)
+    return SequenceFeatures(left, right, t_left, t_right)
+
+
+def read_features(
+    folder: str | os.PathLike[str], sequence: KittiSequence, progress: ProgressFn | None = None
+) -> SequenceFeatures:
+    """The features tables of `sequence` in `folder` (data/features/XX), checked against its frames."""
+    parts = []
+    for camera, n in (("image_0", len(sequence)), ("image_1", sequence.stereo_frames)):
+        table = open_features(features_path(folder, camera), sequence.id, camera)
+        if len(table) != n:
+            raise DataError(f"{table.path}: {len(table)} frames but {n} in {sequence.path} (run features again)")
+        feats = []
+        for k in range(n):
+            feats.append(table.features(k))
+            if progress is not None:
+                progress(1)
+        parts.append((feats, np.array(table.seconds)))
+    (left, t_left), (right, t_right) = parts
+    return SequenceFeatures(left, right, t_left, t_right)
 
 
 def _timed(fn, *args, **kwargs):
@@ -78,14 +115,15 @@ def _timed(fn, *args, **kwargs):
 def run_baselines(
     sequence: KittiSequence,
     training_motion: np.ndarray,
-    n_features: int = 2000,
+    features: SequenceFeatures | None = None,
     mono: MonoOptions | None = None,
     stereo: StereoOptions | None = None,
     progress: ProgressFn | None = None,
 ) -> dict[str, BaselineResult]:
     """Every baseline on `sequence` (needs image_0 and image_1); `training_motion` (4, 4) is the
-    constant-motion baseline's mean relative motion. Progress: one unit per image, then per pair
-    of each VO (2 N + 2 M - 2 in all, M the stereo frames)."""
+    constant-motion baseline's mean relative motion; `features` those of `sequence` (None: detected
+    here with the default `DetectOptions`). Progress: one unit per image detected, then per pair of
+    each VO (2 N + 2 M - 2 in all, M the stereo frames)."""
     for cam in ("image_0", "image_1"):
         if cam not in sequence.images:
             raise DataError(f"{sequence.path}: the stereo baseline needs {cam} (read the sequence with it)")
@@ -100,14 +138,17 @@ def run_baselines(
     P0, P1 = calib["P0"], calib["P1"]
     calib.stereo_scale("P0", "P1")
     K = P0[:, :3].copy()
-    left, t_left = detect_all(sequence.images["image_0"], n_features, progress)
-    right, t_right = detect_all(sequence.images["image_1"][:m], n_features, progress)
+    if features is None:
+        features = detect_features(sequence, progress=progress)
+    left, right, t_left, t_right = features.left, features.right, features.left_seconds, features.right_seconds
+    if len(left) != n or len(right) != m:
+        raise DataError(f"{sequence.path}: features of {len(left)} + {len(right)} frames for {n} + {m}")
 
     # Both VOs match frame i's left features to frame i+1's: match once (mono's ratio test).
     matches, t_match = [], np.zeros(max(n - 1, 0))
     for i in range(n - 1):
         t0 = time.perf_counter()
-        matches.append(match_temporal(left[i], left[i + 1], mono.ratio))
+        matches.append(match_ratio(left[i], left[i + 1], mono.policy))
         t_match[i] = time.perf_counter() - t0
     mono_result, t_mono = _timed(run_mono_vo, left, K, mono, matches=matches)
     if progress is not None:

@@ -2,9 +2,9 @@
 
 Per consecutive pair (i, i+1):
 1. frame i's left and right SIFT features are matched on the same rectified row with positive
-   disparity (features.match_stereo) and triangulated with `cv2.triangulatePoints` from P0 and P1
-   of calib.txt; points outside [min_depth, max_depth] are dropped. The points are expressed in
-   camera 0's coordinates (P0 = K0 [I | t0]; for KITTI t0 = 0);
+   disparity (`match_band` of data/features.py, the baselines' policy) and triangulated with
+   `cv2.triangulatePoints` from P0 and P1 of calib.txt; points outside [min_depth, max_depth] are
+   dropped. The points are expressed in camera 0's coordinates (P0 = K0 [I | t0]; for KITTI t0 = 0);
 2. frame i's left features are matched to frame i+1's left features (ratio test);
 3. `cv2.solvePnPRansac` on the 3-D points of frame i and their pixels in frame i+1 gives
    x_(i+1) = R X_i + t, i.e. T_(i+1)_i, refined on the inliers with Levenberg-Marquardt; the
@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from wganvo.evaluation.baselines.features import Features, match_stereo, match_temporal
-from wganvo.evaluation.baselines.mono import VOResult
+from wganvo.data.features import Features, MatchPolicy, match_band, match_ratio
+from wganvo.evaluation.baselines.mono import VOResult, baseline_policy
 from wganvo.geometry.se3 import inverse, make_pose
 
 
@@ -35,6 +35,11 @@ class StereoOptions:
     max_depth: float = 80.0  # m
     min_matches: int = 12  # fewer 3-D-to-2-D matches: a failure frame
     min_inliers: int = 10  # fewer PnP inliers: a failure frame
+
+    @property
+    def policy(self) -> MatchPolicy:
+        """The baselines' matching rules (the package docstring says why)."""
+        return baseline_policy(self.ratio)
 
 
 @dataclass(frozen=True)
@@ -49,7 +54,7 @@ def triangulate_frame(
     left: Features, right: Features, P0: np.ndarray, P1: np.ndarray, opts: StereoOptions
 ) -> StereoPoints:
     """3-D points of one rectified stereo frame in camera-0 coordinates (metres)."""
-    pairs = match_stereo(left, right, opts.ratio, opts.max_dy)
+    pairs = match_band(left, right, opts.policy, opts.max_dy)
     if len(pairs) == 0:
         return StereoPoints(np.zeros(0, np.int64), np.zeros((0, 3)))
     pl = left.points[pairs[:, 0]].T.astype(np.float64)
@@ -81,7 +86,7 @@ def estimate_pair(
     lookup = np.full(len(a), -1, np.int64)
     lookup[points_a.index] = np.arange(len(points_a.index))
     if pairs is None:
-        pairs = match_temporal(a, b, opts.ratio)
+        pairs = match_ratio(a, b, opts.policy)
     pairs = pairs[lookup[pairs[:, 0]] >= 0] if len(pairs) else pairs
     if len(pairs) < opts.min_matches:
         return None

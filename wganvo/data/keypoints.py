@@ -1,0 +1,227 @@
+"""The features table: every frame's SIFT keypoints and descriptors of one camera, detected once.
+
+`data/features/XX/image_0.arrow` (and `image_1.arrow`), written by the features stage and read by
+triangulation and the classical baselines, hold one row per frame:
+
+    frame        int32                                      frame index (0..N-1; the right camera may have fewer)
+    points       list<fixed_size_list<float32>[2]>          keypoint pixel positions (x, y), whole image
+    descriptors  list<fixed_size_binary[128]>               SIFT descriptors, uint8 (lossless: see below)
+    seconds      float64                                    the detection's time (the baselines' per-frame cost)
+
+and schema metadata (UTF-8 JSON values): `format`, `sequence`, `camera`, `image_size` [w, h], the
+detector settings (`features`, `precise_upscale`) and `checksum` (frames, offsets, points and
+descriptors). OpenCV's SIFT descriptors are float32 holding integers 0..255; `write_features` refuses
+any other value, so the uint8 column loses nothing. `open_features` maps the file (zero-copy).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+import pyarrow as pa
+
+from wganvo.config import FeaturesConfig
+from wganvo.cores import resolve_workers
+from wganvo.data.features import DESCRIPTOR_SIZE, DetectOptions, Features, detect
+from wganvo.data.frames import content_digest, open_ipc, primitive_array, primitive_view, verify_checksum
+from wganvo.data.images import map_ordered, read_grey
+from wganvo.data.kitti import read_sequence
+from wganvo.errors import DataError
+from wganvo.fsutil import atomic_path, atomic_paths
+from wganvo.progress import ProgressFn
+
+CAMERAS = ("image_0", "image_1")
+
+FORMAT = "wganvo.features/1"
+POINTS_TYPE = pa.list_(pa.list_(pa.float32(), 2))
+DESCRIPTORS_TYPE = pa.list_(pa.binary(DESCRIPTOR_SIZE))
+
+
+@dataclass(frozen=True)
+class FeatureTable:
+    """One opened features table; the arrays are read-only views of the memory map."""
+
+    path: Path
+    sequence: str
+    camera: str
+    frames: np.ndarray  # (N,) int32
+    offsets: np.ndarray  # (N + 1,) int32
+    points: np.ndarray  # (T, 2) float32
+    descriptors: np.ndarray  # (T, 128) uint8
+    seconds: np.ndarray  # (N,) float64
+    metadata: Mapping[str, Any]
+
+    @property
+    def detect_options(self) -> DetectOptions:
+        meta = self.metadata
+        return DetectOptions(features=int(meta["features"]), precise_upscale=bool(meta["precise_upscale"]))
+
+    @property
+    def image_size(self) -> tuple[int, int]:
+        w, h = self.metadata["image_size"]
+        return int(w), int(h)
+
+    def features(self, k: int) -> Features:
+        """Row k's keypoints, descriptors as float32 (a copy: what the matcher computes with)."""
+        a, b = self.offsets[k], self.offsets[k + 1]
+        return Features(self.points[a:b], self.descriptors[a:b].astype(np.float32))
+
+    def __len__(self) -> int:
+        return int(self.frames.shape[0])
+
+
+def write_features(path: str | os.PathLike[str], **table: Any) -> None:
+    """Write a features table atomically (arguments as `features_batch`)."""
+    batch = features_batch(**table)
+    with atomic_path(path) as tmp:
+        _write_batch(tmp, batch)
+
+
+def _write_batch(path: Path, batch: pa.RecordBatch) -> None:
+    with pa.OSFile(str(path), "wb") as sink, pa.ipc.new_file(sink, batch.schema) as writer:
+        writer.write_batch(batch)
+
+
+def features_batch(
+    *,
+    sequence: str,
+    camera: str,
+    features: Sequence[Features],
+    seconds: Sequence[float],
+    image_size: tuple[int, int],
+    opts: DetectOptions,
+) -> pa.RecordBatch:
+    """A features table as one record batch: `features[k]` are frame k's."""
+    n = len(features)
+    if len(seconds) != n:
+        raise ValueError(f"write_features: {len(seconds)} times for {n} frames")
+    counts = np.array([len(f) for f in features], dtype=np.int64)
+    offsets = np.zeros(n + 1, dtype=np.int32)
+    np.cumsum(counts, out=offsets[1:])
+    points = np.concatenate([f.points for f in features]) if n else np.zeros((0, 2), np.float32)
+    points = np.ascontiguousarray(points, dtype=np.float32).reshape(-1, 2)
+    raw = np.concatenate([f.descriptors for f in features]) if n else np.zeros((0, DESCRIPTOR_SIZE), np.float32)
+    descriptors = raw.astype(np.uint8)
+    if not np.array_equal(descriptors, raw):  # OpenCV's SIFT rounds to 0..255: anything else would be lost
+        raise ValueError("write_features: descriptors are not integers in 0..255 (not OpenCV SIFT?)")
+    descriptors = np.ascontiguousarray(descriptors)
+    frames = np.arange(n, dtype=np.int32)
+    meta = {
+        "format": FORMAT,
+        "sequence": str(sequence),
+        "camera": str(camera),
+        "image_size": [int(image_size[0]), int(image_size[1])],
+        "features": int(opts.features),
+        "precise_upscale": bool(opts.precise_upscale),
+        "checksum": content_digest(frames, offsets, points, descriptors),
+    }
+    offsets_arr = primitive_array(offsets, pa.int32())
+    points_col = pa.ListArray.from_arrays(
+        offsets_arr, pa.FixedSizeListArray.from_arrays(primitive_array(points.reshape(-1), pa.float32()), 2)
+    )
+    binary = pa.Array.from_buffers(pa.binary(DESCRIPTOR_SIZE), len(descriptors), [None, pa.py_buffer(descriptors)])
+    desc_col = pa.ListArray.from_arrays(offsets_arr, binary)
+    columns = [primitive_array(frames, pa.int32()), points_col, desc_col,
+               primitive_array(np.asarray(seconds, np.float64), pa.float64())]  # fmt: skip
+    batch = pa.record_batch(columns, names=["frame", "points", "descriptors", "seconds"])
+    return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
+
+
+def open_features(
+    path: str | os.PathLike[str], sequence: str | None = None, camera: str | None = None
+) -> FeatureTable:
+    """Open a features table (zero-copy); with `sequence` / `camera`, a DataError unless it holds those."""
+    path = Path(path)
+    batch, meta = open_ipc(path, "features")
+    keys = ("format", "sequence", "camera", "image_size", "features", "precise_upscale")
+    missing = [k for k in keys if k not in meta]
+    if missing or meta["format"] != FORMAT:
+        raise DataError(f"{path}: not a wganvo features table (metadata lacks {', '.join(missing) or 'its format'})")
+    expected = [("frame", pa.int32()), ("points", POINTS_TYPE), ("descriptors", DESCRIPTORS_TYPE),
+                ("seconds", pa.float64())]  # fmt: skip
+    got = [(f.name, f.type) for f in batch.schema]
+    if got != expected:
+        raise DataError(f"{path}: expected columns {expected}, got {got}")
+    if any(col.null_count for col in batch.columns):
+        raise DataError(f"{path}: a column holds nulls (not written by wganvo)")
+    frame, pts, desc, secs = batch.columns
+    offsets = primitive_view(pts.offsets, np.int32)
+    if len(offsets) != len(pts) + 1 or (len(offsets) and offsets[0] != 0):
+        raise DataError(f"{path}: points column is sliced; not written by wganvo")
+    if not np.array_equal(primitive_view(desc.offsets, np.int32), offsets):
+        raise DataError(f"{path}: points and descriptors disagree on the keypoints per frame")
+    points = primitive_view(pts.values.values, np.float32).reshape(-1, 2)
+    total = int(offsets[-1]) if len(offsets) else 0
+    descriptors = np.frombuffer(desc.values.buffers()[1], np.uint8, count=total * DESCRIPTOR_SIZE)
+    descriptors = descriptors.reshape(-1, DESCRIPTOR_SIZE)
+    frames = primitive_view(frame, np.int32)
+    verify_checksum(meta, path, frames, offsets, points, descriptors)
+    table = FeatureTable(path, str(meta["sequence"]), str(meta["camera"]), frames, offsets, points, descriptors,
+                         primitive_view(secs, np.float64), meta)  # fmt: skip
+    for key, want, have in (("sequence", sequence, table.sequence), ("camera", camera, table.camera)):
+        if want is not None and want != have:
+            raise DataError(f"{path}: holds {key} {have}, expected {want}")
+    return table
+
+
+def features_path(folder: str | os.PathLike[str], camera: str) -> Path:
+    """The table of one camera in a sequence's features folder (data/features/XX/image_0.arrow)."""
+    return Path(folder) / f"{camera}.arrow"
+
+
+def detect_sequence(
+    raw: str | os.PathLike[str],
+    sequence: str,
+    out: str | os.PathLike[str],
+    cfg: FeaturesConfig,
+    progress: ProgressFn | None = None,
+) -> dict[str, FeatureTable]:
+    """SIFT on every left frame and every right frame of a raw sequence (the right camera may hold
+    fewer: frames 0..M-1); one table per camera under `out`. Frames run on a thread pool with
+    OpenCV's own pool at one thread, as in triangulation. Progress: one unit per image."""
+    seq = read_sequence(raw, sequence, cameras=CAMERAS)
+    opts = DetectOptions(features=cfg.features, precise_upscale=cfg.precise_upscale)
+    counts = {"image_0": len(seq), "image_1": seq.stereo_frames}
+    workers = max(1, resolve_workers(cfg.workers))
+    threads = cv2.getNumThreads()
+    if workers > 1:
+        cv2.setNumThreads(1)
+    try:
+        tables: dict[str, tuple[list, np.ndarray, tuple[int, int]]] = {}
+        for camera in CAMERAS:
+            paths = seq.images[camera][: counts[camera]]
+            found: list[Features | None] = [None] * len(paths)
+            sizes: list[tuple[int, int] | None] = [None] * len(paths)
+            seconds = np.zeros(len(paths))
+
+            def one(k: int, paths=paths, found=found, sizes=sizes, seconds=seconds) -> None:
+                image = read_grey(paths[k])
+                sizes[k] = (image.shape[1], image.shape[0])
+                t0 = time.perf_counter()
+                found[k] = detect(image, opts)
+                seconds[k] = time.perf_counter() - t0
+
+            map_ordered(one, len(paths), workers, progress)
+            for k, size in enumerate(sizes):
+                if size != sizes[0]:
+                    raise DataError(f"{paths[k]}: image is {size[0]}x{size[1]}, frame 0 is {sizes[0][0]}x{sizes[0][1]}")
+            tables[camera] = (found, seconds, sizes[0] if sizes else (0, 0))
+    finally:
+        cv2.setNumThreads(threads)
+    batches = [
+        features_batch(sequence=sequence, camera=camera, features=found, seconds=seconds, image_size=size, opts=opts)
+        for camera, (found, seconds, size) in tables.items()
+    ]
+    Path(out).mkdir(parents=True, exist_ok=True)
+    with atomic_paths([features_path(out, camera) for camera in CAMERAS]) as tmps:  # both or neither
+        for tmp, batch in zip(tmps, batches, strict=True):
+            _write_batch(tmp, batch)
+    return {camera: open_features(features_path(out, camera), sequence, camera) for camera in CAMERAS}
