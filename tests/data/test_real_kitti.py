@@ -28,15 +28,17 @@ import numpy as np
 import pytest
 
 from tests.conftest import SHARED_KITTI
-from wganvo.config import PreprocessConfig, TriangulateConfig
+from wganvo.config import FeaturesConfig, PreprocessConfig, TriangulateConfig
+from wganvo.data.features import Features, MatchPolicy, match_ratio
 from wganvo.data.frames import FrameTable
 from wganvo.data.images import read_grey
+from wganvo.data.keypoints import detect_sequence
 from wganvo.data.kitti import Calibration, read_calib, read_poses, write_prefix
 from wganvo.data.local import link_local
 from wganvo.data.mirror import mirror_table
 from wganvo.data.points import PointTable
 from wganvo.data.preprocess import preprocess_sequence
-from wganvo.data.triangulate import ratio_matches, stereo_points, triangulate_sequence
+from wganvo.data.triangulate import stereo_points, triangulate_sequence
 from wganvo.geometry.mirror import mirror_intrinsics
 from wganvo.geometry.projection import project
 from wganvo.geometry.se3 import inverse, transform_points
@@ -71,7 +73,7 @@ class Real00:
         if k in self.cache:
             return self.cache[k]
         c = self.cfg
-        sp = stereo_points(self.left(k), self.right(k), self.calib["P0"], self.calib["P1"], features=c.features,
+        sp = stereo_points(self.left(k), self.right(k), self.calib["P0"], self.calib["P1"], features=2000,
                            ratio=c.ratio, max_dy=c.max_dy, min_depth=c.min_depth, max_depth=c.max_depth,
                            box=self.frames.crop_box, max_points=c.max_points, seed=(c.seed, k))  # fmt: skip
         np.testing.assert_array_equal(sp.points.astype(np.float32), self.points.points(k))
@@ -89,7 +91,8 @@ def real00(tmp_path_factory) -> Real00:
     frames = preprocess_sequence(raw, "00", root / "frames/00.arrow", PreprocessConfig())
     mirrored = mirror_table(frames, root / "frames/00m.arrow")
     cfg = TriangulateConfig()
-    points, points_m = triangulate_sequence(raw, "00", frames.path, root / "points/00.arrow",
+    detect_sequence(raw, "00", root / "features/00", FeaturesConfig())
+    points, points_m = triangulate_sequence(raw, "00", frames.path, root / "features/00", root / "points/00.arrow",
                                             root / "points/00m.arrow", cfg)  # fmt: skip
     return Real00(raw, read_calib(raw / "sequences/00/calib.txt"), frames, mirrored, points, points_m, cfg)
 
@@ -100,6 +103,12 @@ _SIFT = cv2.SIFT_create(nfeatures=4000, enable_precise_upscale=True)
 def sift(image: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     keypoints, desc = _SIFT.detectAndCompute(image, None)
     return cv2.KeyPoint_convert(keypoints).reshape(-1, 2).astype(np.float64), desc
+
+
+def ratio_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    a, b = (Features(np.zeros((len(d), 2), np.float32), np.asarray(d, np.float32)) for d in (desc_a, desc_b))
+    pairs = match_ratio(a, b, MatchPolicy(ratio, one_to_one="none"))
+    return pairs[:, 0], pairs[:, 1]
 
 
 def mutual_matches(desc_a: np.ndarray, desc_b: np.ndarray, ratio: float = 0.8) -> tuple[np.ndarray, np.ndarray]:

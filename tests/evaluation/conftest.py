@@ -34,10 +34,10 @@ def corridor(tmp_path_factory) -> Corridor:
 @pytest.fixture(scope="session")
 def corridor_features(corridor):
     """SIFT features of the corridor's left and right frames."""
+    from wganvo.data.features import DetectOptions
     from wganvo.data.kitti import read_sequence
-    from wganvo.evaluation.baselines.sequence import detect_all
+    from wganvo.evaluation.baselines.sequence import detect_features
 
     seq = read_sequence(corridor.root, corridor.sequence, ("image_0", "image_1"), require_poses=True)
-    left, _ = detect_all(seq.images["image_0"], 1000)
-    right, _ = detect_all(seq.images["image_1"], 1000)
-    return seq, left, right
+    found = detect_features(seq, DetectOptions(1000))
+    return seq, list(found.left), list(found.right)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wganvo.data.features import DetectOptions, Features, match_band, match_ratio
 from wganvo.evaluation.baselines import (
     METHODS,
     REPORTED_ALIGNMENT,
@@ -17,7 +18,8 @@ from wganvo.evaluation.baselines import (
     run_stereo_vo,
 )
 from wganvo.evaluation.baselines.constant_motion import project_to_so3
-from wganvo.evaluation.baselines.features import Features, match_stereo, match_temporal
+from wganvo.evaluation.baselines.mono import baseline_policy
+from wganvo.evaluation.baselines.sequence import detect_features
 from wganvo.evaluation.kitti_metric import score_trajectory
 from wganvo.geometry.mirror import mirror_trajectory
 from wganvo.geometry.quaternion import matrix_to_quaternion, quaternion_to_matrix
@@ -88,10 +90,10 @@ def test_stereo_matching_keeps_rows_and_positive_disparity():
     left = _features([[100, 50], [200, 80], [300, 20], [50, 60]], d)
     # right: 0 on the same row with disparity 10; 1 on another row; 2 with negative disparity; 3 fine
     right = _features([[90, 50.5], [190, 90], [310, 20], [20, 60]], d)
-    pairs = match_stereo(left, right, ratio=0.8, max_dy=1.0)
+    pairs = match_band(left, right, baseline_policy(0.8), max_dy=1.0)
     assert pairs.tolist() == [[0, 0], [3, 3]]
     # without the row and disparity constraint the same descriptors would match all four
-    assert len(match_temporal(left, right, ratio=0.8)) == 4
+    assert len(match_ratio(left, right, baseline_policy(0.8))) == 4
 
 
 def test_temporal_matching_is_one_to_one():
@@ -99,12 +101,17 @@ def test_temporal_matching_is_one_to_one():
     d = rng.standard_normal((50, 128)).astype(np.float32)
     a = _features(rng.random((50, 2)) * 100, d)
     b = _features(rng.random((50, 2)) * 100, d[::-1] + 0.01 * rng.standard_normal((50, 128)))
-    pairs = match_temporal(a, b, ratio=0.8)
+    pairs = match_ratio(a, b, baseline_policy(0.8))
     assert len(pairs) == 50
     np.testing.assert_array_equal(pairs[:, 1], 49 - pairs[:, 0])
 
 
 # ---------------------------------------------------------------------------------- classical VO
+
+
+def _run_baselines(seq, motion, progress=None):
+    """The baselines with SIFT (1000 features) detected on the sequence first, as the features stage would."""
+    return run_baselines(seq, motion, detect_features(seq, DetectOptions(1000), progress), progress=progress)
 
 
 def test_mono_vo_recovers_the_path_up_to_scale(corridor_features, corridor):
@@ -180,7 +187,7 @@ def test_run_baselines_on_a_sequence(corridor_features, corridor):
     seq, _, _ = corridor_features
     motion = make_pose(np.eye(3), np.array([0.0, 0.0, 2.8]))
     seen = []
-    results = run_baselines(seq, motion, n_features=1000, progress=seen.append)
+    results = _run_baselines(seq, motion, progress=seen.append)
     n = len(corridor.poses)
     assert sum(seen) == 4 * n - 2
     assert set(results) == set(METHODS) == set(REPORTED_ALIGNMENT)
@@ -217,17 +224,16 @@ def test_a_shorter_right_camera_gives_the_stereo_part(corridor_features, corrido
     os.symlink(seq.poses_path, tmp_path / "poses" / f"{seq.id}.txt")
     short = read_sequence(tmp_path, seq.id, ("image_0", "image_1"), require_poses=True)
     seen = []
-    results = run_baselines(short, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])), n_features=1000,
-                            progress=seen.append)  # fmt: skip
+    results = _run_baselines(short, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])), progress=seen.append)
     n = len(corridor.poses)
     assert sum(seen) == 2 * n + 2 * m - 2
     stereo, mono = results["classical_stereo"], results["classical_mono"]
     assert stereo.poses.shape == (m, 4, 4) and stereo.counts["frames"] == m and len(stereo.seconds) == m - 1
     assert mono.poses.shape == (n, 4, 4) and mono.counts["frames"] == n
     # the stereo part is the same estimate as on the full sequence, frame for frame
-    full = run_baselines(seq, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])), n_features=1000)
+    full = _run_baselines(seq, make_pose(np.eye(3), np.array([0.0, 0.0, 2.8])))
     np.testing.assert_allclose(stereo.poses, full["classical_stereo"].poses[:m])
     for k in range(2, m):
         os.unlink(partial / "image_1" / f"{k:06d}.png")
     with pytest.raises(DataError, match="image_1: 2 right frames; the classical stereo baseline needs at least 3"):
-        run_baselines(read_sequence(tmp_path, seq.id, ("image_0", "image_1")), np.eye(4), n_features=1000)
+        _run_baselines(read_sequence(tmp_path, seq.id, ("image_0", "image_1")), np.eye(4))

@@ -5,20 +5,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from wganvo.data.features import DetectOptions, detect
+from wganvo.data.images import read_grey
 from wganvo.data.kitti import read_calib, read_poses
 from wganvo.evaluation.baselines import MonoOptions, StereoOptions, run_mono_vo
-from wganvo.evaluation.baselines.sequence import detect_all
 from wganvo.evaluation.baselines.stereo import estimate_pair, triangulate_frame
 from wganvo.geometry.se3 import inverse, relative_poses, rotation_angle
 
 pytestmark = pytest.mark.slow  # real frames through SIFT: minutes; `pytest -m "not slow"` skips them
 
 
+def detect_all(paths):
+    """SIFT (2000 features, as the features stage) of every image."""
+    return [detect(read_grey(p), DetectOptions(2000)) for p in paths]
+
+
 def test_stereo_pnp_recovers_the_real_motion_of_sequence_06(shared_kitti):
     seq = shared_kitti / "sequences" / "06"
     calib = read_calib(seq / "calib.txt")
-    (left12, left13), _ = detect_all([seq / "image_0/000012.png", seq / "image_0/000013.png"], 2000)
-    (right12,), _ = detect_all([seq / "image_1/000012.png"], 2000)
+    left12, left13 = detect_all([seq / "image_0/000012.png", seq / "image_0/000013.png"])
+    (right12,) = detect_all([seq / "image_1/000012.png"])
     gt = read_poses(shared_kitti / "poses" / "06.txt")
     T_gt = inverse(gt[12]) @ gt[13]  # T_12_13
     opts = StereoOptions()
@@ -43,7 +49,7 @@ def test_mono_vo_recovers_the_real_direction_of_sequence_00(shared_kitti):
     # truth's step lengths are less precise than the estimate (the issue tracker's observation;
     # the estimated steps settle against them by frame 20).
     first, last = 20, 100
-    features, _ = detect_all(sorted((seq / "image_0").glob("*.png"))[first:last], 2000)
+    features = detect_all(sorted((seq / "image_0").glob("*.png"))[first:last])
     result = run_mono_vo(features, calib["P0"][:, :3], MonoOptions())
     gt = relative_poses(read_poses(shared_kitti / "poses" / "00.txt")[first:last])
     assert result.counts()["failures"] == 0
