@@ -1,8 +1,9 @@
 """Speed and accuracy of the classical baselines on one synthetic sequence at native resolution (1241x376).
 
-Renders a sequence of the default synthetic world into a temporary folder, runs every baseline
-as the baselines stage does (SIFT detection shared, temporal matches shared), and prints per
-method the mean time per frame, frames per second and the KITTI scores.
+Renders a sequence of the default synthetic world into a temporary folder, detects SIFT as the
+features stage does, runs every baseline as the baselines stage does (temporal matches shared),
+and prints the detection's and the baselines' time, and per method the mean time per frame
+(detection included), frames per second and the KITTI scores.
 
     python bench/bench_baselines.py [--frames 120] [--sequence 03] [--features 2000]
 """
@@ -17,9 +18,11 @@ from pathlib import Path
 import numpy as np
 
 from wganvo.config import SyntheticConfig
+from wganvo.data.features import DetectOptions
 from wganvo.data.kitti import read_sequence
 from wganvo.data.synthetic import render_dataset
 from wganvo.evaluation.baselines import REPORTED_ALIGNMENT, mean_relative_motion, run_baselines
+from wganvo.evaluation.baselines.sequence import detect_features
 from wganvo.evaluation.scoring import score_method
 
 
@@ -37,9 +40,12 @@ def main() -> None:
         seq = read_sequence(root, args.sequence, ("image_0", "image_1"), require_poses=True)
         gt = seq.poses()
         t0 = time.perf_counter()
-        results = run_baselines(seq, mean_relative_motion([gt]), args.features)
+        features = detect_features(seq, DetectOptions(args.features))
+        detection = time.perf_counter() - t0
+        results = run_baselines(seq, mean_relative_motion([gt]), features)
         total = time.perf_counter() - t0
-        print(f"all baselines: {total:.1f} s, {args.frames / total:.1f} frames/s (detection shared)")
+        print(f"all baselines: {total:.1f} s, {args.frames / total:.1f} frames/s (detection shared); "
+              f"SIFT {detection:.1f} s of it (the features stage's part), the rest {total - detection:.1f} s")
         for name, res in results.items():
             score = score_method(gt, res.poses, name, REPORTED_ALIGNMENT[name]).headline
             timing = (

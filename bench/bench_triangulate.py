@@ -3,8 +3,9 @@
 Frames: the real KITTI 00 stereo frames 0-99 of ../shared/kitti (linked through the local source,
 `data.max_frames` = N), or, without that folder, N copies of a textured plane seen by a KITTI-like
 rig. The frames table comes from `preprocess`; then each code version runs `triangulate_sequence`
-(decode both images, SIFT in the search regions, stereo matching, triangulation, cap, write both
-tables) in a fresh process with the same params and thread count. The older version is the
+(decode both images, SIFT, stereo matching, triangulation, cap, write both tables; where the code
+has a features stage, its SIFT on both whole images first, then triangulate on the stored
+keypoints) in a fresh process with the same params and thread count. The older version is the
 commit `--before` (default: the last one before the speed-up), exported with `git archive` into a
 temporary folder. Printed per version: stereo frames/s (wall), CPU ms a frame (all threads), the
 rate that CPU time allows on idle cores, points per frame; and the CPU, the thread count and the
@@ -40,17 +41,27 @@ SHARED = ROOT.parent / "shared" / "kitti"
 BEFORE = "81ef6f8"  # the last commit before the triangulation speed-up (issue 12, item 4)
 
 # Runs in a fresh interpreter with the code under test first on sys.path.
+# Code with a features stage (data/keypoints.py) runs it first: SIFT there, matching in triangulate.
 RUNNER = """
 import json, sys, time
 sys.path.insert(0, sys.argv[1])
 from wganvo.config import TriangulateConfig
 from wganvo.data.triangulate import triangulate_sequence
 raw, frames, out, workers = sys.argv[2], sys.argv[3], sys.argv[4], int(sys.argv[5])
-cfg = TriangulateConfig(workers=workers)
 t, c = time.perf_counter(), time.process_time()
-points, _ = triangulate_sequence(raw, "00", frames, out + "/p.arrow", out + "/pm.arrow", cfg)
+try:
+    from wganvo.config import FeaturesConfig
+    from wganvo.data.keypoints import detect_sequence
+except ImportError:
+    args, feats = (), {}
+else:
+    detect_sequence(raw, "00", out + "/features", FeaturesConfig(workers=workers))
+    args = (out + "/features",)
+    feats = {"features_wall": time.perf_counter() - t, "features_cpu": time.process_time() - c}
+cfg = TriangulateConfig(workers=workers)
+points, _ = triangulate_sequence(raw, "00", frames, *args, out + "/p.arrow", out + "/pm.arrow", cfg)
 print(json.dumps({"wall": time.perf_counter() - t, "cpu": time.process_time() - c,
-                  "counts": points.counts.tolist()}))
+                  "counts": points.counts.tolist(), **feats}))
 """
 
 
@@ -124,6 +135,11 @@ def main() -> None:
                   f"({args.threads / (r['cpu'] / n):5.1f} frames/s on {args.threads} idle cores), "
                   f"points per frame median {np.median(r['counts']):.0f} (min {min(r['counts'])}); "
                   f"load average {load:.2f} before")  # fmt: skip
+            if "features_wall" in r:
+                print(f"{'':>18}  of which the features stage (SIFT on every left and right image): "
+                      f"{r['features_wall'] / r['wall']:.0%} of the wall time, "
+                      f"{r['features_cpu'] / n * 1e3:4.0f} CPU ms a frame; "
+                      f"triangulate alone {n / (r['wall'] - r['features_wall']):5.1f} frames/s")  # fmt: skip
         if len(rates) == 2:
             (w0, c0), (w1, c1) = rates.values()
             print(f"speed-up: {w1 / w0:.2f}x wall, {c0 / c1:.2f}x CPU time")
