@@ -1,4 +1,4 @@
-"""`wganvo preprocess`, `mirror`, `triangulate`: a smoke run, and one-line errors for bad input."""
+"""`wganvo preprocess`, `mirror`, `features`, `triangulate`: a smoke run, and one-line errors for bad input."""
 
 import subprocess
 import sys
@@ -21,8 +21,10 @@ preprocess:
   crop: [500, 375]
   size: [128, 96]
   workers: 2
-triangulate:
+features:
   features: 1000
+  workers: 2
+triangulate:
   max_points: 64
   workers: 2
 mirror:
@@ -47,9 +49,18 @@ def preprocess(root, seq="00"):
                "--out", str(root / f"frames/{seq}.arrow"))  # fmt: skip
 
 
+def features(root, seq="00"):
+    return run(root, "features", "--raw", str(root / "raw"), "--sequence", seq, "--out", str(root / f"features/{seq}"))
+
+
 def triangulate(root, seq="00"):
+    """The features stage, then triangulate (where features succeeded)."""
+    result = features(root, seq)
+    if result.exit_code != 0:
+        return result
     return run(root, "triangulate", "--raw", str(root / "raw"), "--sequence", seq,
-               "--frames", str(root / f"frames/{seq}.arrow"), "--out", str(root / f"points/{seq}.arrow"),
+               "--frames", str(root / f"frames/{seq}.arrow"), "--features", str(root / f"features/{seq}"),
+               "--out", str(root / f"points/{seq}.arrow"),
                "--out-mirrored", str(root / f"points/{seq}m.arrow"))  # fmt: skip
 
 
@@ -66,7 +77,29 @@ def assert_nothing_written(folder):
     assert not folder.exists() or list(folder.iterdir()) == []
 
 
-def test_the_three_stages_write_their_tables(project):
+def test_the_features_stage_writes_one_table_per_camera(project):
+    from wganvo.data.keypoints import open_features
+
+    for k in (1, 2):  # the right camera holds frame 0 only
+        (project / f"raw/sequences/00/image_1/{k:06d}.png").unlink()
+    result = features(project)
+    assert result.exit_code == 0, result.output
+    assert "image_0 3 frames, image_1 1 frames" in result.output
+    left = open_features(project / "features/00/image_0.arrow", "00", "image_0")
+    right = open_features(project / "features/00/image_1.arrow", "00", "image_1")
+    assert len(left) == 3 and len(right) == 1 and left.image_size == (1241, 376)
+    assert left.metadata["features"] == 1000 and left.metadata["precise_upscale"] is True
+    assert 100 < np.diff(left.offsets).min() and np.diff(left.offsets).max() <= 1000 + 50  # orientation twins
+    assert left.descriptors.dtype == np.uint8 and (left.seconds > 0).all()
+
+
+def test_the_features_stage_names_a_bad_png_and_writes_nothing(project):
+    (project / "raw/sequences/00/image_1/000002.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    assert_one_line_error(features(project), "image_1/000002.png: truncated PNG")
+    assert_nothing_written(project / "features/00")
+
+
+def test_the_four_stages_write_their_tables(project):
     assert preprocess(project).exit_code == 0
     result = run(project, "mirror", "--frames", str(project / "frames/00.arrow"),
                  "--out", str(project / "frames/00m.arrow"))  # fmt: skip

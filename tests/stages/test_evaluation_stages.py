@@ -13,7 +13,8 @@ from typer.testing import CliRunner
 from stages.cli import app
 from tests.evaluation import _plane_world
 from wganvo import tracking
-from wganvo.config import ModelConfig, PreprocessConfig
+from wganvo.config import FeaturesConfig, ModelConfig, PreprocessConfig
+from wganvo.data.keypoints import detect_sequence
 from wganvo.data.kitti import read_poses
 from wganvo.data.mirror import mirror_table
 from wganvo.data.preprocess import preprocess_sequence
@@ -36,7 +37,7 @@ evaluate:
   timing_frames: 4
   warmup: 1
   throughput_batch: 16
-baselines:
+features:
   features: 800
 """
 
@@ -53,6 +54,7 @@ def project(tmp_path_factory):
         table = root / "frames" / f"{seq}.arrow"
         preprocess_sequence(root / "raw", seq, table, PreprocessConfig(crop=CROP, workers=1))
         mirror_table(table, root / "frames" / f"{seq}m.arrow")
+    detect_sequence(root / "raw", "03", root / "features/03", FeaturesConfig(features=800, workers=1))
     torch.manual_seed(0)
     model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta"
     save_pose_model(model_dir / "model.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
@@ -82,7 +84,11 @@ def assert_one_line_error(result, *fragments):
         assert fragment in errors[0], errors[0]
 
 
-def test_evaluate_baselines_report_and_mlflow(project):
+def _no_sift(*args, **kwargs):
+    raise AssertionError("SIFT created inside the baselines stage (it reads the features tables)")
+
+
+def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
     from mlflow.tracking import MlflowClient
 
     root, uri = project
@@ -102,8 +108,16 @@ def test_evaluate_baselines_report_and_mlflow(project):
     np.testing.assert_allclose(trajectory[:, 1:], read_poses(out / "trajectory.txt")[:, :3, 3])
     assert (out / "series/t_rel_by_length.csv").read_text().startswith("length,t_rel\n100.0,")
 
-    res = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
-                 "--fold", "03", "--out", str(root / "eval/03/baselines"))  # fmt: skip
+    with monkeypatch.context() as patch:  # the baselines stage detects nothing: SIFT cannot even be created
+        patch.setattr(cv2, "SIFT_create", _no_sift)
+        patch.setattr(cv2.SIFT, "create", _no_sift)
+        res = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
+                     "--features", str(root / "features/03"), "--fold", "03",
+                     "--out", str(root / "eval/03/baselines"))  # fmt: skip
+        # the patch bites: without the tables the stage detects, and fails here
+        detecting = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
+                           "--fold", "03", "--out", str(root / "eval/03/detecting"), "--no-track")  # fmt: skip
+        assert isinstance(detecting.exception, AssertionError) and "SIFT created" in str(detecting.exception)
     assert res.exit_code == 0, res.output
     bl = json.loads((root / "eval/03/baselines/metrics.json").read_text())
     bl_info = json.loads((root / "eval/03/baselines/info.json").read_text())
