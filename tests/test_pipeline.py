@@ -34,7 +34,7 @@ OVERRIDES = {
     "data.sequences": ["00", "03", "07"],
     "data.synthetic.frames": 110,
     "data.synthetic.workers": 2,
-    "triangulate.features": 400,
+    "features.features": 400,
     "triangulate.max_points": 64,
     "model.width": 0.125,
     "folds": list(FOLDS),
@@ -50,7 +50,6 @@ OVERRIDES = {
     "evaluate.timing_frames": 3,
     "evaluate.warmup": 1,
     "evaluate.throughput_batch": 8,
-    "baselines.features": 300,
 }
 
 pytestmark = pytest.mark.slow

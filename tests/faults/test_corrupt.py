@@ -31,8 +31,10 @@ data:
 preprocess:
   crop: [200, 100]
   workers: 1
-triangulate:
+features:
   features: 300
+  workers: 1
+triangulate:
   max_points: 16
   workers: 1
 train:

@@ -28,7 +28,8 @@ data:
   sequences: ['00', '01']
   synthetic: {frames: 10, workers: 1}
 preprocess: {workers: 1}
-triangulate: {features: 300, max_points: 16, workers: 1}
+features: {features: 300, workers: 1}
+triangulate: {max_points: 16, workers: 1}
 model: {width: 0.125}
 train: {device: cpu, batch: 4, threads: 1}
 pretrain: {iterations: 3, checkpoint_every: 1, log_every: 1, sample_every: 0, samples: 2}
@@ -38,7 +39,6 @@ finetune:
   log_every: 2
   warmup: 2
 evaluate: {timing_frames: 2, warmup: 1, throughput_batch: 4}
-baselines: {features: 300}
 """
 MODEL = "models/finetune/01/{run}/model.pt"
 
@@ -52,9 +52,12 @@ def stages() -> list[tuple[str, list[str], list[str]]]:
              [f"data/frames/{s}.arrow"]),
             (f"mirror@{s}", ["mirror", "--frames", f"data/frames/{s}.arrow", "--out", f"data/frames/{s}m.arrow"],
              [f"data/frames/{s}m.arrow"]),
+            # the features tables hold detection times: compared through triangulate's points
+            (f"features@{s}", ["features", "--raw", "data/raw", "--sequence", s, "--out", f"data/features/{s}"], []),
             (f"triangulate@{s}", ["triangulate", "--raw", "data/raw", "--sequence", s, "--frames",
-                                  f"data/frames/{s}.arrow", "--out", f"data/points/{s}.arrow", "--out-mirrored",
-                                  f"data/points/{s}m.arrow"], [f"data/points/{s}.arrow", f"data/points/{s}m.arrow"]),
+                                  f"data/frames/{s}.arrow", "--features", f"data/features/{s}", "--out",
+                                  f"data/points/{s}.arrow", "--out-mirrored", f"data/points/{s}m.arrow"],
+             [f"data/points/{s}.arrow", f"data/points/{s}m.arrow"]),
         ]  # fmt: skip
     out.append(("pretrain", ["pretrain", "--fold", "01", "--frames", "data/frames", "--model",
                              "models/pretrain/01/gan.pt", "--checkpoints", "models/pretrain/01/checkpoints"],
@@ -70,8 +73,8 @@ def stages() -> list[tuple[str, list[str], list[str]]]:
                                         "--frames", "data/frames/01.arrow", "--fold", "01", "--run", run,
                                         "--out", f"eval/01/{run}"],
                     [f"eval/01/{run}/{f}" for f in ("trajectory.txt", "info.json", "series")]))  # fmt: skip
-    out.append(("baselines", ["baselines", "--raw", "data/raw", "--frames", "data/frames", "--fold", "01",
-                              "--out", "eval/01/baselines"],
+    out.append(("baselines", ["baselines", "--raw", "data/raw", "--frames", "data/frames", "--features",
+                              "data/features/01", "--fold", "01", "--out", "eval/01/baselines"],
                 ["eval/01/baselines/trajectories", "eval/01/baselines/series"]))  # fmt: skip
     out.append(("report", ["report", "--eval", "eval", "--gt", "data/raw/poses", "--models", "models",
                            "--out", "reports"], ["reports/summary.json"]))  # fmt: skip
