@@ -111,6 +111,7 @@ stages:
 
   features:
     # SIFT once per frame of both cameras at native resolution, read by triangulate and baselines.
+    # About 1.8 GB for the default world (11 sequences x 300 stereo frames at 2000 keypoints).
     foreach: ${data.sequences}
     do:
       cmd: >-
@@ -145,7 +146,8 @@ stages:
         - features.precise_upscale
         - features.workers
       outs:
-        - data/features/${item}
+        - data/features/${item}:
+            cache: false  # 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
 
   triangulate:
     foreach: ${data.sequences}
