@@ -116,25 +116,68 @@ stages:
       outs:
         - data/frames/${item}m.arrow
 
+  features:
+    # SIFT once per frame of both cameras at native resolution, read by triangulate and baselines.
+    # About 1.8 GB for the default world (11 sequences x 300 stereo frames at 2000 keypoints).
+    foreach: ${data.sequences}
+    do:
+      cmd: >-
+        wganvo features --raw data/raw --sequence ${item} --out data/features/${item}
+      deps:
+        - data/raw/sequences/${item}/image_0
+        - data/raw/sequences/${item}/image_1
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/features.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/features.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
+        - wganvo/data/kitti.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/runtime.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - features.features
+        - features.precise_upscale
+        - features.workers
+      outs:
+        - data/features/${item}:
+            cache: false  # 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
+
   triangulate:
     foreach: ${data.sequences}
     do:
       cmd: >-
         wganvo triangulate --raw data/raw --sequence ${item} --frames data/frames/${item}.arrow
+        --features data/features/${item}
         --out data/points/${item}.arrow --out-mirrored data/points/${item}m.arrow
       deps:
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
         - data/frames/${item}.arrow
+        - data/features/${item}
         - stages/__init__.py
         - stages/_common.py
         - stages/triangulate.py
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/features.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
+        - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
         - wganvo/data/points.py
         - wganvo/data/triangulate.py
@@ -151,7 +194,6 @@ stages:
         - wganvo/schema.py
         - wganvo/timings.py
       params:
-        - triangulate.features
         - triangulate.ratio
         - triangulate.max_dy
         - triangulate.min_depth
@@ -379,20 +421,23 @@ stages:
     foreach: ${folds}
     do:
       cmd: >-
-        wganvo baselines --raw data/raw --frames data/frames --fold ${item} --out eval/${item}/baselines
+        wganvo baselines --raw data/raw --frames data/frames --features data/features/${item} --fold ${item}
+        --out eval/${item}/baselines
       deps:
-        - data/raw/sequences/${item}/image_0
-        - data/raw/sequences/${item}/image_1
         - data/raw/sequences/${item}/calib.txt
         - data/raw/poses/${item}.txt
         - data/frames
+        - data/features/${item}
         - stages/__init__.py
         - stages/_common.py
         - stages/baselines.py
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/features.py
         - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
@@ -413,11 +458,13 @@ stages:
         - wganvo/layout.py
         - wganvo/progress.py
         - wganvo/runs.py
+        - wganvo/runtime.py
         - wganvo/schema.py
         - wganvo/timings.py
         - wganvo/tracking.py
       params:
         - data.sequences
+        - features
         - baselines
         - tracking
       outs:
@@ -544,7 +591,8 @@ stages:
 
   cross_baselines:
     # The baselines on the same cross sequences: constant motion of the fold's training tables,
-    # classical mono and stereo VO on the cross folder's native images.
+    # classical mono and stereo VO on the cross folder's native images (SIFT detected here, as
+    # params' features section says: the cross sequences have no features stage).
     matrix:
       fold: ${folds}
       seq: ${cross.sequences}
@@ -560,7 +608,10 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/features.py
       - wganvo/data/frames.py
+      - wganvo/data/images.py
+      - wganvo/data/keypoints.py
       - wganvo/data/kitti.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
@@ -581,11 +632,13 @@ stages:
       - wganvo/layout.py
       - wganvo/progress.py
       - wganvo/runs.py
+      - wganvo/runtime.py
       - wganvo/schema.py
       - wganvo/timings.py
       - wganvo/tracking.py
     params:
       - data.sequences
+      - features
       - baselines
       - tracking
     outs:
@@ -613,13 +666,16 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/features.py
+      - wganvo/data/frames.py
+      - wganvo/data/images.py
+      - wganvo/data/keypoints.py
       - wganvo/data/kitti.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
       - wganvo/evaluation/baselines/__init__.py
       - wganvo/evaluation/baselines/constant_motion.py
-      - wganvo/evaluation/baselines/features.py
       - wganvo/evaluation/baselines/mono.py
       - wganvo/evaluation/baselines/sequence.py
       - wganvo/evaluation/baselines/stereo.py

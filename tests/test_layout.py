@@ -43,7 +43,7 @@ def test_dvc_outputs_are_the_layout(name):
 
 def test_every_stage_and_kind_of_item_is_covered():
     assert {i.stage for i in INSTANCES.values()} == {
-        "download", "preprocess", "mirror", "triangulate", "pretrain", "finetune", "evaluate", "baselines",
+        "download", "preprocess", "mirror", "features", "triangulate", "pretrain", "finetune", "evaluate", "baselines",
         "cross_data", "cross_evaluate", "cross_baselines", "report",
     }  # fmt: skip
     assert INSTANCES["cross_evaluate@03-wganvo_L_beta-01"].ids == {"fold": "03", "run": "wganvo_L_beta", "seq": "01"}

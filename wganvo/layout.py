@@ -28,6 +28,7 @@ from pathlib import Path
 RAW = Path("data/raw")
 FRAMES = Path("data/frames")
 POINTS = Path("data/points")
+FEATURES = Path("data/features")  # a folder per sequence: image_0.arrow, image_1.arrow (data/keypoints.py)
 CROSS = Path("data/cross")
 MODELS = Path("models")
 EVAL = Path("eval")
@@ -112,6 +113,8 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
         return [frames_table(FRAMES, seq)]
     if stage == "mirror":
         return [frames_table(FRAMES, seq, mirrored=True)]
+    if stage == "features":
+        return [FEATURES / seq]
     if stage == "triangulate":
         return [points_table(POINTS, seq), points_table(POINTS, seq, mirrored=True)]
     if stage == "pretrain":

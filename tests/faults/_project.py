@@ -9,9 +9,10 @@ import numpy as np
 import torch
 
 from tests.evaluation import _plane_world
-from wganvo.config import ModelConfig, PreprocessConfig
+from wganvo.config import FeaturesConfig, ModelConfig, PreprocessConfig
 from wganvo.data.frames import open_frames
 from wganvo.data.identity import frame_digests, pack_digests, short, table_identity
+from wganvo.data.keypoints import detect_sequence
 from wganvo.data.mirror import mirror_table
 from wganvo.data.preprocess import preprocess_sequence
 from wganvo.models import Critic, save_pose_model
@@ -51,6 +52,7 @@ def build(root: Path) -> Path:
         table = root / "frames" / f"{seq}.arrow"
         preprocess_sequence(root / "raw", seq, table, PreprocessConfig(crop=CROP, workers=1))
         mirror_table(table, root / "frames" / f"{seq}m.arrow")
+        detect_sequence(root / "raw", seq, root / "features" / seq, FeaturesConfig(workers=1))
     torch.manual_seed(0)
     cfg = ModelConfig(width=0.125)
     save_pose_model(root / "model.pt", Critic(cfg), cfg,

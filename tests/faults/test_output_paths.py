@@ -46,6 +46,7 @@ def _output_options() -> dict[tuple[str, str], None]:
 # (command, option) -> "file" | "folder"
 OUTPUTS = {
     ("download", "--out"): "folder", ("preprocess", "--out"): "file", ("mirror", "--out"): "file",
+    ("features", "--out"): "folder",
     ("triangulate", "--out"): "file", ("triangulate", "--out-mirrored"): "file",
     ("pretrain", "--model"): "file", ("pretrain", "--checkpoints"): "folder", ("pretrain", "--samples"): "file",
     ("pretrain", "--curves"): "folder", ("finetune", "--model"): "file", ("finetune", "--checkpoints"): "folder",
@@ -74,12 +75,16 @@ def _args(root: Path, command: str, option: str, target: Path) -> list[str]:
         return ["preprocess", "--raw", str(root / "raw"), "--sequence", "03", "--out", str(target), *params]
     if command == "mirror":
         return ["mirror", "--frames", str(root / "frames/03.arrow"), "--out", str(target)]
+    if command == "features":
+        return ["features", "--raw", str(root / "raw"), "--sequence", "03", "--out", str(target), "--workers", "1",
+                *params]  # fmt: skip
     if command == "triangulate":
         other = "--out-mirrored" if option == "--out" else "--out"
         spare = root / "spare" / f"{os.getpid()}.arrow"
         frames = str(root / "frames/03.arrow")
         return ["triangulate", "--raw", str(root / "raw"), "--sequence", "03", "--frames", frames,
-                option, str(target), other, str(spare), "--workers", "1", *params]  # fmt: skip
+                "--features", str(root / "features/03"), option, str(target), other, str(spare),
+                "--workers", "1", *params]  # fmt: skip
     if command == "evaluate":
         return ["evaluate", "--model", str(root / "model.pt"), "--frames", str(root / "frames/03.arrow"),
                 "--fold", "03", "--run", "wganvo_L_beta", "--out", str(target), *params]  # fmt: skip
