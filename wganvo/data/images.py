@@ -56,8 +56,12 @@ def check_png(data: bytes | memoryview, path: str | os.PathLike[str]) -> None:
 _PNG_COLOUR = {0: "grey", 2: "colour (RGB)", 3: "palette", 4: "grey + alpha", 6: "colour (RGBA)"}
 
 
-def check_grey_header(data: bytes | memoryview, path: str | os.PathLike[str]) -> None:
-    """A grey camera's frame is an 8-bit grey PNG: its IHDR (bytes 8..33) says so, or a DataError.
+GREY_CAMERAS = ("image_0", "image_1")  # KITTI's grey cameras; image_2 and image_3 are colour (RGB)
+
+
+def check_grey_header(data: bytes | memoryview, path: str | os.PathLike[str], grey: bool = True) -> None:
+    """A grey camera's frame is an 8-bit grey PNG, a colour camera's an 8-bit RGB one (`grey=False`):
+    its IHDR (bytes 8..33) says so, or a DataError.
 
     Decoding with IMREAD_GRAYSCALE would quietly turn a colour frame grey and a 16-bit one into its
     high byte: a frame of another camera, or another format, never reaches the network unnoticed."""
@@ -65,9 +69,10 @@ def check_grey_header(data: bytes | memoryview, path: str | os.PathLike[str]) ->
     if len(head) < 33 or head[12:16] != b"IHDR":
         raise DataError(f"{path}: truncated PNG (no IHDR chunk)")
     depth, colour = head[24], head[25]
-    if (depth, colour) != (8, 0):
+    if (depth, colour) != ((8, 0) if grey else (8, 2)):
         kind = f"{depth}-bit {_PNG_COLOUR.get(colour, f'colour type {colour}')}"
-        raise DataError(f"{path}: a {kind} PNG, but a grey camera's frames are 8-bit grey")
+        wanted = "a grey camera's frames are 8-bit grey" if grey else "a colour camera's frames are 8-bit RGB"
+        raise DataError(f"{path}: a {kind} PNG, but {wanted}")
 
 
 def read_grey(path: str | os.PathLike[str]) -> np.ndarray:

@@ -39,7 +39,10 @@ import struct
 from collections.abc import Iterator, Sequence
 from pathlib import Path
 
-from wganvo.data.images import check_grey_header, read_grey
+import cv2
+import numpy as np
+
+from wganvo.data.images import GREY_CAMERAS, check_grey_header, read_grey
 from wganvo.data.kitti import (
     KittiSequence,
     poses_path,
@@ -57,7 +60,7 @@ PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 PNG_IEND = b"\x00\x00\x00\x00IEND\xaeB`\x82"  # length 0, type, CRC of 'IEND'
 
 
-def png_size(path: str | os.PathLike[str]) -> tuple[int, int]:
+def png_size(path: str | os.PathLike[str], grey: bool = True) -> tuple[int, int]:
     """(width, height) of a structurally whole PNG; `DataError` for anything else.
 
     Reads the first 33 bytes (signature and IHDR) and the last 12 (IEND): a file cut short anywhere
@@ -85,12 +88,16 @@ def png_size(path: str | os.PathLike[str]) -> tuple[int, int]:
     width, height = struct.unpack(">II", head[16:24])
     if width == 0 or height == 0:
         raise DataError(f"{path}: PNG of size {width}x{height}")
-    check_grey_header(head, path)
+    check_grey_header(head, path, grey)
     return width, height
 
 
-def _decodes(path: Path) -> None:
-    read_grey(path)  # from bytes: OpenCV never sees the file name (a non-UTF-8 one crashes cv2.imread)
+def _decodes(path: Path, grey: bool = True) -> None:
+    """Decode one frame, from bytes: OpenCV never sees the file name (a non-UTF-8 one crashes cv2.imread)."""
+    if grey:
+        read_grey(path)
+    elif cv2.imdecode(np.frombuffer(read_bytes(path, "PNG frame"), dtype=np.uint8), cv2.IMREAD_COLOR) is None:
+        raise DataError(f"{path}: cannot decode the PNG image")
 
 
 def required_calib_keys(cameras: Sequence[str]) -> dict[str, str]:
@@ -120,12 +127,13 @@ def validate_sequence(
     if seq.poses_path is not None:
         read_pose_file(seq.poses_path, limit=len(seq))
     sizes: dict[tuple[int, int], Path] = {}
-    for files in seq.images.values():
+    for camera, files in seq.images.items():
         if not files:
             continue
+        grey = camera in GREY_CAMERAS
         first = None
         for path in files:
-            size = png_size(path)
+            size = png_size(path, grey)
             if first is None:
                 first = size
                 sizes.setdefault(size, path)
@@ -135,8 +143,8 @@ def validate_sequence(
                 )
             if progress is not None:
                 progress(1)
-        _decodes(files[0])
-        _decodes(files[-1])
+        _decodes(files[0], grey)
+        _decodes(files[-1], grey)
     if len(sizes) > 1:
         (a, pa), (b, pb) = list(sizes.items())[:2]
         raise DataError(f"{pb}: {b[0]}x{b[1]} but {pa} is {a[0]}x{a[1]} (the cameras of a sequence differ in size)")
