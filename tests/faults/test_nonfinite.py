@@ -112,6 +112,9 @@ def test_the_unchanged_defaults_load(tmp_path):
 
 
 def _entry_points():
+    from wganvo.config import FeaturesConfig
+    from wganvo.data.features import DetectOptions
+    from wganvo.data.keypoints import detect_sequence
     from wganvo.data.preprocess import preprocess_sequence
     from wganvo.data.triangulate import triangulate_sequence
     from wganvo.evaluation.baselines.fold import run_fold_baselines
@@ -122,9 +125,13 @@ def _entry_points():
         "preprocess": (PreprocessConfig, lambda cfg: preprocess_sequence(missing, "00", missing / "o.arrow", cfg)),
         "triangulate": (
             TriangulateConfig,
-            lambda cfg: triangulate_sequence(missing, "00", missing, missing / "a", missing / "b", cfg),
+            lambda cfg: triangulate_sequence(missing, "00", missing, missing, missing / "a", missing / "b", cfg),
         ),
-        "baselines": (BaselinesConfig, lambda cfg: run_fold_baselines(missing, missing, ["00", "01"], "00", cfg)),
+        "baselines": (
+            BaselinesConfig,
+            lambda cfg: run_fold_baselines(missing, missing, ["00", "01"], "00", cfg, DetectOptions(2000, True)),
+        ),
+        "features": (FeaturesConfig, lambda cfg: detect_sequence(missing, "00", missing / "f", cfg)),
         "evaluate": (EvaluateConfig, lambda cfg: evaluate_model(None, np.zeros((2, 96, 128)), np.zeros((2, 4, 4)),
                                                                 "00", "m", cfg, "cpu")),  # fmt: skip
     }

@@ -28,7 +28,7 @@ import cv2
 import numpy as np
 import pyarrow as pa
 
-from wganvo.config import FeaturesConfig
+from wganvo.config import FeaturesConfig, validate
 from wganvo.data.features import DESCRIPTOR_SIZE, DetectOptions, Features, detect
 from wganvo.data.frames import content_digest, open_ipc, primitive_array, primitive_view, verify_checksum
 from wganvo.data.images import map_ordered, read_grey
@@ -187,6 +187,7 @@ def detect_sequence(
     """SIFT on every left frame and every right frame of a raw sequence (the right camera may hold
     fewer: frames 0..M-1); one table per camera under `out`. Frames run on a thread pool with
     OpenCV's own pool at one thread, as in triangulation. Progress: one unit per image."""
+    validate(cfg, "features")
     seq = read_sequence(raw, sequence, cameras=CAMERAS)
     opts = DetectOptions(features=cfg.features, precise_upscale=cfg.precise_upscale)
     counts = {"image_0": len(seq), "image_1": seq.stereo_frames}
