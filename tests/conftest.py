@@ -1,4 +1,4 @@
-"""Shared fixtures: random poses, the shared KITTI samples (when present)."""
+"""Shared fixtures: a seeded generator, the shared KITTI samples (when present)."""
 
 from __future__ import annotations
 
@@ -7,17 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wganvo.geometry.quaternion import quaternion_to_matrix
-from wganvo.geometry.se3 import make_pose
-
-ROOT = Path(__file__).resolve().parents[1]
-SHARED_KITTI = ROOT.parent / "shared" / "kitti"
-
-
-def random_poses(rng: np.random.Generator, n: int, dtype=np.float64, scale: float = 5.0) -> np.ndarray:
-    q = rng.normal(size=(n, 4))
-    R = quaternion_to_matrix(q)
-    return make_pose(R, rng.normal(scale=scale, size=(n, 3))).astype(dtype)
+from tests.shared_data import SHARED_KITTI
 
 
 @pytest.fixture

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.conftest import SHARED_KITTI
+from tests.shared_data import SHARED_KITTI
 from tests.test_pipeline import BIN, OVERRIDES, RUNS, commit, copy_repo, dvc, ran_stages, set_params, sh
 
 pytestmark = pytest.mark.slow

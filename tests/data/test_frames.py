@@ -4,7 +4,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from tests.conftest import random_poses
+from tests.poses import random_poses
 from wganvo.data.frames import open_frames, write_frames
 from wganvo.errors import DataError
 

@@ -6,7 +6,7 @@ import re
 import numpy as np
 import pytest
 
-from tests.conftest import random_poses
+from tests.poses import random_poses
 from wganvo.data.frames import write_frames
 from wganvo.data.pairs import BatchSampler, PairDataset, training_split
 from wganvo.data.points import write_points

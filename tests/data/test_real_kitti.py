@@ -27,7 +27,7 @@ import cv2
 import numpy as np
 import pytest
 
-from tests.conftest import SHARED_KITTI
+from tests.shared_data import SHARED_KITTI
 from wganvo.config import PreprocessConfig, TriangulateConfig
 from wganvo.data.frames import FrameTable
 from wganvo.data.images import read_grey

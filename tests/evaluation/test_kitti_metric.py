@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tests.conftest import random_poses
+from tests.poses import random_poses
 from wganvo.data.kitti import read_pose_file, read_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.kitti_metric import (

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from tests.conftest import random_poses
+from tests.poses import random_poses
 from wganvo.geometry.mirror import mirror_intrinsics, mirror_points, mirror_pose, mirror_trajectory
 from wganvo.geometry.projection import project
 from wganvo.geometry.se3 import inverse, relative_poses, transform_points

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from tests.conftest import random_poses
+from tests.poses import random_poses
 from wganvo.geometry.se3 import (
     accumulate,
     compose,

@@ -21,7 +21,7 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from tests.training.conftest import tiny_configs, tiny_job, with_steps  # noqa: E402
+from tests.training.jobs import tiny_configs, tiny_job, with_steps  # noqa: E402
 from wganvo.training.scaffold import train  # noqa: E402
 
 

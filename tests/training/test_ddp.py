@@ -14,7 +14,7 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs, tiny_job, with_steps
+from tests.training.jobs import tiny_configs, tiny_job, with_steps
 from wganvo.training.scaffold import train
 
 WORKER = Path(__file__).with_name("ddp_worker.py")

@@ -113,8 +113,12 @@ def test_pose_loss_treats_q_and_minus_q_as_one_rotation():
     q = _yaw_quaternion(0.05)[None]
     same = pose_loss(t, -q, t, q)
     assert same.item() == pytest.approx(0.0, abs=1e-7)
-    # The counter-example: without aligning the sign the same rotation would cost 100 * 2.
-    assert (100 * (q - (-q)).norm()).item() == pytest.approx(200.0)
+    # An estimate 0.02 rad off costs the same whichever sign it comes with, and that cost is the
+    # distance to the nearer sign, not the ~2 of the far one.
+    q_hat = _yaw_quaternion(0.07)[None]
+    near = pose_loss(t, q_hat, t, q, beta=100.0).item()
+    assert pose_loss(t, -q_hat, t, q, beta=100.0).item() == pytest.approx(near)
+    assert near == pytest.approx(100 * (q - q_hat).norm().item()) and 0 < near < 10
 
 
 def test_pose_loss_is_a_batch_mean():

@@ -11,7 +11,7 @@ import pytest
 import torch
 from mlflow.tracking import MlflowClient
 
-from tests.training.conftest import tiny_configs, tiny_job, with_steps
+from tests.training.jobs import tiny_configs, tiny_job, with_steps
 from wganvo.config import replace
 from wganvo.errors import ConfigError, TrainingError
 from wganvo.models import load_gan, load_pose_model
