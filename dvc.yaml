@@ -173,6 +173,7 @@ stages:
         - stages/pretrain.py
         - wganvo/__init__.py
         - wganvo/config.py
+        - wganvo/cores.py
         - wganvo/data/__init__.py
         - wganvo/data/frames.py
         - wganvo/data/identity.py
@@ -228,6 +229,7 @@ stages:
       - stages/finetune.py
       - wganvo/__init__.py
       - wganvo/config.py
+      - wganvo/cores.py
       - wganvo/data/__init__.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py

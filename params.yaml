@@ -77,6 +77,7 @@ train:
   fused_adam: false          # Adam's fused kernel: ~3x faster optimiser step, numbers differ in the last bits
   prefetch: 0                # batches gathered ahead in a background thread
   threads: 0                 # torch CPU threads; 0 = torch's default
+  processes: 1               # >1: each training stage runs as that many DDP processes (torchrun, gloo)
   portable: false            # true: the same bits on every x86 CPU with AVX2 (README: Reproducibility)
   keep_checkpoints: 2        # newest checkpoints kept per run
 

@@ -31,8 +31,10 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -49,11 +51,11 @@ import torch  # noqa: E402
 from torch.utils.flop_counter import FlopCounterMode  # noqa: E402
 
 from wganvo.config import Params, TrainConfig, load_params, replace  # noqa: E402
-from wganvo.cores import cpu_name  # noqa: E402
+from wganvo.cores import available_cores, cpu_name  # noqa: E402
 from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
-from wganvo.training.device import check_switches, resolve_device  # noqa: E402
+from wganvo.training.device import check_switches, native_bf16, resolve_device  # noqa: E402
 from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
 from wganvo.training.job import PRETRAIN, Outputs, TrainData, TrainJob  # noqa: E402
@@ -135,21 +137,24 @@ def _threads(n: int):
         torch.set_num_threads(before)
 
 
-def build(params: Params, train: TrainConfig, kind: str, dataset: PairDataset, frames: Path, tmp: Path) -> Runner:
+def build(
+    params: Params, train: TrainConfig, kind: str, dataset: PairDataset, frames: Path, tmp: Path,
+    ctx: DistContext | None = None,
+) -> Runner:  # fmt: skip
     run = KINDS[kind]
     job = TrainJob(
         fold="99", run=run, data=TrainData(frames, None, ("99",)), out=Outputs(tmp / "model.pt", tmp / "ckpt"),
         model=params.model, train=train, pretrain=params.pretrain, finetune=params.finetune,
         tracking=params.tracking,
     )  # fmt: skip
-    device = resolve_device(train.device)
-    ctx = DistContext(rank=0, world_size=1, local_rank=0, device=device)
-    check_switches(train, device)
+    if ctx is None:
+        ctx = DistContext(rank=0, world_size=1, local_rank=0, device=resolve_device(train.device))
+    check_switches(train, ctx.device)
     torch.manual_seed(train.seed)
     variant = variant_for(job)(job, ctx)
     variant.start_fresh(dataset)
-    sampler = BatchSampler(len(dataset), train.batch, train.seed)
-    feed = Feed(dataset, sampler, device, train.channels_last, train.prefetch)
+    sampler = BatchSampler(len(dataset), train.batch, train.seed, ctx.rank, ctx.world_size)
+    feed = Feed(dataset, sampler, ctx.device, train.channels_last, train.prefetch)
     return Runner(train, variant, step_modules(variant, ctx, train, params.model.z_dim), feed)
 
 
@@ -230,6 +235,165 @@ def parse_config(text: str) -> dict[str, object]:
     return out
 
 
+@dataclass(frozen=True)
+class Lever:
+    """A way to run training on the machine: `runs` independent training runs at once, each of
+    `processes` DDP processes (torchrun, gloo) of `threads` torch threads, with train.* `config`."""
+
+    name: str
+    runs: int = 1
+    processes: int = 1
+    threads: int = 0  # 0: torch's default (one per available core), as params.yaml's train.threads: 0
+    config: str = ""
+
+
+LEVERS = {
+    "today": Lever("today"),
+    "1-thread": Lever("1-thread", threads=1),
+    "ddp-2x1": Lever("ddp-2x1", processes=2, threads=1),
+    "2-runs-x1": Lever("2-runs-x1", runs=2, threads=1),
+    "bf16": Lever("bf16", config="bf16=true"),
+    "compile": Lever("compile", config="compile=true"),
+    "2-runs-x1-bf16": Lever("2-runs-x1-bf16", runs=2, threads=1, config="bf16=true"),
+}
+
+
+def run_iterations(params: Params, kind: str) -> int:
+    """Iterations of one training run of `kind` in the profile."""
+    if kind == "pretrain":
+        return params.pretrain.iterations
+    return params.finetune.iterations[KINDS[kind]]
+
+
+def worker(args) -> None:
+    """One process of one lever: build each kind, warm it up, wait for the peers (other runs or ranks),
+    time it for about --seconds and write {kind: iterations/s} to --out (rank 0)."""
+    from wganvo.training.distributed import init_distributed
+
+    params = load_params(args.params)
+    train = replace(params.train, **parse_config(args.config[0] if args.config else ""))
+    ctx = init_distributed(train.device)
+    if train.threads:
+        torch.set_num_threads(train.threads)
+    dataset = PairDataset(sorted(Path(args.frames).glob("*.arrow")))
+    out: dict[str, float] = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for kind in [k for k in args.only.split(",") if k]:
+            r = build(params, train, kind, dataset, Path(args.frames), Path(tmp) / kind, ctx)
+            n_critic = params.pretrain.n_critic if kind == "simultaneous" else 1
+            for _ in range(2 * n_critic):  # compiles, builds oneDNN kernels
+                r.iterate()
+            wall, _ = timed(r.iterate, n_critic)
+            n = max(n_critic, round(args.seconds / wall / n_critic) * n_critic)
+            if ctx.distributed:  # every rank runs the same n
+                t = torch.tensor([n])
+                torch.distributed.broadcast(t, 0)
+                n = int(t)
+            _barrier(Path(args.ready), f"{kind}-{os.getpid()}", args.peers, ctx)
+            wall, _ = timed(r.iterate, n)
+            out[kind] = 1 / wall
+            r.feed.close()
+    if ctx.is_main:
+        Path(args.out).write_text(json.dumps(out))
+    if ctx.distributed:
+        torch.distributed.destroy_process_group()
+
+
+def _barrier(folder: Path, name: str, peers: int, ctx: DistContext) -> None:
+    """Wait until `peers` processes (independent runs) have each marked `name`'s kind ready."""
+    if ctx.distributed:
+        torch.distributed.barrier()
+    if peers > 1 and ctx.is_main:
+        (folder / name).touch()
+        kind = name.split("-")[0]
+        while len(list(folder.glob(f"{kind}-*"))) < peers:
+            time.sleep(0.01)
+
+
+def launch(lever: Lever, args, frames: Path, rounds_dir: Path) -> list[dict[str, float]]:
+    """Run `lever` once: its runs at once, each a worker (under torchrun when processes > 1)."""
+    ready = rounds_dir / "ready"
+    ready.mkdir(parents=True, exist_ok=True)
+    for f in ready.iterdir():
+        f.unlink()
+    env = {**os.environ}
+    if lever.threads:
+        env["OMP_NUM_THREADS"] = str(lever.threads)
+    config = ",".join(filter(None, [lever.config, f"threads={lever.threads}" if lever.threads else ""]))
+    procs, outs = [], []
+    for i in range(lever.runs):
+        out = rounds_dir / f"{lever.name}-{i}.json"
+        out.unlink(missing_ok=True)
+        script = [str(Path(__file__).resolve()), "--worker", "--params", args.params, "--frames", str(frames),
+                  "--only", args.only, "--seconds", str(args.seconds), "--ready", str(ready),
+                  "--peers", str(lever.runs), "--out", str(out), "--config", config]  # fmt: skip
+        if lever.processes > 1:
+            port = 29500 + 17 * i + os.getpid() % 1000
+            cmd = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc-per-node",
+                   str(lever.processes), "--master-port", str(port), *script]  # fmt: skip
+        else:
+            cmd = [sys.executable, *script]
+        procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
+        outs.append(out)
+    for proc in procs:
+        _, err = proc.communicate()
+        if proc.returncode:
+            raise SystemExit(f"bench_train: lever {lever.name} failed:\n{err[-3000:]}")
+    return [json.loads(o.read_text()) for o in outs]
+
+
+def compare_levers(args) -> None:
+    """Today's set-up against each lever, in interleaved rounds (every lever once per round)."""
+    params = load_params(args.params)
+    kinds = [k for k in args.only.split(",") if k]
+    names = [n for n in args.levers.split(",") if n]
+    unknown = [n for n in names if n not in LEVERS]
+    if unknown:
+        raise SystemExit(f"bench_train: unknown lever(s) {unknown}; known: {', '.join(LEVERS)}")
+    if "today" not in names:
+        names.insert(0, "today")
+    tmp = tempfile.TemporaryDirectory()
+    frames = Path(args.frames)
+    tables = sorted(frames.glob("*.arrow")) if frames.is_dir() else []
+    source = str(frames)
+    if not tables:
+        random_tables(Path(tmp.name))
+        frames, source = Path(tmp.name), "random"
+        tables = sorted(frames.glob("*.arrow"))
+    cores = available_cores()
+    print(f"{cpu_name()}, {cores} available cores, torch {torch.__version__}, ATen "
+          f"{torch.backends.cpu.get_cpu_capability()}, native bf16 {native_bf16(torch.device('cpu'))}; width "
+          f"{params.model.width}, batch {params.train.batch}, n_critic {params.pretrain.n_critic}; "
+          f"{len(tables)} tables ({source}); OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}; "
+          f"{args.rounds} interleaved rounds of {', '.join(names)}, about {args.seconds} s per kind")  # fmt: skip
+    results: dict[str, list[list[dict[str, float]]]] = {n: [] for n in names}
+    for r in range(args.rounds):
+        for name in names:
+            w0 = time.perf_counter()
+            results[name].append(launch(LEVERS[name], args, frames, Path(tmp.name) / "rounds"))
+            print(f"  round {r + 1} {name}: {time.perf_counter() - w0:.0f} s", flush=True)
+
+    def rate(name: str, kind: str) -> tuple[float, float]:
+        """(median it/s of one run, median iterations/s of all the lever's runs together)."""
+        one = statistics.median(statistics.mean(run[kind] for run in rnd) for rnd in results[name])
+        together = statistics.median(sum(run[kind] for run in rnd) for rnd in results[name])
+        return one, together
+
+    print(f"{'lever':16s} {'kind':13s} {'runs':>4s} {'procs':>5s} {'threads':>7s} {'it/s run':>9s} "
+          f"{'it/s all':>9s} {'x today':>7s} {'runs/h':>7s}")  # fmt: skip
+    for kind in kinds:
+        base = rate("today", kind)[1]
+        for name in names:
+            lv = LEVERS[name]
+            one, together = rate(name, kind)
+            per_hour = 3600 * together / run_iterations(params, kind)
+            print(f"{name:16s} {kind:13s} {lv.runs:4d} {lv.processes:5d} {lv.threads or cores:7d} {one:9.2f} "
+                  f"{together:9.2f} {together / base:7.2f} {per_hour:7.2f}")  # fmt: skip
+    print("it/s run: iterations/s of one training run; it/s all: of all the lever's runs together on the "
+          f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only)")
+    tmp.cleanup()
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--params", default="params.yaml")
@@ -239,7 +403,16 @@ def main() -> None:
     ap.add_argument("--config", action="append", default=[], help="train.* overrides, KEY=VALUE,...")
     ap.add_argument("--only", default=",".join(KINDS), help="iteration kinds, comma-separated")
     ap.add_argument("--pipeline", action="store_true", help="also time each kind fed from memory")
+    ap.add_argument("--levers", default=None, help=f"compare today's set-up with these: {','.join(LEVERS)}")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--ready", help=argparse.SUPPRESS)
+    ap.add_argument("--peers", type=int, default=1, help=argparse.SUPPRESS)
+    ap.add_argument("--out", help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        return worker(args)
+    if args.levers is not None:
+        return compare_levers(args)
     params = load_params(args.params)
     kinds = [k for k in args.only.split(",") if k]
     configs = [parse_config(c) for c in args.config] or [{}]

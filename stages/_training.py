@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Annotated
 
 import typer
 
-from stages._common import progress_bar
+from stages._common import echo, progress_bar
 
 DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")]
 ResumeOption = Annotated[
@@ -40,3 +42,31 @@ def lazy_progress(description: str, total: int | None) -> Iterator[Callable[[int
             bar[0](n)
 
         yield advance
+
+
+def in_processes(train, command: str, what: str):
+    """`train` for this process under `train.processes` (before torch loads).
+
+    processes > 1 outside torchrun: run this very command line again under `torchrun --standalone
+    --nproc-per-node N` and exit with its status (rank 0 writes the outputs). Inside torchrun: the
+    thread count of one process, `train.threads` or else the available cores shared out (at least 1).
+    """
+    from wganvo.config import replace
+    from wganvo.cores import available_cores
+
+    n = train.processes
+    if n <= 1:
+        return train
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", n))
+    threads = train.threads or max(1, available_cores() // local)
+    if "WORLD_SIZE" in os.environ:  # a rank of the launch below, or of the user's own torchrun
+        return replace(train, threads=threads)
+    argv = sys.argv[1:]
+    if argv[:1] != [command]:
+        raise typer.BadParameter(f"train.processes = {n} relaunches the command line, which is not `{command} ...`")
+    echo(f"{what}: {n} processes of {threads} thread{'s' * (threads > 1)} (train.processes, torchrun over gloo)")
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    # "--": the command's own options (--run) are not torchrun's, even where they look like an abbreviation
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(n),
+           "-m", "--", "stages.cli", *argv]  # fmt: skip
+    raise typer.Exit(subprocess.run(cmd, env=env).returncode)

@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from stages._common import ParamsOption, check_ids, echo, stage
-from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
+from stages._training import DeviceOption, FreshOption, ResumeOption, in_processes, is_main_rank, lazy_progress
 
 
 @stage
@@ -41,7 +41,8 @@ def main(
     from wganvo.numerics import pin
 
     p = load_params(params)
-    p = replace(p, train=replace(p.train, threads=pin(p.train.portable, p.train.threads)))  # before torch loads
+    train_cfg = in_processes(p.train, "pretrain", f"pretrain {fold}")
+    p = replace(p, train=replace(train_cfg, threads=pin(train_cfg.portable, train_cfg.threads)))  # before torch loads
     from wganvo.training.job import PRETRAIN, Outputs, TrainJob
     from wganvo.training.scaffold import train
 

@@ -215,6 +215,9 @@ class TrainConfig:
     fused_adam: bool = False  # Adam's fused kernel (one pass per tensor): faster steps, results differ in the last bits
     prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
     threads: Workers = 0  # torch CPU threads; 0 = torch's default
+    # Training processes of one run: above 1, pretrain/finetune relaunch themselves under torchrun (DDP over
+    # gloo on the CPU), each process with threads (0: the available cores shared out) torch threads.
+    processes: Annotated[int, Range(1, 64)] = 1
     # Pin MKL's and oneDNN's code paths and the thread count, so that every x86 CPU with AVX2 trains
     # the same bits (numerics.py; slower on AVX-512 machines). Off: the fastest kernels of the machine.
     portable: bool = False

@@ -159,3 +159,22 @@ def test_nan_loss_stops_naming_the_step_and_keeps_the_last_good_checkpoint(proje
     kept = sorted(p.name for p in (out / "checkpoints").glob("step_*.pt"))
     assert all(int(name[5:12]) < step for name in kept)
     assert not (out / "model.pt").exists()
+
+
+@pytest.mark.slow
+def test_train_processes_relaunch_under_torchrun_and_repeat_bit_for_bit(project, env, tmp_path):
+    """train.processes: 2 runs the stage as two gloo ranks of one thread each; the same seed, the same bits."""
+    params = tmp_path / "params.yaml"
+    params.write_text(PARAMS.replace("\ntrain:\n", "\ntrain:\n  processes: 2\n"))
+    weights = []
+    for name in ("first", "again"):
+        out = tmp_path / name
+        proc = wganvo(*finetune_args("simultaneous_L_beta", out, "--iterations", "10", "--params", str(params)),
+                      cwd=project, env=env)  # fmt: skip
+        assert "2 processes of 1 thread" in proc.stderr and "simultaneous_L_beta: 10 iterations" in proc.stderr
+        model, meta = load_pose_model(out / "model.pt")
+        assert meta["step"] == 10
+        weights.append(model.state_dict())
+    assert weights[0].keys() == weights[1].keys()
+    for key, tensor in weights[0].items():
+        assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"
