@@ -30,3 +30,17 @@ def store(_session_store, monkeypatch) -> str:
     monkeypatch.setenv("MLFLOW_TRACKING_URI", _session_store)
     monkeypatch.delenv("DVC_ROOT", raising=False)
     return _session_store
+
+
+@pytest.fixture(scope="session")
+def pretrained(world, _session_store, tmp_path_factory) -> Path:
+    """gan.pt of the tiny world's pretrain (fold 03, the tiny configs), trained once per session."""
+    from tests.training.jobs import tiny_job
+    from wganvo.training.scaffold import train
+
+    out = tmp_path_factory.mktemp("pretrained")
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("MLFLOW_TRACKING_URI", _session_store)
+        mp.delenv("DVC_ROOT", raising=False)
+        train(tiny_job(world, out, points=False))
+    return out / "gan.pt"

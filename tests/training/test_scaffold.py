@@ -83,10 +83,9 @@ def test_only_vo_learns_the_pose(world, tmp_path, store):
     assert meta["run"] == "only_vo_L_beta" and meta["variant"] == "only_vo" and meta["step"] == 150
 
 
-def test_every_variant_runs(world, tmp_path, store):
-    pre, _ = _pretrain(world, tmp_path)
+def test_every_variant_runs(world, tmp_path, store, pretrained):
     for run in ("wganvo_L_beta", "wganvo_L_p", "simultaneous_L_beta"):
-        out, result = _finetune(world, tmp_path, run, run, pretrained=pre / "gan.pt")
+        out, result = _finetune(world, tmp_path, run, run, pretrained=pretrained)
         _, meta = load_pose_model(out / "model.pt")
         assert meta["run"] == run
         tags = MlflowClient(store).get_run(result.run_id).data.tags
@@ -98,11 +97,10 @@ def test_every_variant_runs(world, tmp_path, store):
     assert {a.path for a in client.list_artifacts(result.run_id, "samples")}
 
 
-def test_wganvo_starts_from_the_pretrained_critic(world, tmp_path, store):
-    pre, _ = _pretrain(world, tmp_path)
+def test_wganvo_starts_from_the_pretrained_critic(world, tmp_path, store, pretrained):
     ft = dataclasses.replace(with_steps(tiny_configs()["finetune"], wganvo_L_beta=1), lr=1e-12)
-    out, _ = _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pre / "gan.pt", finetune=ft)
-    gan_critic = load_gan(pre / "gan.pt")[0]
+    out, _ = _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pretrained, finetune=ft)
+    gan_critic = load_gan(pretrained)[0]
     tuned, _ = load_pose_model(out / "model.pt")
     a, b = gan_critic.trunk[0].weight, tuned.trunk[0].weight
     assert torch.allclose(a, b, atol=1e-6)
@@ -195,11 +193,10 @@ def test_l_p_without_points_is_refused(world, tmp_path, store):
         train(tiny_job(world, tmp_path / "lp", "wganvo_L_p", points=False, pretrained=tmp_path / "gan.pt"))
 
 
-def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store):
-    pre, _ = _pretrain(world, tmp_path)
+def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store, pretrained):
     cfg = tiny_configs()
     with pytest.raises(ConfigError, match=r"pretrained with a different model config: model.width \(0.125 -> 0.25\)"):
-        _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pre / "gan.pt",
+        _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pretrained,
                   model=replace(cfg["model"], width=0.25))  # fmt: skip
 
 
