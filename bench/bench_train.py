@@ -25,6 +25,15 @@ without one, the params as they are. --pipeline adds, per kind, the same iterati
 already in memory: the input pipeline's share. Without --frames (or when it holds no tables), a
 temporary set of 4 random sequences x 150 frames (and mirrors) is written first. Set
 ONEDNN_MAX_CPU_ISA=AVX512_CORE ATEN_CPU_CAPABILITY=avx512 to emulate a CPU without bf16 instructions.
+
+--levers today,1-thread,ddp-2x1,2-runs-x1,bf16,compile,2-runs-x1-bf16 compares ways of using the
+machine instead: each lever runs as worker processes of this script (fresh interpreters, so thread
+counts and OMP_NUM_THREADS hold from the start), in interleaved rounds: today's set-up (one process,
+train.threads of params, 0 = one thread per core), one thread, one run as two DDP processes of one
+thread (torchrun, gloo, the batch split in two: train.processes: 2), two independent runs at once of
+one thread each, bf16 autocast, torch.compile. Per kind it prints the it/s of one run, of all the
+lever's runs together, that against today's, training runs per hour of the profile's iterations, and
+the CPU time per iteration of one process. The runs of a lever start timing together (a file barrier).
 """
 
 from __future__ import annotations
@@ -290,8 +299,9 @@ def worker(args) -> None:
                 torch.distributed.broadcast(t, 0)
                 n = int(t)
             _barrier(Path(args.ready), f"{kind}-{os.getpid()}", args.peers, ctx)
-            wall, _ = timed(r.iterate, n)
+            wall, cpu = timed(r.iterate, n)
             out[kind] = 1 / wall
+            out[f"{kind}.cpu"] = cpu  # this process's CPU seconds per iteration
             r.feed.close()
     if ctx.is_main:
         Path(args.out).write_text(json.dumps(out))
@@ -370,27 +380,32 @@ def compare_levers(args) -> None:
     for r in range(args.rounds):
         for name in names:
             w0 = time.perf_counter()
-            results[name].append(launch(LEVERS[name], args, frames, Path(tmp.name) / "rounds"))
-            print(f"  round {r + 1} {name}: {time.perf_counter() - w0:.0f} s", flush=True)
+            runs = launch(LEVERS[name], args, frames, Path(tmp.name) / "rounds")
+            results[name].append(runs)
+            got = ", ".join(f"{k} {sum(run[k] for run in runs):.3f}" for k in kinds)
+            print(f"  round {r + 1} {name} ({time.perf_counter() - w0:.0f} s): it/s of all its runs: {got}", flush=True)
 
-    def rate(name: str, kind: str) -> tuple[float, float]:
-        """(median it/s of one run, median iterations/s of all the lever's runs together)."""
+    def rate(name: str, kind: str) -> tuple[float, float, float]:
+        """(median it/s of one run, median iterations/s of all the lever's runs together, median CPU
+        seconds per iteration of one process)."""
         one = statistics.median(statistics.mean(run[kind] for run in rnd) for rnd in results[name])
         together = statistics.median(sum(run[kind] for run in rnd) for rnd in results[name])
-        return one, together
+        cpu = statistics.median(statistics.mean(run[f"{kind}.cpu"] for run in rnd) for rnd in results[name])
+        return one, together, cpu
 
     print(f"{'lever':16s} {'kind':13s} {'runs':>4s} {'procs':>5s} {'threads':>7s} {'it/s run':>9s} "
-          f"{'it/s all':>9s} {'x today':>7s} {'runs/h':>7s}")  # fmt: skip
+          f"{'it/s all':>9s} {'x today':>7s} {'runs/h':>7s} {'cpu ms/it':>9s}")  # fmt: skip
     for kind in kinds:
         base = rate("today", kind)[1]
         for name in names:
             lv = LEVERS[name]
-            one, together = rate(name, kind)
+            one, together, cpu = rate(name, kind)
             per_hour = 3600 * together / run_iterations(params, kind)
             print(f"{name:16s} {kind:13s} {lv.runs:4d} {lv.processes:5d} {lv.threads or cores:7d} {one:9.2f} "
-                  f"{together:9.2f} {together / base:7.2f} {per_hour:7.2f}")  # fmt: skip
+                  f"{together:9.2f} {together / base:7.2f} {per_hour:7.2f} {cpu * 1e3:9.1f}")  # fmt: skip
     print("it/s run: iterations/s of one training run; it/s all: of all the lever's runs together on the "
-          f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only)")
+          f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only); cpu ms/it: "
+          "CPU time of one process (rank 0) per iteration")
     tmp.cleanup()
 
 
