@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import contextlib
 import os
+import subprocess
+import sys
 from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
@@ -73,7 +75,8 @@ def train_run(
     from wganvo.config import load_params, replace
 
     p = load_params(params)
-    p = replace(p, train=replace(p.train, threads=runtime.prepare(p.train.portable, p.train.threads)))
+    train_cfg = in_processes(p.train, "pretrain" if run == "pretrain" else "finetune", description)
+    p = replace(p, train=replace(train_cfg, threads=runtime.prepare(train_cfg.portable, train_cfg.threads)))
     from wganvo.training.job import PRETRAIN, Outputs, TrainJob
     from wganvo.training.scaffold import train
 
@@ -90,3 +93,31 @@ def rate(result: RunResult) -> tuple[int, float]:
     """(iterations trained in this process, their rate in it/s)."""
     trained = result.step - result.resumed_from
     return trained, trained / result.seconds if result.seconds > 0 else float("nan")
+
+
+def in_processes(train, command: str, what: str):
+    """`train` for this process under `train.processes` (before torch loads).
+
+    processes > 1 outside torchrun: run this very command line again under `torchrun --standalone
+    --nproc-per-node N` and exit with its status (rank 0 writes the outputs). Inside torchrun: the
+    thread count of one process, `train.threads` or else the available cores shared out (at least 1).
+    """
+    from wganvo.config import replace
+    from wganvo.runtime import available_cores
+
+    n = train.processes
+    if n <= 1:
+        return train
+    local = int(os.environ.get("LOCAL_WORLD_SIZE", n))
+    threads = train.threads or max(1, available_cores() // local)
+    if "WORLD_SIZE" in os.environ:  # a rank of the launch below, or of the user's own torchrun
+        return replace(train, threads=threads)
+    argv = sys.argv[1:]
+    if argv[:1] != [command]:
+        raise typer.BadParameter(f"train.processes = {n} relaunches the command line, which is not `{command} ...`")
+    echo(f"{what}: {n} processes of {threads} thread{'s' * (threads > 1)} (train.processes, torchrun over gloo)")
+    env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
+    # "--": the command's own options (--run) are not torchrun's, even where they look like an abbreviation
+    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(n),
+           "-m", "--", "stages.cli", *argv]  # fmt: skip
+    raise typer.Exit(subprocess.run(cmd, env=env).returncode)

@@ -7,20 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.shared_data import SHARED_KITTI
 from wganvo import runtime
-from wganvo.geometry.quaternion import quaternion_to_matrix
-from wganvo.geometry.se3 import make_pose
 
 runtime.prepare()  # the process as the commands set it up, before any test loads torch
-
-ROOT = Path(__file__).resolve().parents[1]
-SHARED_KITTI = ROOT.parent / "shared" / "kitti"
-
-
-def random_poses(rng: np.random.Generator, n: int, dtype=np.float64, scale: float = 5.0) -> np.ndarray:
-    q = rng.normal(size=(n, 4))
-    R = quaternion_to_matrix(q)
-    return make_pose(R, rng.normal(scale=scale, size=(n, 3))).astype(dtype)
 
 
 @pytest.fixture
