@@ -9,6 +9,7 @@ import pytest
 
 from tests.evaluation import _plane_world
 from wganvo.config import BaselinesConfig, PreprocessConfig
+from wganvo.data.features import DetectOptions
 from wganvo.data.mirror import mirror_table
 from wganvo.data.preprocess import preprocess_sequence
 from wganvo.evaluation.baselines.fold import progress_units, run_fold_baselines
@@ -30,8 +31,8 @@ def test_progress_total_is_what_the_run_reports(tmp_path, right_frames):
     n, m = 20, right_frames or 20
     assert expected == 2 * n + 2 * m - 2
     done = []
-    run_fold_baselines(tmp_path / "raw", tmp_path / "frames", ["00", "03"], "03", BaselinesConfig(features=400),
-                       progress=done.append)  # fmt: skip
+    run_fold_baselines(tmp_path / "raw", tmp_path / "frames", ["00", "03"], "03", BaselinesConfig(),
+                       DetectOptions(features=400, precise_upscale=True), progress=done.append)  # fmt: skip
     assert sum(done) == expected
 
 
