@@ -163,57 +163,62 @@ stages:
         - data/points/${item}m.arrow
 
   pretrain:
-    # WGAN-GP of each held-out fold (WGANVO's first phase) on every other sequence and its mirror.
+    # WGAN-GP of each held-out fold (WGANVO's first phase) on every other sequence and its mirror,
+    # once per training seed (`seeds`: the seed is the stage's command line, not a param, so adding a
+    # seed adds stages and changes none).
     # data/frames as a whole is a dependency (a foreach cannot list "all but ${item}"); the stage
     # never opens the held-out table. Checkpoints persist across runs, so a killed `dvc repro`
     # resumes where it stopped; a second `dvc repro` trains nothing.
-    foreach: ${folds}
-    do:
-      cmd: >-
-        wganvo pretrain --params params.yaml --fold ${item} --frames data/frames
-        --model models/pretrain/${item}/gan.pt --checkpoints models/pretrain/${item}/checkpoints
-        --samples models/pretrain/${item}/samples.png --curves models/pretrain/${item}/curves
-      deps:
-        - data/frames
-        - stages/__init__.py
-        - stages/_common.py
-        - stages/_training.py
-        - stages/pretrain.py
-        - wganvo/__init__.py
-        - wganvo/config.py
-        - wganvo/data/__init__.py
-        - wganvo/data/frames.py
-        - wganvo/data/identity.py
-        - wganvo/data/pairs.py
-        - wganvo/data/points.py
-        - wganvo/errors.py
-        - wganvo/fsutil.py
-        - wganvo/geometry
-        - wganvo/models
-        - wganvo/numerics.py
-        - wganvo/progress.py
-        - wganvo/runs.py
-        - wganvo/schema.py
-        - wganvo/timings.py
-        - wganvo/tracking.py
-        - wganvo/training
-      params:
-        - data.sequences
-        - pairs.strides
-        - model
-        - train
-        - pretrain
-        - tracking
-      outs:
-        - models/pretrain/${item}/gan.pt
-        - models/pretrain/${item}/samples.png
-        - models/pretrain/${item}/checkpoints:
-            persist: true
-      plots:
-        - models/pretrain/${item}/curves:
-            cache: false
-            x: step
-            y: value
+    matrix:
+      fold: ${folds}
+      seed: ${seeds}
+    cmd: >-
+      wganvo pretrain --params params.yaml --fold ${item.fold} --seed ${item.seed} --frames data/frames
+      --model models/pretrain/${item.fold}/s${item.seed}/gan.pt
+      --checkpoints models/pretrain/${item.fold}/s${item.seed}/checkpoints
+      --samples models/pretrain/${item.fold}/s${item.seed}/samples.png
+      --curves models/pretrain/${item.fold}/s${item.seed}/curves
+    deps:
+      - data/frames
+      - stages/__init__.py
+      - stages/_common.py
+      - stages/_training.py
+      - stages/pretrain.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
+      - wganvo/data/frames.py
+      - wganvo/data/identity.py
+      - wganvo/data/pairs.py
+      - wganvo/data/points.py
+      - wganvo/errors.py
+      - wganvo/fsutil.py
+      - wganvo/geometry
+      - wganvo/models
+      - wganvo/numerics.py
+      - wganvo/progress.py
+      - wganvo/runs.py
+      - wganvo/schema.py
+      - wganvo/timings.py
+      - wganvo/tracking.py
+      - wganvo/training
+    params:
+      - data.sequences
+      - pairs.strides
+      - model
+      - train
+      - pretrain
+      - tracking
+    outs:
+      - models/pretrain/${item.fold}/s${item.seed}/gan.pt
+      - models/pretrain/${item.fold}/s${item.seed}/samples.png
+      - models/pretrain/${item.fold}/s${item.seed}/checkpoints:
+          persist: true
+    plots:
+      - models/pretrain/${item.fold}/s${item.seed}/curves:
+          cache: false
+          x: step
+          y: value
 
   finetune:
     # One pose run per fold x run (<variant>_<loss>). A matrix gives every run the same deps, so the
@@ -222,17 +227,18 @@ stages:
     matrix:
       fold: ${folds}
       run: ${runs}
+      seed: ${seeds}
     cmd: >-
-      wganvo finetune --params params.yaml --fold ${item.fold} --run ${item.run}
-      --frames data/frames --points data/points --pretrained models/pretrain/${item.fold}/gan.pt
-      --model models/finetune/${item.fold}/${item.run}/model.pt
-      --run-info models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      --checkpoints models/finetune/${item.fold}/${item.run}/checkpoints
-      --curves models/finetune/${item.fold}/${item.run}/curves
+      wganvo finetune --params params.yaml --fold ${item.fold} --run ${item.run} --seed ${item.seed}
+      --frames data/frames --points data/points --pretrained models/pretrain/${item.fold}/s${item.seed}/gan.pt
+      --model models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      --run-info models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
+      --checkpoints models/finetune/${item.fold}/${item.run}/s${item.seed}/checkpoints
+      --curves models/finetune/${item.fold}/${item.run}/s${item.seed}/curves
     deps:
       - data/frames
       - data/points
-      - models/pretrain/${item.fold}/gan.pt
+      - models/pretrain/${item.fold}/s${item.seed}/gan.pt
       - stages/__init__.py
       - stages/_common.py
       - stages/_training.py
@@ -278,12 +284,12 @@ stages:
       - finetune.sample_every
       - tracking
     outs:
-      - models/finetune/${item.fold}/${item.run}/model.pt
-      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      - models/finetune/${item.fold}/${item.run}/checkpoints:
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/checkpoints:
           persist: true
     plots:
-      - models/finetune/${item.fold}/${item.run}/curves:
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/curves:
           cache: false
           x: step
           y: value
@@ -295,14 +301,15 @@ stages:
     matrix:
       fold: ${folds}
       run: ${runs}
+      seed: ${seeds}
     cmd: >-
-      wganvo evaluate --model models/finetune/${item.fold}/${item.run}/model.pt
-      --mlflow-run models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      --frames data/frames/${item.fold}.arrow --fold ${item.fold} --run ${item.run}
-      --out eval/${item.fold}/${item.run}
+      wganvo evaluate --model models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      --mlflow-run models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
+      --frames data/frames/${item.fold}.arrow --fold ${item.fold} --run ${item.run} --seed ${item.seed}
+      --out eval/${item.fold}/${item.run}/s${item.seed}
     deps:
-      - models/finetune/${item.fold}/${item.run}/model.pt
-      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
       - data/frames/${item.fold}.arrow
       - stages/__init__.py
       - stages/_common.py
@@ -345,31 +352,31 @@ stages:
       - train.threads
       - tracking
     outs:
-      - eval/${item.fold}/${item.run}/trajectory.txt
-      - eval/${item.fold}/${item.run}/timings.json
-      - eval/${item.fold}/${item.run}/info.json
+      - eval/${item.fold}/${item.run}/s${item.seed}/trajectory.txt
+      - eval/${item.fold}/${item.run}/s${item.seed}/timings.json
+      - eval/${item.fold}/${item.run}/s${item.seed}/info.json
     metrics:
-      - eval/${item.fold}/${item.run}/metrics.json:
+      - eval/${item.fold}/${item.run}/s${item.seed}/metrics.json:
           cache: false
     plots:
-      - eval/${item.fold}/${item.run}/plots:
+      - eval/${item.fold}/${item.run}/s${item.seed}/plots:
           cache: false
-      - eval/${item.fold}/${item.run}/series/trajectory.csv:
+      - eval/${item.fold}/${item.run}/s${item.seed}/series/trajectory.csv:
           cache: false
           template: scatter
           x: x
           y: z
-          title: ${item.fold} ${item.run}, top-down trajectory (m)
-      - eval/${item.fold}/${item.run}/series/t_rel_by_length.csv:
+          title: ${item.fold} ${item.run} s${item.seed}, top-down trajectory (m)
+      - eval/${item.fold}/${item.run}/s${item.seed}/series/t_rel_by_length.csv:
           cache: false
           x: length
           y: t_rel
-          title: ${item.fold} ${item.run}, translation error (%) by segment length (m)
-      - eval/${item.fold}/${item.run}/series/r_rel_by_length.csv:
+          title: ${item.fold} ${item.run} s${item.seed}, translation error (%) by segment length (m)
+      - eval/${item.fold}/${item.run}/s${item.seed}/series/r_rel_by_length.csv:
           cache: false
           x: length
           y: r_rel
-          title: ${item.fold} ${item.run}, rotation error (deg/100m) by segment length (m)
+          title: ${item.fold} ${item.run} s${item.seed}, rotation error (deg/100m) by segment length (m)
 
   baselines:
     # Constant motion (mean motion of the fold's training tables), classical monocular VO (reported
@@ -481,15 +488,16 @@ stages:
     matrix:
       fold: ${folds}
       run: ${runs}
+      seed: ${seeds}
       seq: ${cross.sequences}
     cmd: >-
-      wganvo evaluate --model models/finetune/${item.fold}/${item.run}/model.pt
-      --mlflow-run models/finetune/${item.fold}/${item.run}/mlflow_run.json
-      --frames data/cross/frames/${item.seq}.arrow --fold ${item.fold} --run ${item.run} --cross ${item.seq}
-      --out eval/${item.fold}/${item.run}/cross/${item.seq}
+      wganvo evaluate --model models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      --mlflow-run models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
+      --frames data/cross/frames/${item.seq}.arrow --fold ${item.fold} --run ${item.run} --seed ${item.seed} --cross ${item.seq}
+      --out eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}
     deps:
-      - models/finetune/${item.fold}/${item.run}/model.pt
-      - models/finetune/${item.fold}/${item.run}/mlflow_run.json
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
+      - models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json
       - data/cross/frames/${item.seq}.arrow
       - stages/__init__.py
       - stages/_common.py
@@ -532,13 +540,13 @@ stages:
       - train.threads
       - tracking
     outs:
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/trajectory.txt
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/timings.json
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/info.json
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/plots
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/series
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/trajectory.txt
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/timings.json
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/info.json
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/plots
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/series
     metrics:
-      - eval/${item.fold}/${item.run}/cross/${item.seq}/metrics.json:
+      - eval/${item.fold}/${item.run}/s${item.seed}/cross/${item.seq}/metrics.json:
           cache: false
 
   cross_baselines:
@@ -630,6 +638,8 @@ stages:
       - wganvo/evaluation/record.py
       - wganvo/evaluation/report.py
       - wganvo/evaluation/report_figures.py
+      - wganvo/evaluation/seed_figures.py
+      - wganvo/evaluation/stats.py
       - wganvo/evaluation/tables.py
       - wganvo/fsutil.py
       - wganvo/geometry
@@ -647,6 +657,7 @@ stages:
     params:
       - folds
       - runs
+      - seeds
       - data.source
       - report
       - cross.root
@@ -655,6 +666,7 @@ stages:
     outs:
       - reports/report.md
       - reports/report.html
+      - reports/claim.json
       - reports/figures
     metrics:
       - reports/summary.json:

@@ -3,6 +3,7 @@
 
 folds: ['03', '07']          # held-out sequences, one fold each (leave-one-out); paper: all of 00-10
 runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]  # <variant>_<loss> per fold
+seeds: [0]                   # training seeds: every pretrain and finetune run once per seed (its train.seed)
 
 data:
   source: synthetic          # synthetic | kitti | local (README: data sources)
@@ -65,8 +66,7 @@ model:
   layer_norm: element        # critic LayerNorm gain/bias per element (14.63 M params at width 1);
                              # channel: per channel, as the authors' code (14.28 M; the paper profile)
 
-train:
-  seed: 0
+train:                       # (the seed of a run: the top-level seeds)
   device: auto               # auto | cpu | cuda
   batch: 32                  # global batch, split over torchrun processes; paper: 100
   mirrored: true             # train on the mirrored sequences too (paper, Sec. 4.1.1)

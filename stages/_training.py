@@ -17,6 +17,7 @@ ResumeOption = Annotated[
     Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
 ]
 FreshOption = Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")]
+SeedOption = Annotated[int | None, typer.Option("--seed", help="training seed, one of `seeds` (overrides train.seed)")]
 
 
 def is_main_rank() -> bool:

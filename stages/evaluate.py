@@ -26,6 +26,9 @@ def main(
     cross: Annotated[
         str | None, typer.Option("--cross", help="cross evaluation: --frames holds this sequence of another dataset")
     ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="the model's training seed (checked against the model; MLflow tag)")
+    ] = None,
 ) -> None:
     check_ids(fold=fold, run=run, cross=cross)
     import time
@@ -40,18 +43,23 @@ def main(
     if threads:
         torch.set_num_threads(threads)
     from wganvo.data.identity import table_identity
+    from wganvo.errors import DataError
     from wganvo.evaluation import record
     from wganvo.evaluation.evaluate import evaluate_model, open_evaluation, write_outputs
     from wganvo.training.device import resolve_device
 
     cfg = p.evaluate
     torch_device = resolve_device(replace(p.train, device=device).device)
-    critic, _, table = open_evaluation(model, frames, fold, torch_device, cross)
+    critic, meta, table = open_evaluation(model, frames, fold, torch_device, cross)
+    trained_seed = meta.get("seed")
+    if seed is not None and trained_seed is not None and int(trained_seed) != seed:
+        raise DataError(f"{model}: trained with seed {trained_seed}, but --seed is {seed}")
+    seed = seed if seed is not None else (None if trained_seed is None else int(trained_seed))
     handle = None
     if mlflow_run is not None:
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
         handle = record.start_evaluation_run(mlflow_run, uri, experiment_id, fold=fold, run=run,
-                                             params_hash=config_hash(to_dict(cfg)), cross=cross)  # fmt: skip
+                                             params_hash=config_hash(to_dict(cfg)), cross=cross, seed=seed)  # fmt: skip
         handle.log_datasets([table_identity(table)], "evaluation")
     start = time.perf_counter()
     scored = fold if cross is None else cross
@@ -60,6 +68,7 @@ def main(
                           "pairs") as advance:  # fmt: skip
             ev = evaluate_model(critic, table.images, table.poses, scored, run, cfg, torch_device, progress=advance)
         ids = {"fold": fold, "run": run, "model": str(model)} | ({"cross": cross} if cross else {})
+        ids |= {"seed": seed} if seed is not None else {}
         paths = write_outputs(out, ev, extra=ids)
         m = ev.metrics()
         echo(

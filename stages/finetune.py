@@ -14,7 +14,7 @@ from typing import Annotated
 import typer
 
 from stages._common import ParamsOption, check_ids, echo, stage
-from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
+from stages._training import DeviceOption, FreshOption, ResumeOption, SeedOption, is_main_rank, lazy_progress
 
 
 @stage
@@ -38,6 +38,7 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
     ] = None,
+    seed: SeedOption = None,
     device: DeviceOption = None,
     resume: ResumeOption = None,
     fresh: FreshOption = False,
@@ -53,8 +54,8 @@ def main(
 
     job = TrainJob.from_params(
         p, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
-        out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, device=device,
-        resume=resume, fresh=fresh,
+        out=Outputs(model, checkpoints, run_info=run_info, curves=curves), iterations=iterations, seed=seed,
+        device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()
     with lazy_progress(f"finetune {fold} {job.run}", job.finetune.iterations.get(job.run)) as advance:

@@ -13,7 +13,7 @@ from typing import Annotated
 import typer
 
 from stages._common import ParamsOption, check_ids, echo, stage
-from stages._training import DeviceOption, FreshOption, ResumeOption, is_main_rank, lazy_progress
+from stages._training import DeviceOption, FreshOption, ResumeOption, SeedOption, is_main_rank, lazy_progress
 
 
 @stage
@@ -32,6 +32,7 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
     ] = None,
+    seed: SeedOption = None,
     device: DeviceOption = None,
     resume: ResumeOption = None,
     fresh: FreshOption = False,
@@ -47,7 +48,7 @@ def main(
 
     job = TrainJob.from_params(
         p, fold=fold, run=PRETRAIN, frames=frames, out=Outputs(model, checkpoints, samples=samples, curves=curves),
-        iterations=iterations, device=device, resume=resume, fresh=fresh,
+        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     main_rank = is_main_rank()
     with lazy_progress(f"pretrain {fold}", job.pretrain.iterations) as advance:

@@ -13,7 +13,7 @@ from ruamel.yaml import YAML
 ROOT = Path(__file__).resolve().parents[1]
 _REF = re.compile(r"\$\{\s*([^}\s]+)\s*\}")
 # The foreach lists of dvc.yaml and the id their item is (the layout's names).
-FOREACH_IDS = {"folds": "fold", "data.sequences": "seq", "cross.sequences": "seq"}
+FOREACH_IDS = {"folds": "fold", "data.sequences": "seq", "cross.sequences": "seq", "seeds": "seed"}
 
 
 def load(path: Path = ROOT / "dvc.yaml") -> dict[str, Any]:

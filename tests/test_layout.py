@@ -46,11 +46,38 @@ def test_every_stage_and_kind_of_item_is_covered():
         "download", "preprocess", "mirror", "triangulate", "pretrain", "finetune", "evaluate", "baselines",
         "cross_data", "cross_evaluate", "cross_baselines", "report",
     }  # fmt: skip
-    assert INSTANCES["cross_evaluate@03-wganvo_L_beta-01"].ids == {"fold": "03", "run": "wganvo_L_beta", "seq": "01"}
+    assert INSTANCES["cross_evaluate@03-wganvo_L_beta-0-01"].ids == {
+        "fold": "03", "run": "wganvo_L_beta", "seed": "0", "seq": "01",
+    }  # fmt: skip
+
+
+def test_seeds_expand_the_training_stages_and_nothing_else():
+    """Every training run and its evaluation exist once per seed, under the seed's own folder; the data
+    stages, the baselines and the report do not multiply. The seed is on the command line, not a param:
+    adding a seed adds stages and changes no existing one's definition."""
+    params = _params(cross=False)
+    one = {i.name: i for i in expand(params)}
+    three = {i.name: i for i in expand({**params, "seeds": [0, 1, 2]})}
+    per_seed = {"pretrain", "finetune", "evaluate"}
+    for name, inst in three.items():
+        if inst.stage not in per_seed:
+            assert name in one
+    counts = {s: sum(i.stage == s for i in three.values()) for s in per_seed}
+    folds, runs = len(params["folds"]), len(params["runs"])
+    assert counts == {"pretrain": 3 * folds, "finetune": 3 * folds * runs, "evaluate": 3 * folds * runs}
+    for name, inst in one.items():  # seed 0's stages are the same with more seeds
+        if inst.stage in per_seed:
+            assert three[name].spec == inst.spec, name
+            assert "seeds" not in (inst.spec.get("params") or []), name
+    ft = three["finetune@03-wganvo_L_beta-2"]
+    assert ft.ids == {"fold": "03", "run": "wganvo_L_beta", "seed": "2"}
+    assert "--seed 2" in ft.spec["cmd"] and "models/pretrain/03/s2/gan.pt" in ft.paths("deps")
+    assert "models/finetune/03/wganvo_L_beta/s2/model.pt" in three["evaluate@03-wganvo_L_beta-2"].paths("deps")
+    assert "seeds" in three["report"].spec["params"]
 
 
 def test_a_layout_change_is_noticed():
-    inst = INSTANCES["evaluate@03-wganvo_L_beta"]
+    inst = INSTANCES["evaluate@03-wganvo_L_beta-0"]
     moved = [p.as_posix().replace("metrics.json", "scores.json") for p in layout.stage_outputs("evaluate", **inst.ids)]
     assert not all(any(_covers(d, p) for d in inst.outputs) for p in moved)
 
@@ -58,8 +85,11 @@ def test_a_layout_change_is_noticed():
 def test_the_report_reads_what_evaluate_and_baselines_write(tmp_path):
     from wganvo.evaluation.collect import load_baselines, load_run
 
-    with pytest.raises(Exception, match=str(layout.evaluation_dir(tmp_path, "03", "wganvo_L_beta") / layout.METRICS)):
-        load_run(tmp_path, "03", "wganvo_L_beta")
+    with pytest.raises(Exception, match=str(layout.evaluation_dir(tmp_path, "03", "wganvo_L_beta", 1) / layout.METRICS)):
+        load_run(tmp_path, "03", "wganvo_L_beta", 1)
     with pytest.raises(Exception, match=str(layout.baselines_dir(tmp_path, "03", "01") / layout.METRICS)):
         load_baselines(tmp_path, "03", "01")
-    assert layout.gan(Path("models"), "03").as_posix() == "models/pretrain/03/gan.pt"
+    assert layout.gan(Path("models"), "03", 0).as_posix() == "models/pretrain/03/s0/gan.pt"
+    assert layout.evaluation_dir(Path("eval"), "03", "only_vo_L_beta", 4, "00").as_posix() == (
+        "eval/03/only_vo_L_beta/s4/cross/00"
+    )

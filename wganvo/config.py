@@ -319,6 +319,9 @@ class Params:
     # list of folds or runs adds or removes stages, it retrains nothing that exists.
     folds: Annotated[tuple[SequenceId, ...], NON_EMPTY] = ("03", "07")  # held-out sequences; paper: all 11
     runs: Annotated[tuple[str, ...], NON_EMPTY] = RUNS  # <variant>_<loss> (runs.py), each a finetune stage per fold
+    # Training seeds: every pretrain and finetune run once per seed (its train.seed), each a stage of its own,
+    # so adding a seed adds only that seed's work.
+    seeds: Annotated[tuple[Seed, ...], NON_EMPTY] = (0,)
     data: DataConfig = field(default_factory=DataConfig)
     preprocess: PreprocessConfig = field(default_factory=PreprocessConfig)
     mirror: MirrorConfig = field(default_factory=MirrorConfig)
@@ -341,6 +344,9 @@ class Params:
         for fold in self.folds:
             if fold not in self.data.sequences:
                 raise ConfigError(f"folds: {fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
+        unique(self.seeds, "seeds")
+        if not self.seeds:
+            raise ConfigError("seeds: empty (list at least one training seed, e.g. [0])")
         unique(self.runs, "runs")
         if not self.runs:
             raise ConfigError("runs: empty (list at least one run, e.g. [wganvo_L_beta])")
@@ -362,6 +368,10 @@ MOVED_KEYS = {
     "train.folds": "the top-level folds",
     "finetune.runs": "the top-level runs",
 }
+# Keys of the schema that a params file may not set: the pipeline sets them per stage.
+PER_STAGE_KEYS = {
+    ("train", "seed"): "the top-level seeds (every training stage runs once per seed, with it as train.seed)",
+}
 
 
 def load_params(path: str | Path = "params.yaml") -> Params:
@@ -371,6 +381,9 @@ def load_params(path: str | Path = "params.yaml") -> Params:
         data = {}
     if not isinstance(data, Mapping):
         raise ConfigError(f"{path}: expected a mapping of sections, got {data!r}")
+    for (section, key), where in PER_STAGE_KEYS.items():
+        if isinstance(data.get(section), Mapping) and key in data[section]:
+            raise ConfigError(f"{path}: {section}.{key}: set per stage from {where}; remove it")
     try:
         return from_dict(Params, data, "", MOVED_KEYS)
     except ConfigError as e:

@@ -9,13 +9,16 @@ them through this module.
     data/frames/XX.arrow, data/frames/XXm.arrow        preprocess, mirror
     data/points/XX.arrow, data/points/XXm.arrow        triangulate
     data/cross/raw/YY/, data/cross/frames/YY.arrow     cross_data
-    models/pretrain/XX/{gan.pt, samples.png, checkpoints/, curves/}                     pretrain
-    models/finetune/XX/<run>/{model.pt, mlflow_run.json, checkpoints/, curves/}         finetune
-    eval/XX/<run>[/cross/YY]/{trajectory.txt, metrics.json, info.json, timings.json,
-                              plots/, series/}                                          evaluate
+    models/pretrain/XX/sN/{gan.pt, samples.png, checkpoints/, curves/}                  pretrain
+    models/finetune/XX/<run>/sN/{model.pt, mlflow_run.json, checkpoints/, curves/}      finetune
+    eval/XX/<run>/sN[/cross/YY]/{trajectory.txt, metrics.json, info.json, timings.json,
+                                 plots/, series/}                                       evaluate
     eval/XX/baselines[/cross/YY]/{trajectories/<method>.txt, ground_truth.txt, metrics.json,
                                   info.json, timings.json, plots/, series/}             baselines
-    reports/{report.md, report.html, summary.json, figures/}                            report
+    reports/{report.md, report.html, summary.json, claim.json, figures/}                report
+
+sN is the training seed N (one of params.yaml's `seeds`): every training run and its evaluation
+exist once per seed; the baselines do not train and exist once per fold.
 
 Every function takes the folder its tree starts at (`eval_dir`, `models`, ...), so a stage run
 by hand on other folders finds the same names under them.
@@ -43,6 +46,7 @@ GROUND_TRUTH = "ground_truth.txt"  # baselines: what they were scored against
 EVALUATION_FILES = (TRAJECTORY, METRICS, INFO, TIMINGS)
 EVALUATION_SERIES = {"trajectory": "trajectory.csv", "t_rel": "t_rel_by_length.csv", "r_rel": "r_rel_by_length.csv"}
 BASELINE_FILES = (METRICS, INFO, TIMINGS, GROUND_TRUTH)
+CLAIM = "claim.json"  # the report's seed statistics in full (intervals, tests, and why one is missing)
 
 
 def table_name(sequence: str, mirrored: bool = False) -> str:
@@ -58,36 +62,41 @@ def points_table(points_dir: Path, sequence: str, mirrored: bool = False) -> Pat
     return Path(points_dir) / f"{table_name(sequence, mirrored)}.arrow"
 
 
-def pretrain_dir(models: Path, fold: str) -> Path:
-    return Path(models) / "pretrain" / fold
+def seed_name(seed: int | str) -> str:
+    """'s0': the folder of training seed 0."""
+    return f"s{int(seed)}"
 
 
-def gan(models: Path, fold: str) -> Path:
-    """The fold's pretrained GAN (pretrain)."""
-    return pretrain_dir(models, fold) / "gan.pt"
+def pretrain_dir(models: Path, fold: str, seed: int | str) -> Path:
+    return Path(models) / "pretrain" / fold / seed_name(seed)
 
 
-def samples(models: Path, fold: str) -> Path:
-    """The fold's grid of generated pairs (pretrain)."""
-    return pretrain_dir(models, fold) / "samples.png"
+def gan(models: Path, fold: str, seed: int | str) -> Path:
+    """The fold's pretrained GAN of a seed (pretrain)."""
+    return pretrain_dir(models, fold, seed) / "gan.pt"
 
 
-def finetune_dir(models: Path, fold: str, run: str) -> Path:
-    return Path(models) / "finetune" / fold / run
+def samples(models: Path, fold: str, seed: int | str) -> Path:
+    """The fold's grid of generated pairs of a seed (pretrain)."""
+    return pretrain_dir(models, fold, seed) / "samples.png"
 
 
-def pose_model(models: Path, fold: str, run: str) -> Path:
-    return finetune_dir(models, fold, run) / "model.pt"
+def finetune_dir(models: Path, fold: str, run: str, seed: int | str) -> Path:
+    return Path(models) / "finetune" / fold / run / seed_name(seed)
 
 
-def run_info(models: Path, fold: str, run: str) -> Path:
+def pose_model(models: Path, fold: str, run: str, seed: int | str) -> Path:
+    return finetune_dir(models, fold, run, seed) / "model.pt"
+
+
+def run_info(models: Path, fold: str, run: str, seed: int | str) -> Path:
     """mlflow_run.json of a finetune run: its MLflow run, the evaluation's parent."""
-    return finetune_dir(models, fold, run) / "mlflow_run.json"
+    return finetune_dir(models, fold, run, seed) / "mlflow_run.json"
 
 
-def evaluation_dir(eval_dir: Path, fold: str, run: str, cross: str | None = None) -> Path:
-    """eval/XX/<run>, or eval/XX/<run>/cross/YY for the model scored on a cross sequence."""
-    folder = Path(eval_dir) / fold / run
+def evaluation_dir(eval_dir: Path, fold: str, run: str, seed: int | str, cross: str | None = None) -> Path:
+    """eval/XX/<run>/sN, or eval/XX/<run>/sN/cross/YY for the model scored on a cross sequence."""
+    folder = Path(eval_dir) / fold / run / seed_name(seed)
     return folder if cross is None else folder / "cross" / cross
 
 
@@ -104,8 +113,8 @@ def baseline_trajectory(folder: Path, method: str) -> Path:
 
 def stage_outputs(stage: str, **ids: str) -> list[Path]:
     """The paths (relative to the project root) a dvc.yaml stage writes, for one of its items:
-    `stage_outputs("evaluate", fold="03", run="wganvo_L_beta")`. A folder stands for everything in it."""
-    fold, run, seq = ids.get("fold"), ids.get("run"), ids.get("seq")
+    `stage_outputs("evaluate", fold="03", run="wganvo_L_beta", seed="0")`. A folder stands for everything in it."""
+    fold, run, seq, seed = ids.get("fold"), ids.get("run"), ids.get("seq"), ids.get("seed")
     if stage == "download":
         return [RAW]
     if stage == "preprocess":
@@ -115,13 +124,14 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
     if stage == "triangulate":
         return [points_table(POINTS, seq), points_table(POINTS, seq, mirrored=True)]
     if stage == "pretrain":
-        folder = pretrain_dir(MODELS, fold)
-        return [gan(MODELS, fold), samples(MODELS, fold), folder / "checkpoints", folder / "curves"]
+        folder = pretrain_dir(MODELS, fold, seed)
+        return [gan(MODELS, fold, seed), samples(MODELS, fold, seed), folder / "checkpoints", folder / "curves"]
     if stage == "finetune":
-        folder = finetune_dir(MODELS, fold, run)
-        return [pose_model(MODELS, fold, run), run_info(MODELS, fold, run), folder / "checkpoints", folder / "curves"]
+        folder = finetune_dir(MODELS, fold, run, seed)
+        return [pose_model(MODELS, fold, run, seed), run_info(MODELS, fold, run, seed), folder / "checkpoints",
+                folder / "curves"]  # fmt: skip
     if stage in ("evaluate", "cross_evaluate"):
-        folder = evaluation_dir(EVAL, fold, run, seq)
+        folder = evaluation_dir(EVAL, fold, run, seed, seq)
         return [folder / name for name in EVALUATION_FILES] + [folder / "plots"] + [
             folder / "series" / name for name in EVALUATION_SERIES.values()
         ]
@@ -131,5 +141,5 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
     if stage == "cross_data":
         return [CROSS / "raw" / seq, frames_table(CROSS / "frames", seq)]
     if stage == "report":
-        return [REPORTS / name for name in ("report.md", "report.html", "summary.json", "figures")]
+        return [REPORTS / name for name in ("report.md", "report.html", "summary.json", CLAIM, "figures")]
     raise KeyError(f"no stage {stage!r} in the layout")

@@ -151,16 +151,20 @@ def git_commit(root: Path | None = None) -> str:
     return f"{head}-dirty" if dirty else head
 
 
-def run_name(fold: str, method: str, part: str | None = None) -> str:
-    """The one naming scheme of every run: '03/wganvo_L_beta', '03/wganvo_L_beta/evaluate', '03/pretrain'."""
-    return f"{fold}/{method}" + (f"/{part}" if part else "")
+def run_name(fold: str, method: str, part: str | None = None, seed: int | None = None) -> str:
+    """The one naming scheme of every run: '03/wganvo_L_beta/s0', '03/wganvo_L_beta/s0/evaluate',
+    '03/pretrain/s0' (a training seed's runs), '03/classical_mono' (the baselines train nothing)."""
+    return f"{fold}/{method}" + (f"/s{int(seed)}" if seed is not None else "") + (f"/{part}" if part else "")
 
 
 def run_tags(
-    *, stage: str, fold: str, variant: str, loss: str, method: str, params_hash: str, root: Path | None = None
+    *, stage: str, fold: str, variant: str, loss: str, method: str, params_hash: str, root: Path | None = None,
+    seed: int | None = None,
 ) -> dict[str, str]:
     """The tags every run carries, for the UI's filters and Group by: stage (pretrain, finetune,
     evaluate, baselines, report), fold, variant, loss and method (the run's name within its fold);
+    seed, the training seed of a pretrain, finetune or evaluate run (the runs table groups by fold
+    and method, and aggregates t_rel over the seeds);
     the git commit and the DVC experiment that produced it ('workspace' for a plain `dvc repro`),
     DVC's stage address, and MLflow's own source tags (the runs table's Source column)."""
     commit = git_commit(root)
@@ -171,6 +175,7 @@ def run_tags(
         "variant": variant,
         "loss": loss,
         "method": method,
+        **({"seed": str(int(seed))} if seed is not None else {}),
         "git_commit": commit,
         "params_hash": params_hash,
         "dvc_stage": dvc_stage,

@@ -1,7 +1,8 @@
 """Gather what the evaluate and baselines stages wrote, for the report.
 
-It reads the evaluation and baselines folders of `wganvo.layout` (eval/XX/<run>, eval/XX/baselines
-and their cross/YY folders).
+It reads the evaluation and baselines folders of `wganvo.layout` (eval/XX/<run>/sN, eval/XX/baselines
+and their cross/YY folders). The tables of the report are of one training seed (`collect`); the
+statistics over seeds read every seed's evaluations (`collect_seeds`, `observations`).
 
 Every method of every fold becomes a `MethodResult`: its metrics JSON (scoring.py shape), its
 trajectory and its per-frame times. A missing file is a DataError naming it: the report never
@@ -21,6 +22,7 @@ import numpy as np
 from wganvo.data.kitti import read_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
+from wganvo.evaluation.stats import Observation
 from wganvo.fsutil import read_json
 from wganvo.layout import INFO, METRICS, TIMINGS, TRAJECTORY, baseline_trajectory, baselines_dir, evaluation_dir
 
@@ -71,14 +73,14 @@ def _ms(timings: dict[str, Any] | None) -> np.ndarray:
     return np.asarray(timings.get("ms_per_frame", []), np.float64)
 
 
-def load_run(eval_dir: Path, fold: str, run: str, cross: str | None = None) -> MethodResult:
-    folder = evaluation_dir(eval_dir, fold, run, cross)
+def load_run(eval_dir: Path, fold: str, run: str, seed: int, cross: str | None = None) -> MethodResult:
+    folder = evaluation_dir(eval_dir, fold, run, seed, cross)
     metrics = read_json(folder / METRICS)
     info = read_json(folder / INFO)
     timings = read_json(folder / TIMINGS) if (folder / TIMINGS).is_file() else None
     trajectory = folder / TRAJECTORY
     if not trajectory.is_file():
-        raise DataError(f"{trajectory}: no such trajectory (run the evaluate stage of fold {fold}, {run})")
+        raise DataError(f"{trajectory}: no such trajectory (run the evaluate stage of fold {fold}, {run}, seed {seed})")
     return MethodResult(run, metrics, trajectory, _ms(timings), info)
 
 
@@ -99,27 +101,46 @@ def load_baselines(eval_dir: Path, fold: str, cross: str | None = None) -> dict[
 
 
 def collect(
-    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], baselines: bool = True
+    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], seed: int, baselines: bool = True
 ) -> dict[str, FoldResults]:
-    """{fold: FoldResults} with every run and (optionally) every baseline of every fold."""
+    """{fold: FoldResults} with every run of training seed `seed` and (optionally) every baseline of every fold."""
     out = {}
     for fold in folds:
-        methods = {run: load_run(eval_dir, fold, run) for run in runs}
+        methods = {run: load_run(eval_dir, fold, run, seed) for run in runs}
         if baselines:
             methods.update(load_baselines(eval_dir, fold))
         out[fold] = FoldResults(fold, methods)
     return out
 
 
+def collect_seeds(
+    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], seeds: Sequence[int]
+) -> dict[int, dict[str, FoldResults]]:
+    """{seed: {fold: FoldResults}} of every training run of every seed (no baselines: they have no seed)."""
+    return {int(seed): collect(eval_dir, folds, runs, int(seed), baselines=False) for seed in seeds}
+
+
+def observations(seed_results: Mapping[int, Mapping[str, FoldResults]], metric: str = "t_rel") -> list[Observation]:
+    """The headline `metric` (t_rel or r_rel) of every (fold, method, seed), for evaluation/stats.py;
+    a value that is not finite stays in (stats leaves it out and counts it)."""
+    out = []
+    for seed, results in seed_results.items():
+        for fold, res in results.items():
+            for name, m in res.methods.items():
+                out.append(Observation(fold, name, int(seed), getattr(m, metric)))
+    return out
+
+
 def collect_cross(
-    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], sequences: Sequence[str]
+    eval_dir: Path, folds: Sequence[str], runs: Sequence[str], sequences: Sequence[str], seed: int
 ) -> dict[tuple[str, str], FoldResults]:
-    """{(fold, cross sequence): FoldResults}: every model and baseline of every fold scored on every
-    sequence of the cross-evaluation folder (eval/XX/<run>/cross/YY, eval/XX/baselines/cross/YY)."""
+    """{(fold, cross sequence): FoldResults}: every model (of training seed `seed`) and baseline of every
+    fold scored on every sequence of the cross-evaluation folder (eval/XX/<run>/sN/cross/YY,
+    eval/XX/baselines/cross/YY)."""
     out = {}
     for fold in folds:
         for seq in sequences:
-            methods = {run: load_run(eval_dir, fold, run, seq) for run in runs}
+            methods = {run: load_run(eval_dir, fold, run, seed, seq) for run in runs}
             methods.update(load_baselines(eval_dir, fold, seq))
             out[(fold, seq)] = FoldResults(seq, methods)
     return out

@@ -51,14 +51,16 @@ def pretrain_run_id(gan_path: Path) -> str | None:
     return str(run_id) if run_id else None
 
 
-def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence[str]) -> dict[str, dict]:
-    """{fold: {run: curves}} of the pipeline's `models/` folder (wganvo.layout): the pretrain run of
-    the fold's gan.pt and each finetune run of its mlflow_run.json."""
+def pipeline_curves(
+    uri: str, models: Path, folds: Sequence[str], runs: Sequence[str], seed: int
+) -> dict[str, dict]:
+    """{fold: {run: curves}} of the pipeline's `models/` folder (wganvo.layout) for training seed
+    `seed`: the pretrain run of the fold's gan.pt and each finetune run of its mlflow_run.json."""
     out = {}
     for fold in folds:
-        ids = {"pretrain": pretrain_run_id(layout.gan(models, fold))}
+        ids = {"pretrain": pretrain_run_id(layout.gan(models, fold, seed))}
         for run in runs:
-            info = layout.run_info(models, fold, run)
+            info = layout.run_info(models, fold, run, seed)
             if info.is_file():
                 ids[run] = tracking.read_run_info(info)["run_id"]
         curves = fold_curves(uri, ids)
@@ -67,7 +69,7 @@ def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence
     return out
 
 
-def sample_grids(models: Path, folds: Sequence[str]) -> dict[str, Path]:
-    """{fold: the fold's samples.png} for the folds whose pretraining wrote one."""
-    grids = {f: layout.samples(models, f) for f in folds}
+def sample_grids(models: Path, folds: Sequence[str], seed: int) -> dict[str, Path]:
+    """{fold: the fold's samples.png} of training seed `seed`, for the folds whose pretraining wrote one."""
+    grids = {f: layout.samples(models, f, seed) for f in folds}
     return {f: p for f, p in grids.items() if p.is_file()}

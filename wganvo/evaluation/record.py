@@ -72,7 +72,8 @@ def log_stage_times(handle: tracking.TrackedRun) -> None:
 
 
 def start_evaluation_run(
-    run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str, cross: str | None = None
+    run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str, cross: str | None = None,
+    seed: int | None = None,
 ) -> tracking.TrackedRun:
     """A new evaluation run, a child of the finetune run `run_info` (mlflow_run.json) names.
 
@@ -82,7 +83,7 @@ def start_evaluation_run(
     info = tracking.read_run_info(run_info)
     spec = parse_run(run, "--run")
     tags = tracking.run_tags(stage="evaluate", fold=fold, variant=spec.variant, loss=spec.loss, method=run,
-                             params_hash=params_hash)  # fmt: skip
+                             params_hash=params_hash, seed=seed)  # fmt: skip
     tags["training_run_id"] = info["run_id"]
     if info.get("model_uri"):
         tags["model_uri"] = info["model_uri"]
@@ -90,11 +91,11 @@ def start_evaluation_run(
     scored = f"held-out sequence {fold}" if cross is None else f"sequence {cross} of the cross-evaluation folder"
     if tracking.run_exists(uri, info["run_id"]):
         tags["mlflow.note.content"] = (
-            f"Evaluation of the model trained by run [{tracking.run_name(fold, run)}]"
+            f"Evaluation of the model trained by run [{tracking.run_name(fold, run, seed=seed)}]"
             f"(#/experiments/{experiment_id}/runs/{info['run_id']}) on {scored}."
         )
-    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS})
-    name = tracking.run_name(fold, run, "evaluate" if cross is None else f"cross-{cross}")
+    tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS if k in tags})
+    name = tracking.run_name(fold, run, "evaluate" if cross is None else f"cross-{cross}", seed=seed)
     handle = tracking.start_run(uri, experiment_id, name, tags)
     if info.get("model_uri"):
         handle.log_model_input(info["model_uri"])
@@ -111,13 +112,13 @@ def start_baseline_runs(
         tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
                                  params_hash=params_hash)  # fmt: skip
         tags.update(_cross_tags(cross))
-        tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS})
+        tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS if k in tags})
         name = tracking.run_name(fold, method, None if cross is None else f"cross-{cross}")
         out[method] = tracking.start_run(uri, experiment_id, name, tags)
     return out
 
 
-_STALE_KEYS = ("stage", "fold", "method", "dvc_exp", "scored_sequence")
+_STALE_KEYS = ("stage", "fold", "method", "seed", "dvc_exp", "scored_sequence")
 
 
 def _cross_tags(cross: str | None) -> dict[str, str]:

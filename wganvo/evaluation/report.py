@@ -4,8 +4,20 @@ Writes under `out` (atomically, file by file):
 
     report.md       Markdown; figures referenced as figures/*.png
     report.html     self-contained: CSS inline, every figure embedded as a base64 PNG, nothing fetched
-    summary.json    {"folds": {fold: {method: {"t_rel", "r_rel"}}}, "mean": {method: {...}}}  (DVC metric)
-    figures/        trajectories_<fold>.png, timing.png, samples_<fold>.png, curves_<fold>.png
+    summary.json    {"folds": {fold: {method: {"t_rel", "r_rel"}}}, "mean": {method: {...}}}  (DVC metric),
+                    "seeds": {fold: {method: {"t_rel": {"mean", "low", "high", "n"}, "r_rel": ...}}} and
+                    "comparisons": {"<A>_vs_<B>": {"t_rel": {"mean", "low", "high", "n", "p",
+                    "p_improvement"}, ...}}: numbers only, null where none exists
+    claim.json      the seed statistics in full (stats.claim_summary per metric: values, seeds,
+                    interval kind, the Wilcoxon method, and why an interval or a test is missing)
+    figures/        trajectories_<fold>.png, timing.png, samples_<fold>.png, curves_<fold>.png,
+                    seeds_t_rel.png, paired_t_rel.png
+
+The tables, trajectories, samples and curves are of one training seed (`ReportInputs.seed`, the
+first of `seeds`); the seed statistics (evaluation/stats.py) are over every seed: per fold and
+method the mean and its bootstrap 95 % interval, and the paired comparisons of stats.DEFAULT_PAIRS
+(same fold, same seed) with their interval, Wilcoxon p and probability of improvement. With one
+seed they say that no interval exists.
 
 Contents: the tables of types of training, of the classical baselines and of the losses (the
 paper's Tables 1, 2 and 3), each with
@@ -29,10 +41,13 @@ from typing import Any
 import numpy as np
 
 from wganvo.data.kitti import read_poses
-from wganvo.evaluation.collect import FoldResults, cross_summary, summary
+from wganvo.evaluation.collect import FoldResults, cross_summary, observations, summary
 from wganvo.evaluation.report_figures import fold_trajectories, timing_boxplot, training_curves
+from wganvo.evaluation.seed_figures import paired_differences_figure, seed_intervals_figure
+from wganvo.evaluation.stats import DEFAULT_PAIRS, claim_summary, group_estimates, paired_comparison
 from wganvo.evaluation.tables import CROSS_TABLE, PAPER_TABLES, Table, build_table, plain_table, to_html, to_markdown
 from wganvo.fsutil import atomic_dir, atomic_open, atomic_path, write_json
+from wganvo.layout import CLAIM
 
 WGANVO = "wganvo_L_beta"
 CONSTANT = "constant_motion"
@@ -61,6 +76,8 @@ class ReportInputs:
     cross_gt: Mapping[str, Path] = field(default_factory=dict)  # cross seq -> its ground-truth pose file
     cross_source: str = ""  # the cross-evaluation folder (cross.root)
     curves: Mapping[str, Curves] = field(default_factory=dict)  # fold -> training curves
+    seed: int = 0  # the training seed of `results` (tables, trajectories, samples, curves)
+    seed_results: Mapping[int, Mapping[str, FoldResults]] = field(default_factory=dict)  # seed -> runs' results
 
     @property
     def show_paper(self) -> bool:
@@ -95,7 +112,92 @@ class Report:
     summary: dict[str, Any]
     learning: list[LearningCheck]
     figures: dict[str, Path]  # name -> PNG
-    paths: dict[str, Path]  # report_md, report_html, summary
+    paths: dict[str, Path]  # report_md, report_html, summary, claim
+    claim: dict[str, Any] = field(default_factory=dict)  # seed_statistics (claim.json); empty without seed results
+
+
+BOOTSTRAP_SEED = 0  # the seed statistics' own resampling: the same numbers on every run of the report
+SEED_METRICS = {"t_rel": "t_rel [%]", "r_rel": "r_rel [deg/100m]"}
+
+
+def seed_statistics(seed_results: Mapping[int, Mapping[str, FoldResults]]) -> dict[str, dict[str, Any]]:
+    """claim.json: {metric: stats.claim_summary} over every (fold, method, seed), for t_rel and r_rel."""
+    return {metric: claim_summary(observations(seed_results, metric), BOOTSTRAP_SEED) for metric in SEED_METRICS}
+
+
+def seed_summary(claim: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """summary.json's numbers of `seed_statistics`: {"seeds": {fold: {method: {metric: {mean, low, high,
+    n}}}}, "comparisons": {"A_vs_B": {metric: {mean, low, high, n, p, p_improvement}}}} (DVC metrics:
+    numbers only; low and high are null where no interval exists, p where no test exists)."""
+    seeds: dict[str, Any] = {}
+    comparisons: dict[str, Any] = {}
+    for metric, block in claim.items():
+        for g in block["groups"]:
+            entry = seeds.setdefault(g["fold"], {}).setdefault(g["method"], {})
+            entry[metric] = {"mean": g["mean"], "low": g["low"], "high": g["high"], "n": g["n"]}
+        for c in block["comparisons"]:
+            d = c["difference"]
+            comparisons.setdefault(f"{c['a']}_vs_{c['b']}", {})[metric] = {
+                "mean": d["mean"], "low": d["low"], "high": d["high"], "n": c["n_pairs"],
+                "p": c["wilcoxon"]["p"], "p_improvement": c["p_improvement"],
+            }  # fmt: skip
+    return {"seeds": seeds, "comparisons": comparisons}
+
+
+def _interval(entry: Mapping[str, Any], digits: int = 2) -> str:
+    if entry.get("low") is None or entry.get("high") is None:
+        return "no interval (" + str(entry.get("reason") or "fewer than 2 values") + ")"
+    return f"[{_f(entry['low'], digits)}, {_f(entry['high'], digits)}]"
+
+
+def _p(value: float | None) -> str:
+    if value is None:
+        return "–"
+    return f"{value:.2g}" if value >= 1e-3 else "< 0.001"
+
+
+def seed_rows(claim: Mapping[str, Mapping[str, Any]], metric: str) -> tuple[list[str], list[list[str]]]:
+    """Per fold and method: its seeds, the mean and the bootstrap interval of `metric`."""
+    block = claim[metric]
+    level = f"{block['level']:.0%}"
+    header = ["Sequence", "Method", "seeds", f"{metric} mean", f"{level} interval"]
+    rows = [
+        [g["fold"], g["method"], ", ".join(str(s) for s in g["seeds"]), _f(g["mean"]), _interval(g)]
+        for g in block["groups"]
+    ]
+    return header, rows
+
+
+def comparison_rows(claim: Mapping[str, Mapping[str, Any]], metric: str) -> tuple[list[str], list[list[str]]]:
+    """Per pair A - B (same fold, same seed): pairs, mean difference, interval, Wilcoxon p, P(A better)."""
+    block = claim[metric]
+    level = f"{block['level']:.0%}"
+    header = ["A - B", "(fold, seed) pairs", f"mean {metric} difference", f"{level} interval", "Wilcoxon p",
+              "P(A better)"]  # fmt: skip
+    rows = []
+    for c in block["comparisons"]:
+        w = c["wilcoxon"]
+        p = _p(w["p"]) + (f" ({w['method']})" if w["p"] is not None else f" ({w['reason'] or 'no test'})")
+        better = "–" if c["p_improvement"] is None else f"{c['p_improvement']:.2f}"
+        rows.append([f"{c['a']} - {c['b']}", str(c["n_pairs"]), _f(c["difference"]["mean"]),
+                     _interval(c["difference"]), p, better])  # fmt: skip
+    return header, rows
+
+
+def _seed_intro(inputs: ReportInputs) -> str:
+    seeds = sorted(inputs.seed_results)
+    text = (
+        f"Training seeds: {', '.join(str(s) for s in seeds)}. Per held-out sequence and method, the mean over the "
+        "seeds and its bootstrap 95 % interval (expanded percentile); per pair of methods the paired difference "
+        "A - B over every (sequence, seed) both have, its interval, the two-sided Wilcoxon signed-rank p and the "
+        "probability that A has the lower error. Negative differences favour A."
+    )
+    if len(seeds) < 2:
+        text += (" **One seed: no interval and no test exist; the numbers below are single runs, not a ranking "
+                 "(run more seeds: `dvc exp run -S 'seeds=[0,1,2,3,4]'`).**")  # fmt: skip
+    if len(seeds) > 1:
+        text += f" The tables above and the trajectories are of seed {inputs.seed}."
+    return text
 
 
 def learning_checks(results: Mapping[str, FoldResults]) -> list[LearningCheck]:
@@ -192,6 +294,20 @@ def make_figures(inputs: ReportInputs, folder: Path) -> dict[str, Path]:
     for fold, curves in inputs.curves.items():
         path = folder / f"curves_{fold}.png"
         figures[f"curves_{fold}"] = training_curves(path, curves, title=f"training, fold {fold}")
+    if inputs.seed_results:
+        obs = observations(inputs.seed_results, "t_rel")
+        order = [m for m in METHOD_ORDER if any(o.method == m for o in obs)]
+        figures["seeds_t_rel"] = seed_intervals_figure(
+            folder / "seeds_t_rel.png", obs, group_estimates(obs, BOOTSTRAP_SEED), order, SEED_METRICS["t_rel"],
+            "t_rel per seed: points, mean and bootstrap 95 % interval",
+        )  # fmt: skip
+        methods = {o.method for o in obs}
+        comparisons = [paired_comparison(obs, a, b, BOOTSTRAP_SEED) for a, b in DEFAULT_PAIRS
+                       if a in methods and b in methods]  # fmt: skip
+        if comparisons:
+            figures["paired_t_rel"] = paired_differences_figure(
+                folder / "paired_t_rel.png", comparisons, SEED_METRICS["t_rel"], "paired differences A - B"
+            )
     return figures
 
 
@@ -204,6 +320,10 @@ FIGURE_CAPTIONS = {
     "cross": "Cross-domain trajectories, fold -> sequence {fold} of the cross-evaluation folder: every model "
     "of the fold and the baselines on it, top-down (x-z).",
     "curves": "Training curves of fold {fold}.",
+    "seeds": "{fold} of every training seed, per held-out sequence and method: each seed a point (labelled), "
+    "beside them the mean and its bootstrap 95 % interval (a hollow marker where one seed gives no interval).",
+    "paired": "Paired differences of {fold}, A - B, per (sequence, seed): each pair a point, the mean difference "
+    "with its bootstrap 95 % interval, the Wilcoxon p and the probability that A is better. Left of 0: A better.",
 }
 
 
@@ -218,6 +338,13 @@ def render_markdown(inputs: ReportInputs, report: Report, figures_rel: str = "fi
     header, rows = metrics_rows(inputs.results)
     parts += ["### Every metric", "", plain_table(header, rows)[0], ""]
     parts += ["### Learning check", "", _learning_text(report.learning), ""]
+    if report.claim:
+        parts += ["### Seeds: means, intervals and paired comparisons", "", _seed_intro(inputs), ""]
+        for metric in report.claim:
+            parts += [plain_table(*seed_rows(report.claim, metric))[0], ""]
+        for metric in report.claim:
+            if report.claim[metric]["comparisons"]:
+                parts += [plain_table(*comparison_rows(report.claim, metric))[0], ""]
     parts += ["## Figures", ""]
     for name, path in report.figures.items():
         parts += [f"![{name}]({figures_rel}/{path.name})", "", f"*{_caption(name)}*", ""]
@@ -337,6 +464,12 @@ def render_html(inputs: ReportInputs, report: Report) -> str:
         body.append("</ul>")
     else:
         body.append(f"<p>{e(_learning_text([]))}</p>")
+    if report.claim:
+        body += ["<h3>Seeds: means, intervals and paired comparisons</h3>",
+                 f"<p>{_md_inline_to_html(_seed_intro(inputs))}</p>"]  # fmt: skip
+        body += [plain_table(*seed_rows(report.claim, metric))[1] for metric in report.claim]
+        body += [plain_table(*comparison_rows(report.claim, metric))[1] for metric in report.claim
+                 if report.claim[metric]["comparisons"]]  # fmt: skip
     body.append("<h2>Figures</h2>")
     for name, path in report.figures.items():
         half = ' class="half"' if name.startswith(("trajectories_", "samples_")) else ""
@@ -368,11 +501,18 @@ def build_report(inputs: ReportInputs, out: Path) -> Report:
     headline = summary(inputs.results)
     if inputs.cross:
         headline["cross"] = cross_summary(inputs.cross)
-    report = Report(tables, headline, learning_checks(inputs.results), figures, {})
+    claim = seed_statistics(inputs.seed_results) if inputs.seed_results else {}
+    if claim:
+        headline.update(seed_summary(claim))
+    report = Report(tables, headline, learning_checks(inputs.results), figures, {}, claim)
     paths = {"report_md": out / "report.md", "report_html": out / "report.html", "summary": out / "summary.json"}
+    if claim:
+        paths["claim"] = out / CLAIM
     with atomic_open(paths["report_md"], "w") as f:
         f.write(render_markdown(inputs, report))
     with atomic_open(paths["report_html"], "w") as f:
         f.write(render_html(inputs, report))
     write_json(paths["summary"], report.summary)
-    return Report(tables, report.summary, report.learning, figures, paths)
+    if claim:
+        write_json(paths["claim"], {"seeds": sorted(inputs.seed_results), "table_seed": inputs.seed, **claim})
+    return Report(tables, report.summary, report.learning, figures, paths, claim)

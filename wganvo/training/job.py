@@ -86,11 +86,13 @@ class TrainJob:
         points: Path | None = None,
         pretrained: Path | None = None,
         iterations: int | None = None,
+        seed: int | None = None,
         device: str | None = None,
         resume: Path | None = None,
         fresh: bool = False,
     ) -> TrainJob:
-        """The job of a stage: params.yaml (validated whole) with the command line's overrides."""
+        """The job of a stage: params.yaml (validated whole) with the command line's overrides; `seed`
+        (one of `seeds`, the pipeline passes it per stage) is the run's train.seed."""
         p = params if isinstance(params, Params) else load_params(params)
         pretrain, finetune = p.pretrain, p.finetune
         if iterations is not None and run == PRETRAIN:
@@ -103,7 +105,7 @@ class TrainJob:
             data=TrainData(frames, points, p.data.sequences, p.pairs.strides),
             out=out,
             model=p.model,
-            train=replace(p.train, device=device),
+            train=replace(p.train, device=device, seed=seed),
             pretrain=pretrain,
             finetune=finetune,
             tracking=p.tracking,

@@ -164,14 +164,15 @@ def _open_run(
     spec = job.spec
     variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)
     tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, method=job.run,
-                             params_hash=params_hash, root=tracking.project_root())  # fmt: skip
+                             params_hash=params_hash, root=tracking.project_root(), seed=job.train.seed)  # fmt: skip
     pretrain_run = getattr(variant, "pretrained", {}).get("mlflow_run_id")
     if pretrain_run:
         tags["pretrain_run_id"] = str(pretrain_run)
     uri = tracking.tracking_uri(configured=job.tracking.uri)
     experiment_id = tracking.init_store(uri, job.tracking.experiment)
-    run = tracking.start_run(uri, experiment_id, tracking.run_name(job.fold, job.run), tags, resume_run_id=resume_id)
-    stale = {k: tags[k] for k in ("stage", "fold", "method", "dvc_exp")}
+    name = tracking.run_name(job.fold, job.run, seed=job.train.seed)
+    run = tracking.start_run(uri, experiment_id, name, tags, resume_run_id=resume_id)
+    stale = {k: tags[k] for k in ("stage", "fold", "method", "seed", "dvc_exp")}
     tracking.finish_stale_runs(uri, experiment_id, stale, keep=run.run_id)  # of a process killed before its checkpoint
     run.log_params(flatten(config))
     return run
@@ -182,7 +183,7 @@ def _meta(
 ) -> dict[str, Any]:
     """What an exported model says about the run that trained it, and what it was trained on: the
     content identity of every table (evaluate refuses a model that saw the sequence it scores)."""
-    meta: dict[str, Any] = {"stage": job.stage, "fold": job.fold, "run": job.run}
+    meta: dict[str, Any] = {"stage": job.stage, "fold": job.fold, "run": job.run, "seed": job.train.seed}
     if job.spec is not None:
         meta.update(variant=job.spec.variant, loss=job.spec.loss)
     meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=dataset.names,
