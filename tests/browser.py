@@ -109,6 +109,36 @@ def wait_for(driver, predicate, timeout: float = 60.0, what: str = "the page"):
         pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
 
 
+def pick_from_menu(driver, button: str, item: str, search: str = "input[placeholder*='earch']") -> None:
+    """Open the toolbar menu whose button's text starts with `button` (MLflow's "Group by", "Columns"),
+    type `item` into its search box and click the entry named exactly `item`, then close the menu."""
+    import time
+
+    from selenium.webdriver.common.keys import Keys
+
+    xpath = f"//button[starts-with(normalize-space(.), '{button}')]"
+    wait_for(driver, lambda d: next(iter(d.find_elements("xpath", xpath)), None), 30, f"the {button} button").click()
+    shown = lambda d: next((i for i in d.find_elements("css selector", search) if i.is_displayed()), None)  # noqa: E731
+    box = wait_for(driver, shown, 30, f"the {button} menu's search box")
+    box.send_keys(item)
+    menus = "@role='dialog' or @role='menu' or @role='listbox' or @role='tree'"
+    entry = (f"//*[@role='menuitemcheckbox' or @role='option'][normalize-space(.)='{item}'] | "
+             f"//*[{menus}]//*[normalize-space(text())='{item}']")  # fmt: skip
+    wait_for(driver, lambda d: next(iter(d.find_elements("xpath", entry)), None), 30, f"{item!r} in {button}").click()
+    time.sleep(0.5)  # the menu applies the choice, then closes on Escape
+    driver.find_element("tag name", "body").send_keys(Keys.ESCAPE)
+
+
+def grouped_rows(driver) -> list[tuple[str, int, str]]:
+    """The runs table's group rows as (label, number of runs, the row's aggregated cells' text), in order:
+    the grid draws a group's name (pinned left) and its metric cells (centre) as two row elements."""
+    rows = [r.text.split("\n") for r in driver.find_elements("css selector", "[role='row']")]
+    labels = [(cells[i], int(cells[i + 1])) for cells in rows for i, c in enumerate(cells[:-1])
+              if c.startswith("Group: ") and cells[i + 1].isdigit()]  # fmt: skip
+    aggregates = [" | ".join(cells) for cells in rows if any(c.endswith("(average)") for c in cells)]
+    return [(label, n, agg) for (label, n), agg in zip(labels, aggregates, strict=False)]
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -206,3 +206,14 @@ def test_duplicate_strides_are_refused(tmp_path, strides):
     p = write(tmp_path, f"pairs:\n  strides: {strides}\n")
     with pytest.raises(ConfigError, match=r"pairs.strides: \d is listed twice"):
         load_params(p)
+
+
+def test_seeds_are_distinct_non_negative_integers_and_train_seed_is_per_stage(tmp_path):
+    assert load_params(ROOT / "params.yaml").seeds == (0,)
+    assert load_params(write(tmp_path, "seeds: [0, 1, 4]\n")).seeds == (0, 1, 4)
+    for text, fragment in (("seeds: []\n", "seeds"), ("seeds: [1, 1]\n", "seeds"), ("seeds: [-1]\n", "seeds"),
+                           ("seeds: ['a']\n", "seeds")):  # fmt: skip
+        with pytest.raises(ConfigError, match=fragment):
+            load_params(write(tmp_path, text))
+    with pytest.raises(ConfigError, match=r"train\.seed: set per stage from the top-level seeds"):
+        load_params(write(tmp_path, "train:\n  seed: 3\n"))

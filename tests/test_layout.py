@@ -85,7 +85,8 @@ def test_a_layout_change_is_noticed():
 def test_the_report_reads_what_evaluate_and_baselines_write(tmp_path):
     from wganvo.evaluation.collect import load_baselines, load_run
 
-    with pytest.raises(Exception, match=str(layout.evaluation_dir(tmp_path, "03", "wganvo_L_beta", 1) / layout.METRICS)):
+    expected = layout.evaluation_dir(tmp_path, "03", "wganvo_L_beta", 1) / layout.METRICS
+    with pytest.raises(Exception, match=str(expected)):
         load_run(tmp_path, "03", "wganvo_L_beta", 1)
     with pytest.raises(Exception, match=str(layout.baselines_dir(tmp_path, "03", "01") / layout.METRICS)):
         load_baselines(tmp_path, "03", "01")

@@ -9,7 +9,9 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
 4. changing an evaluate param reruns only the evaluations and the report, never the training;
    changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
    the report);
-5. `dvc exp run -S key=value` lands in the same MLflow store.
+5. `dvc exp run -S key=value` lands in the same MLflow store;
+6. a second training seed runs only its own stages (and the report), and the MLflow runs table
+   groups the evaluations by fold and method with t_rel averaged over the seeds.
 """
 
 from __future__ import annotations
@@ -132,8 +134,8 @@ def project(tmp_path_factory):
     # Two folds as two concurrent processes sharing the MLflow store (and the workspace).
     procs = []
     for fold in FOLDS:
-        stages = [f"pretrain@{fold}"] + [f"finetune@{fold}-{r}" for r in RUNS]
-        stages += [f"evaluate@{fold}-{r}" for r in RUNS] + [f"baselines@{fold}"]
+        stages = [f"pretrain@{fold}-0"] + [f"finetune@{fold}-{r}-0" for r in RUNS]
+        stages += [f"evaluate@{fold}-{r}-0" for r in RUNS] + [f"baselines@{fold}"]
         procs.append(
             subprocess.Popen(
                 [str(BIN / "dvc"), "--wait-for-lock", "repro", "-s", *stages],
@@ -162,13 +164,17 @@ def test_outputs_and_no_lost_metric(project):
         methods = set(summary["folds"][fold])
         assert methods == set(RUNS) | {"constant_motion", "classical_mono", "classical_stereo"}
         for run in RUNS:
-            assert (project / f"eval/{fold}/{run}/trajectory.txt").is_file()
+            assert (project / f"eval/{fold}/{run}/s0/trajectory.txt").is_file()
+        for run in RUNS:  # one seed: a mean, and no interval
+            entry = summary["seeds"][fold][run]["t_rel"]
+            assert entry["n"] == 1 and entry["low"] is None and entry["high"] is None
     html = (project / "reports/report.html").read_text()
     assert "data:image/png;base64," in html and "Types of training" in html
+    assert "One seed: no interval and no test exist" in html
     lock = (project / "dvc.lock").read_text()
     for fold in FOLDS:
         for run in RUNS:
-            assert f"evaluate@{fold}-{run}:" in lock  # both concurrent writers' stages were recorded
+            assert f"evaluate@{fold}-{run}-0:" in lock  # both concurrent writers' stages were recorded
 
 
 def test_second_repro_does_nothing(project):
@@ -199,13 +205,16 @@ def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_pat
         scored = {}
         for fold in FOLDS:
             for name in RUNS:
-                ((train, tags, metrics),) = by_name[f"{fold}/{name}"]  # one training run per fold and run
+                ((train, tags, metrics),) = by_name[f"{fold}/{name}/s0"]  # one training run per fold, run and seed
                 assert "pose_loss" in metrics and "system/cpu_utilization_percentage" in metrics
-                assert train["inputs"]["dataset_inputs"] and tags["dvc_exp"] == "workspace"
-                assert tags["mlflow.source.git.commit"] and tags["dvc_stage"] == f"finetune@{fold}-{name}"
-                ((evaluation, etags, emetrics),) = by_name[f"{fold}/{name}/evaluate"]
+                assert train["inputs"]["dataset_inputs"] and tags["dvc_exp"] == "workspace" and tags["seed"] == "0"
+                assert tags["mlflow.source.git.commit"] and tags["dvc_stage"] == f"finetune@{fold}-{name}-0"
+                ((evaluation, etags, emetrics),) = by_name[f"{fold}/{name}/s0/evaluate"]
                 assert etags["training_run_id"] == train["info"]["run_id"] and {"t_rel", "r_rel"} <= set(emetrics)
-                scored[f"{fold}/{name}/evaluate"] = evaluation["info"]["run_id"]
+                assert etags["seed"] == "0"
+                scored[f"{fold}/{name}/s0/evaluate"] = evaluation["info"]["run_id"]
+            ((pretrain, ptags, _),) = by_name[f"{fold}/pretrain/s0"]
+            assert ptags["seed"] == "0" and ptags["dvc_stage"] == f"pretrain@{fold}-0"
             for name in BASELINES:
                 ((baseline, btags, bmetrics),) = by_name[f"{fold}/{name}"]
                 assert btags["scored"] == "true" and "t_rel" in bmetrics
@@ -220,7 +229,7 @@ def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_pat
                             and all(n in t for n in scored) and t, timeout=90, what="every scored run")  # fmt: skip
             driver.save_screenshot(str(tmp_path / "mlflow_runs.png"))
             assert f"{2 * len(scored)} matching runs" not in text  # the training runs are not in this view
-            run_id = scored[f"{FOLDS[0]}/wganvo_L_beta/evaluate"]
+            run_id = scored[f"{FOLDS[0]}/wganvo_L_beta/s0/evaluate"]
             driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
             wait_for(driver, lambda d: "t_rel" in d.execute_script("return document.body.innerText"),
                      timeout=60, what="the run page's metrics")  # fmt: skip
@@ -252,11 +261,11 @@ def test_an_evaluate_param_reruns_only_evaluations(project):
     changed = sorted(_changed(status))
     # status names the stages whose own deps changed; the report follows them on `dvc repro`
     # (the exp run below checks what actually reruns)
-    assert changed == sorted(f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS), status
+    assert changed == sorted(f"evaluate@{f}-{r}-0" for f in FOLDS for r in RUNS), status
     # one run's own param (its steps) reruns only that run in every fold, not the other variants
     set_params(project / "params.yaml", {"evaluate.warmup": 1, "finetune.iterations.simultaneous_L_beta": 5})
     changed = sorted(_changed(dvc(project, "status").stdout))
-    assert changed == sorted(f"finetune@{f}-simultaneous_L_beta" for f in FOLDS), changed
+    assert changed == sorted(f"finetune@{f}-simultaneous_L_beta-0" for f in FOLDS), changed
     set_params(project / "params.yaml", {"finetune.iterations.simultaneous_L_beta": 4})
     # and adding a fold touches nothing of the existing folds
     set_params(project / "params.yaml", {"evaluate.warmup": 1, "folds": ["03", "07", "00"]})
@@ -276,7 +285,7 @@ def test_dvc_exp_run_lands_in_the_same_store(project):
     before = len(client.search_runs([experiment], "tags.stage = 'report'"))
     commit(project, "after the first run")
     exp = dvc(project, "exp", "run", "-S", "evaluate.warmup=2", timeout=900)
-    assert sorted(ran_stages(exp.stdout)) == sorted([f"evaluate@{f}-{r}" for f in FOLDS for r in RUNS] + ["report"])
+    assert sorted(ran_stages(exp.stdout)) == sorted([f"evaluate@{f}-{r}-0" for f in FOLDS for r in RUNS] + ["report"])
     reports = client.search_runs([experiment], "tags.stage = 'report'")
     assert len(reports) == before + 1
     (name,) = {r.data.tags["dvc_exp"] for r in reports} - {"workspace"}  # the experiment's name, for the UI
@@ -294,3 +303,53 @@ def test_timings_prints_where_the_last_repro_went(project):
     result = sh(project, str(BIN / "wganvo"), "timings", "--each")
     assert "last dvc repro:" in result.stdout and "report" in result.stdout
     assert "of which DVC itself" in result.stdout
+
+
+def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(project, tmp_path):
+    """seeds [0] -> [0, 1]: DVC runs the seed-1 pretrain, finetune and evaluate stages and the report,
+    nothing of seed 0; the report has intervals over two seeds; MLflow's runs table, grouped by the
+    fold and method tags, shows each group's two seeds and their average t_rel."""
+    set_params(project / "params.yaml", {"seeds": [0, 1]})
+    seed1 = {f"pretrain@{f}-1" for f in FOLDS}
+    seed1 |= {f"{stage}@{f}-{r}-1" for stage in ("finetune", "evaluate") for f in FOLDS for r in RUNS}
+    status = dvc(project, "status").stdout
+    assert _changed(status) == seed1 | {"report"}, status  # the report: its `seeds` param
+    ran = ran_stages(dvc(project, "repro", timeout=900).stdout)
+    assert sorted(ran) == sorted(seed1 | {"report"}), ran
+    assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
+    summary = json.loads((project / "reports/summary.json").read_text())
+    for fold in FOLDS:
+        assert summary["seeds"][fold]["wganvo_L_beta"]["t_rel"]["n"] == 2
+    assert summary["comparisons"]["wganvo_L_beta_vs_only_vo_L_beta"]["t_rel"]["n"] == 2 * len(FOLDS)
+
+    from tests.browser import chromium, get_json, grouped_rows, mlflow_server, pick_from_menu, post_json, wait_for
+
+    search = "tags.stage = 'evaluate' and tags.dvc_exp = 'workspace'"
+    with mlflow_server(BIN / "mlflow", _store(project), project, _env(project)) as base:
+        eid = get_json(f"{base}/api/2.0/mlflow/experiments/get-by-name?experiment_name=wganvo")["experiment"][
+            "experiment_id"
+        ]
+        body = {"experiment_ids": [eid], "filter": search, "max_results": 500}
+        expected: dict[str, list[float]] = {}
+        for run in post_json(f"{base}/api/2.0/mlflow/runs/search", body)["runs"]:
+            tags = {t["key"]: t["value"] for t in run["data"]["tags"]}
+            metrics = {m["key"]: m["value"] for m in run["data"].get("metrics", [])}
+            expected.setdefault(f"Group: fold: {tags['fold']}, method: {tags['method']}", []).append(metrics["t_rel"])
+            assert tags["seed"] in ("0", "1")
+        assert len(expected) == len(FOLDS) * len(RUNS) and all(len(v) == 2 for v in expected.values())
+        with chromium(width=2400) as driver:
+            query = urllib.parse.quote(search)
+            driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
+            wait_for(driver, lambda d: f"{FOLDS[0]}/wganvo_L_beta/s1/evaluate" in d.execute_script(
+                "return document.body.innerText"), timeout=90, what="the seed-1 evaluations")  # fmt: skip
+            pick_from_menu(driver, "Group by", "fold")
+            pick_from_menu(driver, "Group by", "method")
+            pick_from_menu(driver, "Columns", "t_rel")
+            groups = wait_for(driver, lambda d: len(rows := grouped_rows(d)) == len(expected) and rows,
+                              timeout=60, what="a group per fold and method")  # fmt: skip
+            driver.save_screenshot(str(tmp_path / "mlflow_grouped.png"))
+        for label, count, cells in groups:
+            assert count == 2, (label, cells)
+            shown = float(cells.rsplit(" (average)", 1)[0].split(" | ")[-1])
+            mean = sum(expected[label]) / 2
+            assert abs(shown - mean) <= 0.01 * max(1.0, abs(mean)), (label, shown, expected[label])

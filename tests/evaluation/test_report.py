@@ -33,23 +33,23 @@ SCALE_ERROR = {
 }
 
 
-def _estimate(gt: np.ndarray, method: str) -> np.ndarray:
+def _estimate(gt: np.ndarray, method: str, seed: int = 0) -> np.ndarray:
     rel = relative_poses(gt).copy()
-    rel[:, :3, 3] *= 1 + SCALE_ERROR[method]
+    rel[:, :3, 3] *= 1 + SCALE_ERROR[method] + 0.01 * seed  # each seed a little worse
     if method == "constant_motion":  # straight on at the mean step
         step = np.linalg.norm(rel[:, :3, 3], axis=1).mean()
         rel = np.broadcast_to(make_pose(np.eye(3), np.array([0, 0, step])), rel.shape)
     return accumulate(rel)
 
 
-def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90) -> Path:
-    """eval/XX/<run>/ and eval/XX/baselines/ as the evaluate and baselines stages write them."""
+def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90, seeds=(0,)) -> Path:
+    """eval/XX/<run>/sN/ and eval/XX/baselines/ as the evaluate and baselines stages write them."""
     for k, fold in enumerate(folds):
         gt = _plane_world.trajectory(frames, speed=1.5, yaw_rate=0.01 * (k + 1))
         write_poses(root / "poses" / f"{fold}.txt", gt)
-        for run in runs:
-            folder = root / "eval" / fold / run
-            est = _estimate(gt, run)
+        for run, seed in ((r, s) for r in runs for s in seeds):
+            folder = root / "eval" / fold / run / f"s{seed}"
+            est = _estimate(gt, run, seed)
             write_poses(folder / "trajectory.txt", est)
             timing = {"ms_mean": 2.0, "fps": 500.0}
             numbers, info = split_numbers(metrics_dict(score_method(gt, est, run), fold, {"timing": timing}))
@@ -75,7 +75,7 @@ def make_eval_tree(root: Path, folds=("03", "07"), runs=RUNS, frames: int = 90) 
 @pytest.fixture(scope="module")
 def built(tmp_path_factory):
     root = make_eval_tree(tmp_path_factory.mktemp("report"))
-    results = collect(root / "eval", ("03", "07"), RUNS)
+    results = collect(root / "eval", ("03", "07"), RUNS, 0)
     report = build_report(ReportInputs(results, root / "poses", "Test report"), root / "reports")
     return root, report
 
@@ -145,7 +145,7 @@ def test_learning_check(built):
 
 def test_paper_figures_appear_on_kitti_data(tmp_path):
     root = make_eval_tree(tmp_path, folds=("03",))
-    results = collect(root / "eval", ("03",), RUNS)
+    results = collect(root / "eval", ("03",), RUNS, 0)
     report = build_report(ReportInputs(results, root / "poses", data_source="kitti"), root / "reports")
     md = (root / "reports" / "report.md").read_text()
     assert "(8.96)" in md and "(5.70)" in md  # the paper's Table 1, WGANVO on 03, as published
@@ -158,16 +158,16 @@ def test_paper_figures_appear_on_kitti_data(tmp_path):
 
 def test_a_missing_evaluation_is_named(tmp_path):
     root = make_eval_tree(tmp_path, folds=("03",), runs=("wganvo_L_beta",))
-    with pytest.raises(DataError, match="eval/03/only_vo_L_beta/metrics.json"):
-        collect(root / "eval", ("03",), ("wganvo_L_beta", "only_vo_L_beta"))
+    with pytest.raises(DataError, match="eval/03/only_vo_L_beta/s0/metrics.json"):
+        collect(root / "eval", ("03",), ("wganvo_L_beta", "only_vo_L_beta"), 0)
     (root / "eval/03/baselines/trajectories/classical_stereo.txt").unlink()
     with pytest.raises(DataError, match="classical_stereo.txt"):
-        collect(root / "eval", ("03",), ("wganvo_L_beta",))
+        collect(root / "eval", ("03",), ("wganvo_L_beta",), 0)
 
 
 def test_a_sequence_shorter_than_100_m_is_named_not_failed(tmp_path):
     root = make_eval_tree(tmp_path, folds=("07",), frames=40)  # 58 m: no KITTI segment
-    results = collect(root / "eval", ("07",), RUNS)
+    results = collect(root / "eval", ("07",), RUNS, 0)
     report = build_report(ReportInputs(results, root / "poses"), root / "reports")
     assert report.summary["folds"]["07"]["wganvo_L_beta"] == {"t_rel": None, "r_rel": None}
     assert report.summary["mean"]["wganvo_L_beta"] == {"t_rel": None, "r_rel": None}
@@ -200,3 +200,50 @@ def test_the_report_in_a_real_browser(built, tmp_path):
     assert errors == []
     assert urls and external(urls) == []  # the page itself was requested, nothing else left the machine
     assert (tmp_path / "report.png").stat().st_size > 10_000
+
+
+def _seed_report(root: Path, seeds: tuple[int, ...]):
+    make_eval_tree(root, folds=("03", "07"), seeds=seeds)
+    from wganvo.evaluation.collect import collect_seeds
+
+    seed_results = collect_seeds(root / "eval", ("03", "07"), RUNS, seeds)
+    results = collect(root / "eval", ("03", "07"), RUNS, seeds[0])
+    inputs = ReportInputs(results, root / "poses", seed=seeds[0], seed_results=seed_results)
+    return build_report(inputs, root / "reports")
+
+
+def _numbers_or_null(node) -> bool:
+    if isinstance(node, dict):
+        return all(_numbers_or_null(v) for v in node.values())
+    return node is None or (isinstance(node, int | float) and not isinstance(node, bool))
+
+
+def test_one_seed_says_that_no_interval_exists(tmp_path):
+    report = _seed_report(tmp_path, (0,))
+    entry = report.summary["seeds"]["03"]["wganvo_L_beta"]["t_rel"]
+    assert entry["n"] == 1 and entry["low"] is None and entry["high"] is None
+    assert entry["mean"] == pytest.approx(report.summary["folds"]["03"]["wganvo_L_beta"]["t_rel"])
+    vs = report.summary["comparisons"]["wganvo_L_beta_vs_only_vo_L_beta"]["t_rel"]
+    assert vs["n"] == 2 and vs["low"] is not None  # two folds x one seed: two pairs
+    assert _numbers_or_null(report.summary)  # a DVC metric
+    md = (tmp_path / "reports" / "report.md").read_text()
+    assert "One seed: no interval and no test exist" in md
+    assert "no interval (1 value: no interval from fewer than 2 seeds)" in md
+    claim = json.loads((tmp_path / "reports" / "claim.json").read_text())
+    assert claim["seeds"] == [0] and claim["t_rel"]["groups"][0]["reason"].startswith("1 value")
+    assert {"seeds_t_rel", "paired_t_rel"} <= set(report.figures)
+
+
+def test_several_seeds_give_intervals_and_paired_comparisons(tmp_path):
+    report = _seed_report(tmp_path, (0, 1, 2))
+    entry = report.summary["seeds"]["07"]["only_vo_L_beta"]["t_rel"]
+    assert entry["n"] == 3 and entry["low"] < entry["mean"] < entry["high"]
+    # every seed scales each method's steps the same, so WGANVO (3 %) beats Only-VO (6 %) on every pair
+    vs = report.summary["comparisons"]["wganvo_L_beta_vs_only_vo_L_beta"]["t_rel"]
+    assert vs["n"] == 6 and vs["mean"] < 0 and vs["high"] < 0 and vs["p_improvement"] == 1.0
+    assert vs["p"] < 0.05  # Wilcoxon: all six differences negative (tied |d|: the normal approximation)
+    lp = report.summary["comparisons"]["wganvo_L_p_vs_wganvo_L_beta"]["t_rel"]
+    assert lp["mean"] < 0  # L_p (2 %) below L_beta (3 %)
+    html = (tmp_path / "reports" / "report.html").read_text()
+    assert "Seeds: means, intervals and paired comparisons" in html and "One seed" not in html
+    assert report.figures["seeds_t_rel"].is_file() and report.figures["paired_t_rel"].is_file()

@@ -54,7 +54,7 @@ def project(tmp_path_factory):
         preprocess_sequence(root / "raw", seq, table, PreprocessConfig(crop=CROP, workers=1))
         mirror_table(table, root / "frames" / f"{seq}m.arrow")
     torch.manual_seed(0)
-    model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta"
+    model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta" / "s0"
     save_pose_model(model_dir / "model.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
                     {"fold": "03", "run": "wganvo_L_beta"})  # fmt: skip
     uri = f"sqlite:///{root / 'mlflow.db'}"
@@ -86,12 +86,13 @@ def test_evaluate_baselines_report_and_mlflow(project):
     from mlflow.tracking import MlflowClient
 
     root, uri = project
-    model_dir = root / "models/finetune/03/wganvo_L_beta"
+    model_dir = root / "models/finetune/03/wganvo_L_beta/s0"
     res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
                  "--mlflow-run", str(model_dir / "mlflow_run.json"), "--frames", str(root / "frames/03.arrow"),
-                 "--fold", "03", "--run", "wganvo_L_beta", "--out", str(root / "eval/03/wganvo_L_beta"))  # fmt: skip
+                 "--fold", "03", "--run", "wganvo_L_beta", "--seed", "0",
+                 "--out", str(root / "eval/03/wganvo_L_beta/s0"))  # fmt: skip
     assert res.exit_code == 0, res.output
-    out = root / "eval/03/wganvo_L_beta"
+    out = root / "eval/03/wganvo_L_beta/s0"
     assert read_poses(out / "trajectory.txt").shape == (40, 4, 4)
     metrics = json.loads((out / "metrics.json").read_text())
     info = json.loads((out / "info.json").read_text())
@@ -127,7 +128,7 @@ def test_evaluate_baselines_report_and_mlflow(project):
     assert "t_rel" not in finetune.data.metrics  # the training run is not written by the evaluation
     experiment = finetune.info.experiment_id
     (evaluation,) = client.search_runs([experiment], "tags.stage = 'evaluate'")
-    assert evaluation.info.run_name == "03/wganvo_L_beta/evaluate"
+    assert evaluation.info.run_name == "03/wganvo_L_beta/s0/evaluate" and evaluation.data.tags["seed"] == "0"
     assert evaluation.data.tags["training_run_id"] == training_id  # linked, not nested
     assert training_id in evaluation.data.tags["mlflow.note.content"]
     assert (evaluation.data.tags["fold"], evaluation.data.tags["method"]) == ("03", "wganvo_L_beta")
@@ -141,7 +142,7 @@ def test_evaluate_baselines_report_and_mlflow(project):
     assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
     scored = client.search_runs([experiment], "tags.scored = 'true' and tags.fold = '03'")
     assert sorted(r.info.run_name for r in scored) == [
-        "03/classical_mono", "03/classical_stereo", "03/constant_motion", "03/wganvo_L_beta/evaluate"]  # fmt: skip
+        "03/classical_mono", "03/classical_stereo", "03/constant_motion", "03/wganvo_L_beta/s0/evaluate"]  # fmt: skip
     for r in scored:
         assert "t_rel" in r.data.metrics and r.info.status == "FINISHED" and "mlflow.parentRunId" not in r.data.tags
         assert r.info.end_time - r.info.start_time > 100  # ms: opened when the stage started
@@ -152,7 +153,7 @@ def test_evaluate_baselines_report_and_mlflow(project):
 
 def test_evaluate_refuses_another_folds_frames(project):
     root, uri = project
-    model_dir = root / "models/finetune/03/wganvo_L_beta"
+    model_dir = root / "models/finetune/03/wganvo_L_beta/s0"
     res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
                  "--frames", str(root / "frames/00.arrow"), "--fold", "03", "--run", "wganvo_L_beta",
                  "--out", str(root / "eval/bad"))  # fmt: skip
@@ -184,7 +185,7 @@ def test_evaluate_refuses_a_model_that_saw_the_held_out_sequence(project, tmp_pa
 
 def test_infer_on_a_folder_and_a_video(project, tmp_path):
     root, uri = project
-    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    model = root / "models/finetune/03/wganvo_L_beta/s0/model.pt"
     crop = ["--crop", str(CROP[0]), str(CROP[1])]
     frames = str(root / "raw/sequences/03/image_0")
     plot = ["--plot", str(tmp_path / "a.png")]
@@ -211,7 +212,7 @@ def test_infer_on_a_folder_and_a_video(project, tmp_path):
 
 def test_infer_bad_input(project, tmp_path):
     root, _ = project
-    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    model = root / "models/finetune/03/wganvo_L_beta/s0/model.pt"
     both = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(tmp_path),
                                     "--video", str(tmp_path / "x.mp4"), "--out", str(tmp_path / "t.txt")])  # fmt: skip
     assert_one_line_error(both, "exactly one of --images")
@@ -228,7 +229,7 @@ def test_infer_bad_input(project, tmp_path):
 
 def test_infer_on_real_kitti_frames_with_the_default_crop(project, shared_kitti, tmp_path):
     root, _ = project
-    model = root / "models/finetune/03/wganvo_L_beta/model.pt"
+    model = root / "models/finetune/03/wganvo_L_beta/s0/model.pt"
     frames = tmp_path / "frames"  # the first 5 real frames of 00
     frames.mkdir()
     for src in sorted((shared_kitti / "sequences/00/image_0").glob("*.png"))[:5]:
