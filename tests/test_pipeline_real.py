@@ -70,9 +70,10 @@ def project(tmp_path_factory):
 def test_every_stage_runs_and_the_report_exists(project):
     project, out = project
     ran = ran_stages(out)
-    for stage in ("download", "preprocess@00", "mirror@00", "triangulate@00", "pretrain@00", "baselines@00", "report"):
+    for stage in ("download", "preprocess@00", "mirror@00", "triangulate@00", "pretrain@00-0", "baselines@00",
+                  "report"):  # fmt: skip
         assert stage in ran, (stage, ran)
-    assert {f"evaluate@00-{r}" for r in RUNS} <= set(ran)
+    assert {f"evaluate@00-{r}-0" for r in RUNS} <= set(ran)
     assert "sequence 00: 300 frames (image_0); image_1 100 frames; cut to the frames present" in " ".join(out.split())
     assert (project / "reports/report.html").is_file() and (project / "reports/report.md").is_file()
     summary = json.loads((project / "reports/summary.json").read_text())
@@ -89,7 +90,7 @@ def test_the_kitti_metric_is_defined_on_the_real_fold(project):
     summary = json.loads((project / "reports/summary.json").read_text())["folds"]["00"]
     for name in (*RUNS, "constant_motion", "classical_mono"):
         assert summary[name]["t_rel"] is not None and summary[name]["r_rel"] is not None, (name, summary[name])
-    metrics = json.loads((project / "eval/00/wganvo_L_beta/metrics.json").read_text())
+    metrics = json.loads((project / "eval/00/wganvo_L_beta/s0/metrics.json").read_text())
     assert metrics["frames"] == 300 and metrics["unaligned"]["segments"] > 10
     # the stereo baseline covers the stereo frames only: 0-99, about 84 m, too short for a 100 m segment
     stereo = json.loads((project / "eval/00/baselines/metrics.json").read_text())["classical_stereo"]
@@ -108,18 +109,18 @@ def test_cross_evaluation_scores_every_model_on_the_other_folder(project):
 
     project, out = project
     ran = set(ran_stages(out))
-    assert {"cross_data@00", "cross_baselines@00-00"} | {f"cross_evaluate@00-{r}-00" for r in RUNS} <= ran
+    assert {"cross_data@00", "cross_baselines@00-00"} | {f"cross_evaluate@00-{r}-0-00" for r in RUNS} <= ran
     summary = json.loads((project / "reports/summary.json").read_text())
     cross = summary["cross"]["00"]["00"]  # fold 00's models on cross sequence 00
     assert set(cross) == set(RUNS) | {"constant_motion", "classical_mono", "classical_stereo"}
     assert all(cross[m]["t_rel"] is not None for m in (*RUNS, "constant_motion", "classical_mono"))
-    info = json.loads((project / "eval/00/wganvo_L_beta/cross/00/info.json").read_text())
+    info = json.loads((project / "eval/00/wganvo_L_beta/s0/cross/00/info.json").read_text())
     assert info["cross"] == "00" and info["sequence"] == "00"
-    assert len((project / "eval/00/wganvo_L_beta/cross/00/trajectory.txt").read_text().splitlines()) == 150
+    assert len((project / "eval/00/wganvo_L_beta/s0/cross/00/trajectory.txt").read_text().splitlines()) == 150
     report = (project / "reports/report.md").read_text()
     assert "### Cross-domain" in report and "| 00 -> 00 |" in report
     client = MlflowClient(f"sqlite:///{project / 'mlflow.db'}")
     (experiment,) = [e.experiment_id for e in client.search_experiments() if e.name == "wganvo"]
     names = {r.info.run_name for r in client.search_runs([experiment], "tags.scored = 'cross'")}
-    assert names == {f"00/{r}/cross-00" for r in RUNS} | {f"00/{m}/cross-00" for m in
+    assert names == {f"00/{r}/s0/cross-00" for r in RUNS} | {f"00/{m}/cross-00" for m in
                                                              ("constant_motion", "classical_mono", "classical_stereo")}

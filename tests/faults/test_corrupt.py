@@ -197,7 +197,7 @@ def test_a_run_record(copy):
 
 
 def test_an_evaluation_read_by_the_report(copy):
-    run_dir = copy / "eval/01/only_vo_L_beta"
+    run_dir = copy / "eval/01/only_vo_L_beta/s0"
     result = run(copy, "evaluate", "--model", str(copy / "model.pt"), "--frames", str(copy / "frames/01.arrow"),
                  "--fold", "01", "--run", "only_vo_L_beta", "--out", str(run_dir))  # fmt: skip
     assert result.exit_code == 0, result.output

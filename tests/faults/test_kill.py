@@ -40,7 +40,7 @@ finetune:
 evaluate: {timing_frames: 2, warmup: 1, throughput_batch: 4}
 baselines: {features: 300}
 """
-MODEL = "models/finetune/01/{run}/model.pt"
+MODEL = "models/finetune/01/{run}/s0/model.pt"
 
 
 def stages() -> list[tuple[str, list[str], list[str]]]:
@@ -57,19 +57,19 @@ def stages() -> list[tuple[str, list[str], list[str]]]:
                                   f"data/points/{s}m.arrow"], [f"data/points/{s}.arrow", f"data/points/{s}m.arrow"]),
         ]  # fmt: skip
     out.append(("pretrain", ["pretrain", "--fold", "01", "--frames", "data/frames", "--model",
-                             "models/pretrain/01/gan.pt", "--checkpoints", "models/pretrain/01/checkpoints"],
-                ["models/pretrain/01/gan.pt"]))  # fmt: skip
+                             "models/pretrain/01/s0/gan.pt", "--checkpoints", "models/pretrain/01/s0/checkpoints"],
+                ["models/pretrain/01/s0/gan.pt"]))  # fmt: skip
     for run in ("only_vo_L_beta", "wganvo_L_p"):
-        d = f"models/finetune/01/{run}"
+        d = f"models/finetune/01/{run}/s0"
         out.append((f"finetune@{run}", ["finetune", "--fold", "01", "--run", run, "--frames", "data/frames",
-                                        "--points", "data/points", "--pretrained", "models/pretrain/01/gan.pt",
+                                        "--points", "data/points", "--pretrained", "models/pretrain/01/s0/gan.pt",
                                         "--model", f"{d}/model.pt", "--run-info", f"{d}/mlflow_run.json",
                                         "--checkpoints", f"{d}/checkpoints", "--curves", f"{d}/curves"],
                     [f"{d}/model.pt", f"{d}/curves"]))  # fmt: skip
         out.append((f"evaluate@{run}", ["evaluate", "--model", f"{d}/model.pt", "--mlflow-run", f"{d}/mlflow_run.json",
                                         "--frames", "data/frames/01.arrow", "--fold", "01", "--run", run,
-                                        "--out", f"eval/01/{run}"],
-                    [f"eval/01/{run}/{f}" for f in ("trajectory.txt", "info.json", "series")]))  # fmt: skip
+                                        "--out", f"eval/01/{run}/s0"],
+                    [f"eval/01/{run}/s0/{f}" for f in ("trajectory.txt", "info.json", "series")]))  # fmt: skip
     out.append(("baselines", ["baselines", "--raw", "data/raw", "--frames", "data/frames", "--fold", "01",
                               "--out", "eval/01/baselines"],
                 ["eval/01/baselines/trajectories", "eval/01/baselines/series"]))  # fmt: skip

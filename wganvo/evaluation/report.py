@@ -410,11 +410,12 @@ def _learning_text(checks: Sequence[LearningCheck]) -> str:
 def _mlflow_text() -> str:
     return (
         "Run `mlflow ui --backend-store-uri sqlite:///$PWD/mlflow.db` in the project folder and open the `wganvo` "
-        "experiment's runs (its **Model training** view). Runs are named `<fold>/<method>`: the training runs "
-        "(`03/wganvo_L_beta`, with their curves and the pose model), their evaluations "
-        "(`03/wganvo_L_beta/evaluate`: `t_rel`, `r_rel`, `sim3.t_rel`, ..., artifacts under `evaluation/`), the "
+        "experiment's runs (its **Model training** view). Runs are named `<fold>/<method>[/s<seed>]`: the training "
+        "runs (`03/wganvo_L_beta/s0`, with their curves and the pose model), their evaluations "
+        "(`03/wganvo_L_beta/s0/evaluate`: `t_rel`, `r_rel`, `sim3.t_rel`, ..., artifacts under `evaluation/`), the "
         "baselines (`03/classical_mono`, ...) and this report (`report`). Search `tags.scored = 'true'`, group by "
-        "`fold`, select runs and press Compare."
+        "`fold`, select runs and press Compare. Over seeds: search `tags.stage = 'evaluate'`, group by `fold` and "
+        "`method` and add the `t_rel` column: each group averages its seeds (min and max in the group menu)."
     )
 
 
