@@ -87,7 +87,7 @@ def main() -> None:
             driver.find_element("css selector", "body").send_keys(Keys.ESCAPE)
             time.sleep(2)
             driver.save_screenshot(str(out / "mlflow_runs.png"))
-            run_id = ids[f"{args.fold}/wganvo_L_beta/evaluate"]
+            run_id = ids[min(n for n in variants if n.startswith(f"{args.fold}/wganvo_L_beta/"))]  # its first seed
             driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
             wait_for(driver, lambda d: "t_rel" in _text(d), timeout=60, what="the run page")
             _close_assistant(driver)

@@ -111,7 +111,9 @@ def wait_for(driver, predicate, timeout: float = 60.0, what: str = "the page"):
 
 def pick_from_menu(driver, button: str, item: str, search: str = "input[placeholder*='earch']") -> None:
     """Open the toolbar menu whose button's text starts with `button` (MLflow's "Group by", "Columns"),
-    type `item` into its search box and click the entry named exactly `item`, then close the menu."""
+    type `item` into its search box and click the entry named exactly `item`, then close the menu. (The
+    search highlights its match in every entry, so 'sim3.t_rel' holds an element reading 't_rel': the
+    entry is the element whose parent, too, reads `item` alone.)"""
     import time
 
     from selenium.webdriver.common.keys import Keys
@@ -123,7 +125,7 @@ def pick_from_menu(driver, button: str, item: str, search: str = "input[placehol
     box.send_keys(item)
     menus = "@role='dialog' or @role='menu' or @role='listbox' or @role='tree'"
     entry = (f"//*[@role='menuitemcheckbox' or @role='option'][normalize-space(.)='{item}'] | "
-             f"//*[{menus}]//*[normalize-space(text())='{item}']")  # fmt: skip
+             f"//*[{menus}]//*[normalize-space(.)='{item}' and normalize-space(..)='{item}']")  # fmt: skip
     wait_for(driver, lambda d: next(iter(d.find_elements("xpath", entry)), None), 30, f"{item!r} in {button}").click()
     time.sleep(0.5)  # the menu applies the choice, then closes on Escape
     driver.find_element("tag name", "body").send_keys(Keys.ESCAPE)
