@@ -86,11 +86,12 @@ def requested_urls(driver) -> list[str]:
 
 
 def external(urls: list[str]) -> list[str]:
-    """The URLs that would leave the machine: neither file:, data:, blob: nor a loopback host."""
+    """The URLs that would leave the machine: neither file:, data:, blob:, the browser's own pages
+    (chrome:, chrome-untrusted:: Chromium 150's new-tab page, before the first navigation) nor a loopback host."""
     out = []
     for url in urls:
         parts = urlsplit(url)
-        if parts.scheme in ("file", "data", "blob", "about", "chrome", "devtools"):
+        if parts.scheme in ("file", "data", "blob", "about", "chrome", "chrome-untrusted", "devtools"):
             continue
         if (parts.hostname or "") in LOCAL_HOSTS:
             continue

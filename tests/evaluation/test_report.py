@@ -246,4 +246,5 @@ def test_several_seeds_give_intervals_and_paired_comparisons(tmp_path):
     assert lp["mean"] < 0  # L_p (2 %) below L_beta (3 %)
     html = (tmp_path / "reports" / "report.html").read_text()
     assert "Seeds: means, intervals and paired comparisons" in html and "One seed" not in html
+    assert "† 3 values: a bootstrap interval stays inside their range" in html  # the caveat of 3 seeds
     assert report.figures["seeds_t_rel"].is_file() and report.figures["paired_t_rel"].is_file()

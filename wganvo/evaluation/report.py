@@ -147,7 +147,16 @@ def seed_summary(claim: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
 def _interval(entry: Mapping[str, Any], digits: int = 2) -> str:
     if entry.get("low") is None or entry.get("high") is None:
         return "no interval (" + str(entry.get("reason") or "fewer than 2 values") + ")"
-    return f"[{_f(entry['low'], digits)}, {_f(entry['high'], digits)}]"
+    return f"[{_f(entry['low'], digits)}, {_f(entry['high'], digits)}]" + (" †" if entry.get("note") else "")
+
+
+def seed_notes(claim: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """The caveats of the intervals that exist (stats.Estimate.note: too few values for the level), once each."""
+    notes: list[str] = []
+    for block in claim.values():
+        entries = list(block["groups"]) + [c["difference"] for c in block["comparisons"]]
+        notes.extend(n for e in entries if (n := e.get("note")) and n not in notes)
+    return [f"† {n}." for n in notes]
 
 
 def _p(value: float | None) -> str:
@@ -345,6 +354,7 @@ def render_markdown(inputs: ReportInputs, report: Report, figures_rel: str = "fi
         for metric in report.claim:
             if report.claim[metric]["comparisons"]:
                 parts += [plain_table(*comparison_rows(report.claim, metric))[0], ""]
+        parts += [f"{note}  " for note in seed_notes(report.claim)] + [""]
     parts += ["## Figures", ""]
     for name, path in report.figures.items():
         parts += [f"![{name}]({figures_rel}/{path.name})", "", f"*{_caption(name)}*", ""]
@@ -471,6 +481,7 @@ def render_html(inputs: ReportInputs, report: Report) -> str:
         body += [plain_table(*seed_rows(report.claim, metric))[1] for metric in report.claim]
         body += [plain_table(*comparison_rows(report.claim, metric))[1] for metric in report.claim
                  if report.claim[metric]["comparisons"]]  # fmt: skip
+        body += [f"<p class=\"caption\">{e(note)}</p>" for note in seed_notes(report.claim)]
     body.append("<h2>Figures</h2>")
     for name, path in report.figures.items():
         half = ' class="half"' if name.startswith(("trajectories_", "samples_")) else ""
