@@ -170,7 +170,7 @@ def test_outputs_and_no_lost_metric(project):
             assert entry["n"] == 1 and entry["low"] is None and entry["high"] is None
     html = (project / "reports/report.html").read_text()
     assert "data:image/png;base64," in html and "Types of training" in html
-    assert "One seed: no interval and no test exist" in html
+    assert "One seed: no interval over seeds exists" in html
     lock = (project / "dvc.lock").read_text()
     for fold in FOLDS:
         for run in RUNS:

@@ -227,7 +227,7 @@ def test_one_seed_says_that_no_interval_exists(tmp_path):
     assert vs["n"] == 2 and vs["low"] is not None  # two folds x one seed: two pairs
     assert _numbers_or_null(report.summary)  # a DVC metric
     md = (tmp_path / "reports" / "report.md").read_text()
-    assert "One seed: no interval and no test exist" in md
+    assert "One seed: no interval over seeds exists" in md
     assert "no interval (1 value: no interval from fewer than 2 seeds)" in md
     claim = json.loads((tmp_path / "reports" / "claim.json").read_text())
     assert claim["seeds"] == [0] and claim["t_rel"]["groups"][0]["reason"].startswith("1 value")

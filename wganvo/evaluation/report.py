@@ -202,8 +202,9 @@ def _seed_intro(inputs: ReportInputs) -> str:
         "probability that A has the lower error. Negative differences favour A."
     )
     if len(seeds) < 2:
-        text += (" **One seed: no interval and no test exist; the numbers below are single runs, not a ranking "
-                 "(run more seeds: `dvc exp run -S 'seeds=[0,1,2,3,4]'`).**")  # fmt: skip
+        text += (" **One seed: no interval over seeds exists; the per-method numbers are single runs, not a ranking, "
+                 "and the paired comparisons pool one pair per held-out sequence, so they say nothing of the spread "
+                 "between seeds (run more: `dvc exp run -S 'seeds=[0,1,2,3,4]'`).**")  # fmt: skip
     if len(seeds) > 1:
         text += f" The tables above and the trajectories are of seed {inputs.seed}."
     return text
