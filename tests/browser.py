@@ -132,14 +132,24 @@ def pick_from_menu(driver, button: str, item: str, search: str = "input[placehol
     driver.find_element("tag name", "body").send_keys(Keys.ESCAPE)
 
 
-def grouped_rows(driver) -> list[tuple[str, int, str]]:
-    """The runs table's group rows as (label, number of runs, the row's aggregated cells' text), in order:
-    the grid draws a group's name (pinned left) and its metric cells (centre) as two row elements."""
-    rows = [r.text.split("\n") for r in driver.find_elements("css selector", "[role='row']")]
-    labels = [(cells[i], int(cells[i + 1])) for cells in rows for i, c in enumerate(cells[:-1])
-              if c.startswith("Group: ") and cells[i + 1].isdigit()]  # fmt: skip
-    aggregates = [" | ".join(cells) for cells in rows if any(c.endswith("(average)") for c in cells)]
-    return [(label, n, agg) for (label, n), agg in zip(labels, aggregates, strict=False)]
+def grouped_rows(driver) -> list[tuple[str, int, float]]:
+    """The runs table's group rows as (label, number of runs, the aggregated value of its one metric
+    column), in order. The grid draws a group's name (pinned left) and its metric cells (centre) as two
+    row elements, and clips a long number's " (average)" out of the rendered text: read textContent."""
+    import re
+
+    texts = driver.execute_script(
+        "return Array.from(document.querySelectorAll('[role=row]')).map(r => [r.innerText, r.textContent])"
+    )
+    labels = []
+    for inner, _ in texts:
+        cells = inner.split("\n")
+        labels += [(c, int(cells[i + 1])) for i, c in enumerate(cells[:-1])
+                   if c.startswith("Group: ") and cells[i + 1].isdigit()]  # fmt: skip
+    # unsigned: the empty cells before it read "-", so a sign could not be told from them (t_rel, r_rel >= 0)
+    number = re.compile(r"(\d+(?:\.\d+)?(?:e[-+]?\d+)?) \(average\)")
+    values = [float(m.group(1)) for _, content in texts if (m := number.search(content))]
+    return [(label, n, value) for (label, n), value in zip(labels, values, strict=False)]
 
 
 def free_port() -> int:

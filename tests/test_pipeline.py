@@ -337,7 +337,7 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
             expected.setdefault(f"Group: fold: {tags['fold']}, method: {tags['method']}", []).append(metrics["t_rel"])
             assert tags["seed"] in ("0", "1")
         assert len(expected) == len(FOLDS) * len(RUNS) and all(len(v) == 2 for v in expected.values())
-        with chromium(width=2400) as driver:
+        with chromium(width=2400, height=2400) as driver:  # every group drawn (the grid draws only what shows)
             query = urllib.parse.quote(search)
             driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
             wait_for(driver, lambda d: f"{FOLDS[0]}/wganvo_L_beta/s1/evaluate" in d.execute_script(
@@ -348,8 +348,7 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
             groups = wait_for(driver, lambda d: len(rows := grouped_rows(d)) == len(expected) and rows,
                               timeout=60, what="a group per fold and method")  # fmt: skip
             driver.save_screenshot(str(tmp_path / "mlflow_grouped.png"))
-        for label, count, cells in groups:
-            assert count == 2, (label, cells)
-            shown = float(cells.rsplit(" (average)", 1)[0].split(" | ")[-1])
+        for label, count, shown in groups:
+            assert count == 2, (label, shown)
             mean = sum(expected[label]) / 2
             assert abs(shown - mean) <= 0.01 * max(1.0, abs(mean)), (label, shown, expected[label])
