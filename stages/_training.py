@@ -28,6 +28,7 @@ ResumeOption = Annotated[
     Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
 ]
 FreshOption = Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")]
+SeedOption = Annotated[int | None, typer.Option("--seed", help="training seed, one of `seeds` (overrides train.seed)")]
 
 
 def is_main_rank() -> bool:
@@ -65,6 +66,7 @@ def train_run(
     device: str | None,
     resume: Path | None,
     fresh: bool,
+    seed: int | None = None,
     points: Path | None = None,
     pretrained: Path | None = None,
 ) -> RunResult:
@@ -82,7 +84,7 @@ def train_run(
 
     job = TrainJob.from_params(
         p, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained, out=Outputs(**outputs),
-        iterations=iterations, device=device, resume=resume, fresh=fresh,
+        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     total = job.pretrain.iterations if run == PRETRAIN else job.finetune.iterations.get(job.run)
     with lazy_progress(description, total) as advance:

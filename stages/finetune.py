@@ -22,6 +22,7 @@ from stages._training import (
     FramesOption,
     FreshOption,
     ResumeOption,
+    SeedOption,
     is_main_rank,
     rate,
     train_run,
@@ -47,6 +48,7 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
     ] = None,
+    seed: SeedOption = None,
     device: DeviceOption = None,
     resume: ResumeOption = None,
     fresh: FreshOption = False,
@@ -57,7 +59,7 @@ def main(
         params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
         description=f"finetune {fold} {run}",
         outputs={"model": model, "checkpoints": checkpoints, "run_info": run_info, "curves": curves},
-        iterations=iterations, device=device, resume=resume, fresh=fresh,
+        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     if is_main_rank():
         m = result.metrics

@@ -21,6 +21,7 @@ from stages._training import (
     FramesOption,
     FreshOption,
     ResumeOption,
+    SeedOption,
     is_main_rank,
     rate,
     train_run,
@@ -41,6 +42,7 @@ def main(
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
     ] = None,
+    seed: SeedOption = None,
     device: DeviceOption = None,
     resume: ResumeOption = None,
     fresh: FreshOption = False,
@@ -50,7 +52,7 @@ def main(
     result = train_run(
         params, fold=fold, run="pretrain", frames=frames, description=f"pretrain {fold}",
         outputs={"model": model, "checkpoints": checkpoints, "samples": samples, "curves": curves},
-        iterations=iterations, device=device, resume=resume, fresh=fresh,
+        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
     )  # fmt: skip
     if is_main_rank():
         m = result.metrics

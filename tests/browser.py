@@ -86,7 +86,8 @@ def requested_urls(driver) -> list[str]:
 
 
 def external(urls: list[str]) -> list[str]:
-    """The URLs that would leave the machine: neither file:, data:, blob: nor a loopback host."""
+    """The URLs that would leave the machine: neither file:, data:, blob:, the browser's own pages
+    (chrome:, chrome-untrusted:: Chromium 150's new-tab page, before the first navigation) nor a loopback host."""
     out = []
     for url in urls:
         parts = urlsplit(url)
@@ -107,6 +108,48 @@ def wait_for(driver, predicate, timeout: float = 60.0, what: str = "the page"):
         return WebDriverWait(driver, timeout, poll_frequency=0.25).until(predicate)
     except TimeoutException:
         pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
+
+
+def pick_from_menu(driver, button: str, item: str, search: str = "input[placeholder*='earch']") -> None:
+    """Open the toolbar menu whose button's text starts with `button` (MLflow's "Group by", "Columns"),
+    type `item` into its search box and click the entry named exactly `item`, then close the menu. (The
+    search highlights its match in every entry, so 'sim3.t_rel' holds an element reading 't_rel': the
+    entry is the element whose parent, too, reads `item` alone.)"""
+    import time
+
+    from selenium.webdriver.common.keys import Keys
+
+    xpath = f"//button[starts-with(normalize-space(.), '{button}')]"
+    wait_for(driver, lambda d: next(iter(d.find_elements("xpath", xpath)), None), 30, f"the {button} button").click()
+    shown = lambda d: next((i for i in d.find_elements("css selector", search) if i.is_displayed()), None)  # noqa: E731
+    box = wait_for(driver, shown, 30, f"the {button} menu's search box")
+    box.send_keys(item)
+    menus = "@role='dialog' or @role='menu' or @role='listbox' or @role='tree'"
+    entry = (f"//*[@role='menuitemcheckbox' or @role='option'][normalize-space(.)='{item}'] | "
+             f"//*[{menus}]//*[normalize-space(.)='{item}' and normalize-space(..)='{item}']")  # fmt: skip
+    wait_for(driver, lambda d: next(iter(d.find_elements("xpath", entry)), None), 30, f"{item!r} in {button}").click()
+    time.sleep(0.5)  # the menu applies the choice, then closes on Escape
+    driver.find_element("tag name", "body").send_keys(Keys.ESCAPE)
+
+
+def grouped_rows(driver) -> list[tuple[str, int, float]]:
+    """The runs table's group rows as (label, number of runs, the aggregated value of its one metric
+    column), in order. The grid draws a group's name (pinned left) and its metric cells (centre) as two
+    row elements, and clips a long number's " (average)" out of the rendered text: read textContent."""
+    import re
+
+    texts = driver.execute_script(
+        "return Array.from(document.querySelectorAll('[role=row]')).map(r => [r.innerText, r.textContent])"
+    )
+    labels = []
+    for inner, _ in texts:
+        cells = inner.split("\n")
+        labels += [(c, int(cells[i + 1])) for i, c in enumerate(cells[:-1])
+                   if c.startswith("Group: ") and cells[i + 1].isdigit()]  # fmt: skip
+    # unsigned: the empty cells before it read "-", so a sign could not be told from them (t_rel, r_rel >= 0)
+    number = re.compile(r"(\d+(?:\.\d+)?(?:e[-+]?\d+)?) \(average\)")
+    values = [float(m.group(1)) for _, content in texts if (m := number.search(content))]
+    return [(label, n, value) for (label, n), value in zip(labels, values, strict=False)]
 
 
 def free_port() -> int:
