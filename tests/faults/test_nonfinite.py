@@ -26,6 +26,7 @@ from typer.testing import CliRunner
 
 from stages.cli import app
 from wganvo.config import (
+    PER_STAGE_KEYS,
     BaselinesConfig,
     EvaluateConfig,
     Params,
@@ -69,7 +70,15 @@ def _number(v) -> bool:
     return isinstance(v, int | float) and not isinstance(v, bool)
 
 
-NUMERIC_KEYS = _numeric_keys(Params)
+def _file_dict() -> dict:
+    """The default params as a params file may hold them: without the keys set per stage (train.seed)."""
+    data = to_dict(Params())
+    for section, key in PER_STAGE_KEYS:
+        data[section].pop(key, None)
+    return data
+
+
+NUMERIC_KEYS = [(p, k) for p, k in _numeric_keys(Params) if tuple(p[:2]) not in PER_STAGE_KEYS]
 
 
 def test_the_walk_finds_the_schema_numbers():
@@ -82,7 +91,7 @@ def test_the_walk_finds_the_schema_numbers():
 
 def _params_text(path: tuple, token: str) -> str:
     """The default params as YAML (JSON flow style, which YAML 1.2 reads) with one value replaced by `token`."""
-    data = to_dict(Params())
+    data = _file_dict()
     node = data
     for p in path[:-1]:
         node = node[p]

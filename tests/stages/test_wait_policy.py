@@ -70,9 +70,10 @@ WGANVO = 'sys.argv = ["wganvo", *sys.argv[1:]]\nfrom stages.cli import main\nmai
 
 def report_inputs(root: Path) -> None:
     """The smallest eval/ and models/ that take `wganvo report` to the pretrained GAN's file (torch)."""
+    from wganvo import layout
     from wganvo.evaluation.baselines.sequence import METHODS
 
-    run = root / "eval/03/wganvo_L_beta"
+    run = root / layout.evaluation_dir(layout.EVAL, "03", "wganvo_L_beta", 0)
     run.mkdir(parents=True)
     for name in ("metrics.json", "info.json"):
         (run / name).write_text("{}")
@@ -83,8 +84,9 @@ def report_inputs(root: Path) -> None:
     (baselines / "info.json").write_text("{}")
     for m in METHODS:
         (baselines / "trajectories" / f"{m}.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n")
-    (root / "models/pretrain/03").mkdir(parents=True)
-    (root / "models/pretrain/03/gan.pt").write_bytes(b"")
+    gan = root / layout.gan(layout.MODELS, "03", 0)
+    gan.parent.mkdir(parents=True)
+    gan.write_bytes(b"")
 
 
 COMMANDS = {

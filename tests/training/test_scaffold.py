@@ -74,7 +74,7 @@ def test_only_vo_learns_the_pose(world, tmp_path, store):
     poses = mlflow.pyfunc.load_model(info["model_uri"]).predict(pairs)
     assert poses.shape == (3, 7) and np.allclose(np.linalg.norm(poses[:, 3:], axis=1), 1, atol=1e-5)
     run = MlflowClient(store).get_run(result.run_id)
-    assert run.info.run_name == "03/only_vo_L_beta"
+    assert run.info.run_name == "03/only_vo_L_beta/s0"
     assert {"system/cpu_utilization_percentage", "system/system_memory_usage_megabytes"} <= set(run.data.metrics)
     names = sorted(d.dataset.name for d in run.inputs.dataset_inputs)
     assert names == sorted(f"{t}{m} frames" for t in ("00", "01", "02") for m in ("", "m"))  # no 03, no 03m
