@@ -100,7 +100,7 @@ def measure(args: argparse.Namespace) -> None:
         )
 
 
-def pair_flops(critic, device) -> float:  # noqa: ANN001 (torch loads after prepare)
+def pair_flops(critic, device) -> float:
     """FLOPs of one pair's pose forward pass, counted at batch 8."""
     import torch
     from torch.utils.flop_counter import FlopCounterMode

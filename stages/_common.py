@@ -102,7 +102,7 @@ def _rate_column_class():
             super().__init__()
             self.unit = unit
 
-        def render(self, task) -> Text:  # noqa: ANN001 (rich's Task)
+        def render(self, task) -> Text:
             speed = task.finished_speed or task.speed
             return Text("" if speed is None else f"{speed:.1f} {self.unit}/s")
 

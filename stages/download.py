@@ -35,7 +35,7 @@ def _bytes_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
         yield lambda n: bar.advance(task, n)
 
 
-def _override(cfg, option: str, **change):  # noqa: ANN001, ANN202 (a config dataclass)
+def _override(cfg, option: str, **change):
     """`config.replace`, with a bad value blamed on the command-line option."""
     from wganvo.config import replace
     from wganvo.errors import ConfigError

@@ -21,8 +21,8 @@ import torch
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[2]))
 
-from tests.training.jobs import tiny_configs, tiny_job, with_steps  # noqa: E402
-from wganvo.training.scaffold import train  # noqa: E402
+from tests.training.jobs import tiny_configs, tiny_job, with_steps
+from wganvo.training.scaffold import train
 
 
 def main() -> None:
