@@ -3,7 +3,7 @@
     python docs/screenshots.py --project PATH_OF_A_FINISHED_DVC_REPRO [--out docs/images]
 
 Serves `<project>/mlflow.db` with `mlflow server` on a free loopback port and opens it in the
-headless Chromium of the browser tests (both from tests/browser.py, as the pipeline test uses them),
+headless Chromium of the browser tests (both from tools/browser.py, as the pipeline test uses them),
 and saves: the scored runs of every fold (`tags.scored = 'true'`), an evaluation run's page, the
 compare view of fold 03's four variants, and the top of `reports/report.html`.
 """
@@ -17,10 +17,9 @@ import time
 import urllib.parse
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from selenium.webdriver.common.keys import Keys  # noqa: E402
+from selenium.webdriver.common.keys import Keys
 
-from tests.browser import chromium, get_json, mlflow_server, post_json, wait_for  # noqa: E402
+from tools.browser import chromium, get_json, mlflow_server, post_json, wait_for
 
 
 def _text(driver) -> str:

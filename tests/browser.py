@@ -2,41 +2,36 @@
 
 `.ci/run` installs Debian's chromium and chromium-driver and sets WGANVO_BROWSER_TESTS=required, so
 that CI fails, not skips, when the browser is missing; elsewhere the tests skip without it.
-The browser starts with background networking off (this machine reaches no external host), and
-records the console and every network request, so a test can say that a page fetched nothing
-from outside the machine. `mlflow_server` serves a project's MLflow store on a free loopback port
-for the browser (the pipeline test and docs/screenshots.py).
+The browser itself and `mlflow_server` live in tools/browser.py (docs/screenshots.py uses them too).
 """
 
 from __future__ import annotations
 
 import contextlib
-import json
 import os
-import shutil
-import socket
-import subprocess
-import tempfile
-import time
-import urllib.request
-from collections.abc import Iterator, Mapping
-from pathlib import Path
-from urllib.parse import urlsplit
+from collections.abc import Iterator
 
 import pytest
 
-CHROMIUM = os.environ.get("WGANVO_CHROMIUM", "/usr/bin/chromium")
-CHROMEDRIVER = os.environ.get("WGANVO_CHROMEDRIVER", "/usr/bin/chromedriver")
-LOCAL_HOSTS = {"127.0.0.1", "localhost", "::1"}
+from tools.browser import (  # noqa: F401 (re-exported for the tests)
+    CHROMEDRIVER,
+    CHROMIUM,
+    console_errors,
+    external,
+    free_port,
+    get_json,
+    missing_browser,
+    mlflow_server,
+    post_json,
+    requested_urls,
+)
+from tools.browser import chromium as _chromium
+from tools.browser import wait_for as _wait_for
 
 
 def require_browser() -> None:
     """Skip (or, where CI asks for the browser tests, fail) without chromium, chromedriver and selenium."""
-    missing = [p for p in (CHROMIUM, CHROMEDRIVER) if not (Path(p).is_file() or shutil.which(p))]
-    try:
-        import selenium  # noqa: F401
-    except ImportError:
-        missing.append("selenium")
+    missing = missing_browser()
     if missing:
         message = f"browser tests need {', '.join(missing)}"
         if os.environ.get("WGANVO_BROWSER_TESTS") == "required":
@@ -46,110 +41,15 @@ def require_browser() -> None:
 
 @contextlib.contextmanager
 def chromium(width: int = 1400, height: int = 1000) -> Iterator:
-    """A headless Chromium webdriver recording console messages and network requests."""
+    """tools.browser.chromium, skipping (or failing in CI) without the browser."""
     require_browser()
-    from selenium import webdriver
-    from selenium.webdriver.chrome.service import Service
-
-    profile = tempfile.mkdtemp(prefix="wganvo-chromium-")
-    options = webdriver.ChromeOptions()
-    options.binary_location = CHROMIUM
-    for flag in (
-        "--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--disable-quic",
-        "--no-first-run", "--disable-background-networking", "--disable-component-update", "--disable-sync",
-        "--disable-default-apps", "--disable-extensions", f"--window-size={width},{height}",
-        f"--user-data-dir={profile}",
-    ):  # fmt: skip
-        options.add_argument(flag)
-    options.set_capability("goog:loggingPrefs", {"browser": "ALL", "performance": "ALL"})
-    driver = webdriver.Chrome(service=Service(CHROMEDRIVER), options=options)
-    try:
+    with _chromium(width, height) as driver:
         yield driver
-    finally:
-        driver.quit()
-        shutil.rmtree(profile, ignore_errors=True)
-
-
-def console_errors(driver) -> list[str]:
-    """SEVERE console messages since the last call (the log is drained on reading)."""
-    return [e["message"] for e in driver.get_log("browser") if e["level"] == "SEVERE"]
-
-
-def requested_urls(driver) -> list[str]:
-    """URLs of every request the page made since the last call (DevTools' Network events)."""
-    urls = []
-    for entry in driver.get_log("performance"):
-        message = json.loads(entry["message"])["message"]
-        if message.get("method") == "Network.requestWillBeSent":
-            urls.append(message["params"]["request"]["url"])
-    return urls
-
-
-def external(urls: list[str]) -> list[str]:
-    """The URLs that would leave the machine: neither file:, data:, blob: nor a loopback host."""
-    out = []
-    for url in urls:
-        parts = urlsplit(url)
-        if parts.scheme in ("file", "data", "blob", "about", "chrome", "chrome-untrusted", "devtools"):
-            continue
-        if (parts.hostname or "") in LOCAL_HOSTS:
-            continue
-        out.append(url)
-    return out
 
 
 def wait_for(driver, predicate, timeout: float = 60.0, what: str = "the page"):
-    """Wait until predicate(driver) is truthy; its value, or a failure naming `what`."""
-    from selenium.common.exceptions import TimeoutException
-    from selenium.webdriver.support.ui import WebDriverWait
-
+    """tools.browser.wait_for, its timeout a test failure."""
     try:
-        return WebDriverWait(driver, timeout, poll_frequency=0.25).until(predicate)
-    except TimeoutException:
-        pytest.fail(f"timed out after {timeout:.0f} s waiting for {what}")
-
-
-def free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def get_json(url: str) -> dict:
-    with urllib.request.urlopen(url, timeout=30) as r:
-        return json.loads(r.read())
-
-
-def post_json(url: str, body: dict) -> dict:
-    req = urllib.request.Request(url, json.dumps(body).encode(), {"Content-Type": "application/json"})
-    with urllib.request.urlopen(req, timeout=30) as r:
-        return json.loads(r.read())
-
-
-@contextlib.contextmanager
-def mlflow_server(mlflow: Path, store: str, cwd: Path, env: Mapping[str, str] | None = None) -> Iterator[str]:
-    """`mlflow server` (the executable `mlflow`) over the store URI `store` on a free loopback port;
-    yields its base URL once /health answers (at most 120 s)."""
-    port = free_port()
-    server = subprocess.Popen(
-        [str(mlflow), "server", "--host", "127.0.0.1", "--port", str(port), "--backend-store-uri", store,
-         "--workers", "1"],
-        cwd=cwd, env=None if env is None else dict(env), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-    )  # fmt: skip
-    base = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + 120
-        while True:
-            try:
-                with urllib.request.urlopen(f"{base}/health", timeout=2) as r:
-                    if r.status == 200:
-                        break
-            except OSError:
-                pass
-            assert server.poll() is None, server.stderr.read()
-            assert time.monotonic() < deadline, "mlflow server did not come up in 120 s"
-            time.sleep(0.5)
-        yield base
-    finally:
-        server.terminate()
-        server.wait(timeout=30)
+        return _wait_for(driver, predicate, timeout, what)
+    except TimeoutError as e:
+        pytest.fail(str(e))

@@ -1,0 +1,1 @@
+"""Developer tooling shared by tests/, docs/ and bench/; not part of the library."""
