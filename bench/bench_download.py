@@ -20,11 +20,12 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+# The repo root, for the test suite's KITTI archive server (tests/ is not installed; wganvo is).
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from tests.data._kitti_archives import ServerConfig, build_archives, make_kitti_tree, serve  # noqa: E402
-from wganvo.data.download import GRAY, fetch_kitti, plan_kitti  # noqa: E402
-from wganvo.data.local import link_local, png_size  # noqa: E402
+from tests.data._kitti_archives import ServerConfig, build_archives, make_kitti_tree, serve
+from wganvo.data.download import GRAY, fetch_kitti, plan_kitti
+from wganvo.data.local import link_local, png_size
 
 
 def kitti_like_frames(root: Path, frames: int) -> None:

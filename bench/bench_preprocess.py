@@ -14,7 +14,6 @@ import argparse
 import os
 import shutil
 import statistics
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -22,13 +21,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from wganvo.config import PreprocessConfig  # noqa: E402
-from wganvo.data.images import read_grey  # noqa: E402
-from wganvo.data.kitti import poses_path, sequence_dir, write_calib, write_poses  # noqa: E402
-from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
-from wganvo.runtime import available_cores  # noqa: E402
+from wganvo.config import PreprocessConfig
+from wganvo.data.images import read_grey
+from wganvo.data.kitti import poses_path, sequence_dir, write_calib, write_poses
+from wganvo.data.preprocess import preprocess_sequence
+from wganvo.runtime import available_cores
 
 SHARED = Path(__file__).resolve().parents[2] / "shared" / "kitti"
 

@@ -20,9 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from wganvo.data.frames import write_frames  # noqa: E402
+from wganvo.data.frames import write_frames
 
 HEAVY = ("torch", "mlflow", "matplotlib", "pandas", "cv2", "pyarrow", "numpy")
 PROBE = (

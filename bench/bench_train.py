@@ -50,9 +50,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-
-from wganvo import runtime  # noqa: E402
+from wganvo import runtime
 
 runtime.prepare()  # before torch loads, as the training commands set the process up
 

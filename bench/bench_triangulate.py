@@ -28,15 +28,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from wganvo.config import PreprocessConfig
+from wganvo.data.kitti import sequence_dir, write_calib, write_poses, write_times
+from wganvo.data.local import link_local
+from wganvo.data.preprocess import preprocess_sequence
+from wganvo.runtime import available_cores, cpu_name
+
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
-from wganvo.config import PreprocessConfig  # noqa: E402
-from wganvo.data.kitti import sequence_dir, write_calib, write_poses, write_times  # noqa: E402
-from wganvo.data.local import link_local  # noqa: E402
-from wganvo.data.preprocess import preprocess_sequence  # noqa: E402
-from wganvo.runtime import available_cores, cpu_name  # noqa: E402
-
 SHARED = ROOT.parent / "shared" / "kitti"
 BEFORE = "81ef6f8"  # the last commit before the triangulation speed-up
 
