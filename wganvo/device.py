@@ -14,11 +14,14 @@ from __future__ import annotations
 
 import contextlib
 import os
+from typing import TypeVar, cast
 
 import torch
 
 from wganvo.config import TrainConfig
 from wganvo.errors import ConfigError
+
+M = TypeVar("M", bound=torch.nn.Module)
 
 
 def resolve_device(name: str, local_rank: int = 0) -> torch.device:
@@ -77,11 +80,11 @@ def autocast(device: torch.device, enabled: bool) -> contextlib.AbstractContextM
     return torch.autocast(device_type=device.type, dtype=torch.bfloat16)
 
 
-def prepare_module(module: torch.nn.Module, device: torch.device, cfg: TrainConfig) -> torch.nn.Module:
+def prepare_module(module: M, device: torch.device, cfg: TrainConfig) -> M:
     """Move to `device`, in channels_last layout when asked (weights of 4-d convolutions)."""
     module = module.to(device)
     if cfg.channels_last:
-        module = module.to(memory_format=torch.channels_last)
+        module = module.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stubs omit it
     return module
 
 
@@ -89,7 +92,7 @@ def maybe_compile(module: torch.nn.Module, cfg: TrainConfig) -> torch.nn.Module:
     """torch.compile(module) when `train.compile`; the returned module shares the parameters."""
     if not cfg.compile:
         return module
-    return torch.compile(module)
+    return cast(torch.nn.Module, torch.compile(module))  # an OptimizedModule; the stub says any callable
 
 
 def to_device(

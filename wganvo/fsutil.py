@@ -62,7 +62,7 @@ def remove_stale_temporaries(path: Path) -> list[Path]:
     Every output has one writer at a time (its DVC stage), so these are leftovers of a killed
     earlier write, never another process's work in progress. Returns what was removed.
     """
-    removed = []
+    removed: list[Path] = []
     if not path.parent.is_dir():
         return removed
     for stale in path.parent.glob(f".{glob.escape(path.name)}.*"):

@@ -106,32 +106,43 @@ def baseline_trajectory(folder: Path, method: str) -> Path:
 def stage_outputs(stage: str, **ids: str) -> list[Path]:
     """The paths (relative to the project root) a dvc.yaml stage writes, for one of its items:
     `stage_outputs("evaluate", fold="03", run="wganvo_L_beta")`. A folder stands for everything in it."""
-    fold, run, seq = ids.get("fold"), ids.get("run"), ids.get("seq")
+
+    def need(key: str) -> str:
+        value = ids.get(key)
+        if value is None:
+            raise KeyError(f"stage {stage!r} needs {key}=")
+        return value
+
+    seq = ids.get("seq")
     if stage == "download":
         return [RAW]
     if stage == "preprocess":
-        return [frames_table(FRAMES, seq)]
+        return [frames_table(FRAMES, need("seq"))]
     if stage == "mirror":
-        return [frames_table(FRAMES, seq, mirrored=True)]
+        return [frames_table(FRAMES, need("seq"), mirrored=True)]
     if stage == "features":
-        return [FEATURES / seq]
+        return [FEATURES / need("seq")]
     if stage == "triangulate":
+        seq = need("seq")
         return [points_table(POINTS, seq), points_table(POINTS, seq, mirrored=True)]
     if stage == "pretrain":
+        fold = need("fold")
         folder = pretrain_dir(MODELS, fold)
         return [gan(MODELS, fold), samples(MODELS, fold), folder / "checkpoints", folder / "curves"]
     if stage == "finetune":
+        fold, run = need("fold"), need("run")
         folder = finetune_dir(MODELS, fold, run)
         return [pose_model(MODELS, fold, run), run_info(MODELS, fold, run), folder / "checkpoints", folder / "curves"]
     if stage in ("evaluate", "cross_evaluate"):
-        folder = evaluation_dir(EVAL, fold, run, seq)
+        folder = evaluation_dir(EVAL, need("fold"), need("run"), seq)
         return [folder / name for name in EVALUATION_FILES] + [folder / "plots"] + [
             folder / "series" / name for name in EVALUATION_SERIES.values()
         ]
     if stage in ("baselines", "cross_baselines"):
-        folder = baselines_dir(EVAL, fold, seq)
+        folder = baselines_dir(EVAL, need("fold"), seq)
         return [folder / name for name in BASELINE_FILES] + [folder / d for d in ("trajectories", "plots", "series")]
     if stage == "cross_data":
+        seq = need("seq")
         return [CROSS / "raw" / seq, frames_table(CROSS / "frames", seq)]
     if stage == "report":
         return [REPORTS / name for name in ("report.md", "report.html", "summary.json", "figures")]

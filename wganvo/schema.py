@@ -62,6 +62,7 @@ class Range:
             return f"{'(' if self.open_low else '['}{num(self.low)}, {num(self.high)}{')' if self.open_high else ']'}"
         if self.low is not None:
             return f"{'>' if self.open_low else '>='} {num(self.low)}"
+        assert self.high is not None, "a Range bounds at least one side"
         return f"{'<' if self.open_high else '<='} {num(self.high)}"
 
 
@@ -104,7 +105,7 @@ def _convert(value: Any, tp: Any, path: str, moved: Mapping[str, str]) -> Any:
             if mark == NON_EMPTY and len(out) == 0:
                 raise ConfigError(f"{path}: empty (list at least one value)")
         return out
-    if dataclasses.is_dataclass(tp):
+    if isinstance(tp, type) and dataclasses.is_dataclass(tp):
         if isinstance(value, tp):  # a section already built (config.replace of a whole section)
             return value
         if value is None:  # a section whose keys are all commented out

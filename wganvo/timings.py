@@ -86,7 +86,7 @@ def record_stage(command: str, ok: bool, root: Path | None = None) -> dict[str, 
 
 
 def read_log(path: Path) -> list[dict[str, Any]]:
-    out = []
+    out: list[dict[str, Any]] = []
     if not path.is_file():
         return out
     for line in path.read_text().splitlines():

@@ -18,6 +18,7 @@ import math
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
+from typing import TypeVar, overload
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,7 @@ ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted in a pose file
 CALIB_KEYS = ("P0", "P1", "P2", "P3", "Tr")
 CAMERAS = KITTI_CAMERAS
 _FRAME_NAME = re.compile(r"^(\d{6})\.png$")
+_T = TypeVar("_T")
 
 
 # --------------------------------------------------------------------------------------------
@@ -125,7 +127,7 @@ def read_poses(path: str | os.PathLike[str], limit: int = 0) -> np.ndarray:
     return pf.poses
 
 
-def format_pose_rows(poses: np.ndarray, frames: Sequence[int] | None = None) -> str:
+def format_pose_rows(poses: np.ndarray, frames: Sequence[int] | np.ndarray | None = None) -> str:
     """KITTI text of (N, 4, 4) poses; with `frames`, the 13-number form."""
     rows = to_kitti_rows(np.asarray(poses, dtype=np.float64))
     out = []
@@ -135,7 +137,9 @@ def format_pose_rows(poses: np.ndarray, frames: Sequence[int] | None = None) -> 
     return "\n".join(out) + "\n"
 
 
-def write_poses(path: str | os.PathLike[str], poses: np.ndarray, frames: Sequence[int] | None = None) -> None:
+def write_poses(
+    path: str | os.PathLike[str], poses: np.ndarray, frames: Sequence[int] | np.ndarray | None = None
+) -> None:
     """Write (N, 4, 4) poses atomically in KITTI format."""
     poses = np.asarray(poses)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4):
@@ -167,7 +171,11 @@ class Calibration(Mapping[str, np.ndarray]):
     def __contains__(self, key: object) -> bool:
         return key in self._m
 
-    def get(self, key: str, default: np.ndarray | None = None) -> np.ndarray | None:
+    @overload
+    def get(self, key: str, /) -> np.ndarray | None: ...
+    @overload
+    def get(self, key: str, default: np.ndarray | _T, /) -> np.ndarray | _T: ...
+    def get(self, key: str, default: object = None, /) -> object:
         return self._m.get(key, default)
 
     def __iter__(self) -> Iterator[str]:
@@ -209,10 +217,10 @@ def stereo_scale(P0: np.ndarray, P1: np.ndarray) -> float:
     """
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
-    tol = dict(rtol=RECTIFIED_TOLERANCE, atol=RECTIFIED_TOLERANCE)
-    if not np.allclose(P0[:, :3], P1[:, :3], **tol):
+    tol = RECTIFIED_TOLERANCE
+    if not np.allclose(P0[:, :3], P1[:, :3], rtol=tol, atol=tol):
         return _not_rectified("the 3x3 K parts differ")
-    if not np.allclose(P0[1:, 3], P1[1:, 3], **tol):
+    if not np.allclose(P0[1:, 3], P1[1:, 3], rtol=tol, atol=tol):
         return _not_rectified(f"P[1:, 3] differ ({P0[1, 3]:g}, {P0[2, 3]:g} vs {P1[1, 3]:g}, {P1[2, 3]:g})")
     fb = float(P0[0, 3] - P1[0, 3])
     if fb <= 0:
@@ -266,7 +274,7 @@ def read_times(path: str | os.PathLike[str]) -> np.ndarray:
     """times.txt: (N,) float64 seconds, non-decreasing."""
     path = Path(path)
     text = read_text(path, "times file")
-    values = []
+    values: list[float] = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         tokens = raw.split()
         if not tokens:
@@ -448,10 +456,11 @@ def read_sequence(
     if not calib.is_file():
         raise DataError(f"{calib}: no such calibration file")
     times = folder / "times.txt"
-    pose_file = poses_path(root, sequence)
-    if not pose_file.is_file():
+    expected_poses = poses_path(root, sequence)
+    pose_file: Path | None = expected_poses
+    if not expected_poses.is_file():
         if require_poses:
-            raise DataError(f"{pose_file}: no such pose file (sequence {sequence} needs ground truth)")
+            raise DataError(f"{expected_poses}: no such pose file (sequence {sequence} needs ground truth)")
         pose_file = None
     n_poses = n_times = 0
     if pose_file is not None:

@@ -89,6 +89,7 @@ class PairDataset:
                 table_ids.append(np.full(m, n, dtype=np.int32))
                 rows_i.append(i)
                 rows_j.append(i + k)
+                assert table.poses is not None  # _check refuses tables without poses
                 labels.append(pose_to_label(relative_poses(table.poses, k)) if m else np.zeros((0, 7)))
         self.pair_table = np.concatenate(table_ids)  # (P,) which table
         self.pair_i = np.concatenate(rows_i)  # (P,) row of frame i in its table
@@ -166,10 +167,12 @@ class PairDataset:
     def _gather_points(
         self, groups: list[tuple[int, np.ndarray]], rows_j: np.ndarray, B: int
     ) -> tuple[np.ndarray, np.ndarray]:
+        point_tables = self.point_tables
+        assert point_tables is not None, "points are gathered only with point tables"
         starts = np.empty(B, dtype=np.int64)
         counts = np.empty(B, dtype=np.int64)
         for n, sel in groups:
-            off = self.point_tables[n].offsets
+            off = point_tables[n].offsets
             starts[sel] = off[rows_j[sel]]
             counts[sel] = off[rows_j[sel] + 1] - off[rows_j[sel]]
         P = self.pad_points if self.pad_points is not None else max(int(counts.max(initial=0)), 1)
@@ -185,7 +188,7 @@ class PairDataset:
             first = np.repeat(np.cumsum(c) - c, c)
             cols = np.arange(total) - first  # slot within the row
             src = np.repeat(starts[sel], c) + cols
-            points[rows, cols] = self.point_tables[n].values[src]
+            points[rows, cols] = point_tables[n].values[src]
             mask[rows, cols] = True
         return points, mask
 

@@ -15,7 +15,7 @@ Channel counts and the head width scale with `ModelConfig.width` (1.0 = the pape
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import Literal, cast
 
 import torch
 from torch import nn
@@ -81,7 +81,7 @@ class Critic(nn.Module):
         # The rotation starts near the identity instead of a random direction (the w output's
         # bias is 1): a random initial rotation makes the first reprojections (eq. 7) fly apart.
         with torch.no_grad():
-            self.pose_head[-1].bias[3] = 1.0
+            cast(nn.Linear, self.pose_head[-1]).bias[3] = 1.0
 
     def trunk_parameters(self) -> list[nn.Parameter]:
         return list(self.trunk.parameters())

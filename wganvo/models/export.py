@@ -16,7 +16,7 @@ import json
 import os
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import torch
 
@@ -25,6 +25,8 @@ from wganvo.errors import ConfigError, DataError
 from wganvo.fsutil import atomic_path
 from wganvo.models.critic import Critic
 from wganvo.models.generator import Generator
+
+M = TypeVar("M", Critic, Generator)
 
 POSE_FORMAT = "wganvo-pose-model"
 GAN_FORMAT = "wganvo-gan"
@@ -177,7 +179,7 @@ def load_model_state(
     module.load_state_dict(state)
 
 
-def _build(path: Path, cls: type, cfg: ModelConfig, state: dict[str, torch.Tensor]) -> torch.nn.Module:
+def _build(path: Path, cls: type[M], cfg: ModelConfig, state: dict[str, torch.Tensor]) -> M:
     module = cls(cfg)
     load_model_state(path, cls.__name__.lower(), module, state)
     return module

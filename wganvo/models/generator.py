@@ -8,6 +8,8 @@ scale with `ModelConfig.width` (1.0 = the paper).
 
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from torch import nn
 
@@ -44,7 +46,7 @@ class Generator(nn.Module):
     def forward(self, z: torch.Tensor) -> torch.Tensor:
         B, Z = z.shape
         h = self.project(z).view(B, self.base_channels, *BASE_SIZE)  # (B, 512w, 6, 8)
-        if self.blocks[0].weight.is_contiguous(memory_format=torch.channels_last):
+        if cast(nn.ConvTranspose2d, self.blocks[0]).weight.is_contiguous(memory_format=torch.channels_last):
             h = h.contiguous(memory_format=torch.channels_last)  # NHWC weights (train.channels_last): NHWC throughout
         h = torch.relu(self.project_norm(h))
         return torch.tanh(self.blocks(h))  # (B, 2, 96, 128)

@@ -80,29 +80,31 @@ class Feed:
         return next(self.sampler)
 
     def _start(self) -> None:
-        self._work = queue.Queue()
-        self._queue = queue.Queue()
+        work: queue.Queue = queue.Queue()
+        results: queue.Queue = queue.Queue()
+        self._work, self._queue = work, results
 
         def worker() -> None:
             while True:
-                idx = self._work.get()
+                idx = work.get()
                 if idx is None:
                     return
                 try:
-                    self._queue.put(self.dataset.batch(idx))
+                    results.put(self.dataset.batch(idx))
                 except BaseException as e:  # handed to the consumer, which raises it
-                    self._queue.put(e)
+                    results.put(e)
 
         self._thread = threading.Thread(target=worker, name="wganvo-feed", daemon=True)
         self._thread.start()
         for _ in range(self.prefetch):
-            self._work.put(self._draw())
+            work.put(self._draw())
 
     def next_batch(self) -> Batch:
         if self.prefetch == 0:
             return batch_to_device(self.dataset.batch(next(self.sampler)), self.device, self.channels_last)
         if self._thread is None:
             self._start()
+        assert self._work is not None and self._queue is not None  # started above
         self._work.put(self._draw())
         item = self._queue.get()
         self._states.pop(0)

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import torch
 
@@ -82,6 +82,7 @@ def pose_lr(step: int, total: int, lr: float, warmup: int, decay: bool) -> float
 
 def pose_iteration(m: StepModules, feed: Feed, objective: PoseObjective, lr: float, reverse: float) -> Metrics:
     """One supervised pose step (WGANVO's second phase, Only-VO) on a batch, some pairs played backwards."""
+    assert m.opt_pose is not None, "a pose step needs the pose optimiser"
     _set_lr(m.opt_pose, lr)
     return pose_step(m, random_reversal(feed.next_batch(), reverse), objective)
 
@@ -98,6 +99,7 @@ def simultaneous_iteration(
     batch: int,
 ) -> Metrics:
     """One critic step on L_WGAN-GP + L_pose, and a generator step every `n_critic` steps (module docstring)."""
+    assert m.opt_pose is not None, "a simultaneous step needs the pose optimiser"
     _set_lr(m.opt_pose, lr)
     out = simultaneous_step(m, random_reversal(feed.next_batch(), reverse), objective, gp_lambda)
     if step % n_critic == 0:
@@ -189,6 +191,7 @@ class Pretrain(RunKind):
             return
         with atomic_paths([out.samples, out.model]) as (tmp_samples, tmp_model):
             save_gan(tmp_model, self.modules["critic"], self.modules["generator"], self.job.model, meta)
+            assert self.generator is not None, "a pretrain run has a generator"
             sample = generated_grid(self.generator, self.job.pretrain.samples, self.job.train.seed, self.ctx.device)
             write_png(tmp_samples, sample())
 
@@ -200,10 +203,12 @@ class PoseRegression(RunKind):
     def __init__(self, job: TrainJob, ctx: DistContext):
         super().__init__(job, ctx)
         spec = job.spec
+        assert spec is not None, "a pose regression job has a run spec"
         self.total = job.finetune.iterations[spec.name]
         self.objective = PoseObjective(spec.loss, job.finetune.beta)
         critic = Critic(job.model)  # drawn even when replaced: the RNG then stands where it always does
         if spec.needs_pretrain:
+            assert job.pretrained is not None, f"{spec.name} starts from a pretrained GAN"
             critic, self.pretrained = load_pretrained(job.pretrained, job.model, job.fold)
         critic = prepare_module(critic, ctx.device, job.train)
         self.modules = {"critic": critic}
@@ -226,7 +231,8 @@ class PoseRegression(RunKind):
             # pairs move backwards: -R^T t ~ -t, so the expected mean shrinks by 1 - 2p).
             mean = torch.from_numpy(dataset.t.mean(0)) * (1.0 - 2.0 * self.job.finetune.reverse_pairs)
             with torch.no_grad():
-                self.modules["critic"].pose_head[-1].bias[:3] = mean.to(self.ctx.device)
+                head = cast(Critic, self.modules["critic"]).pose_head
+                cast(torch.nn.Linear, head[-1]).bias[:3] = mean.to(self.ctx.device)
 
     def lr(self, step: int) -> float:
         f = self.job.finetune
@@ -245,7 +251,7 @@ class Simultaneous(PoseRegression):
     def __init__(self, job: TrainJob, ctx: DistContext):
         super().__init__(job, ctx)
         p, f = job.pretrain, job.finetune
-        critic = self.modules["critic"]
+        critic = cast(Critic, self.modules["critic"])
         generator = prepare_module(Generator(job.model), ctx.device, job.train)
         self.modules["generator"] = generator
         self.optimizers = {

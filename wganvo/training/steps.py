@@ -59,6 +59,7 @@ def _noise(m: StepModules, n: int) -> torch.Tensor:
 
 
 def _generate(m: StepModules, n: int) -> torch.Tensor:
+    assert m.generator is not None, "a GAN step needs the generator"
     with autocast(m.device, m.bf16):
         fake = m.generator(_noise(m, n))
     fake = fake.float()
@@ -95,6 +96,7 @@ def critic_step(m: StepModules, real: Batch, gp_lambda: float) -> Metrics:
     """One WGAN-GP critic update on a real batch and as many generated pairs."""
     s_real, s_fake, gp, _, _ = _critic_forward(m, real.x, heads="value")
     loss = critic_loss(s_real, s_fake) + gp_lambda * gp
+    assert m.opt_critic is not None, "a critic step needs the critic optimiser"
     m.opt_critic.zero_grad(set_to_none=True)
     loss.backward()
     m.opt_critic.step()
@@ -121,6 +123,7 @@ def generator_step(m: StepModules, batch_size: int) -> Metrics:
         with autocast(m.device, m.bf16):
             value, _, _ = critic(fake, heads="value")
         loss = generator_loss(value.float())
+        assert m.opt_generator is not None, "a generator step needs the generator optimiser"
         m.opt_generator.zero_grad(set_to_none=True)
         loss.backward()
     finally:
@@ -138,6 +141,7 @@ def pose_objective(obj: PoseObjective, t_hat: torch.Tensor, q_hat: torch.Tensor,
     if obj.loss == "L_beta":
         out["pose_loss"] = pose_loss(t_hat, q_hat, b.t, b.q, obj.beta)  # eq. 3
     else:
+        assert b.points is not None and b.mask is not None, "L_p needs the batch's points"
         out["pose_loss"] = reprojection_loss(t_hat, q_hat, b.t, b.q, b.K, b.points, b.mask)  # eq. 7
     return out
 
@@ -147,6 +151,7 @@ def pose_step(m: StepModules, b: Batch, obj: PoseObjective) -> Metrics:
     with autocast(m.device, m.bf16):
         _, t_hat, q_hat = m.critic(b.x, heads="pose")
     out = pose_objective(obj, t_hat, q_hat, b)
+    assert m.opt_pose is not None, "a pose step needs the pose optimiser"
     m.opt_pose.zero_grad(set_to_none=True)
     out["pose_loss"].backward()
     m.opt_pose.step()
@@ -163,6 +168,7 @@ def simultaneous_step(m: StepModules, b: Batch, obj: PoseObjective, gp_lambda: f
     B = b.x.shape[0]
     adversarial = critic_loss(s_real, s_fake) + gp_lambda * gp
     pose = pose_objective(obj, t_hat[:B], q_hat[:B], b)
+    assert m.opt_critic is not None and m.opt_pose is not None, "a simultaneous step needs both optimisers"
     m.opt_critic.zero_grad(set_to_none=True)
     m.opt_pose.zero_grad(set_to_none=True)
     (adversarial + pose["pose_loss"]).backward()

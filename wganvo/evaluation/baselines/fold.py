@@ -23,6 +23,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -63,7 +64,7 @@ class FoldBaselines:
         out = {}
         for name in METHODS:
             res = self.results[name]
-            extra = {"counts": res.counts}
+            extra: dict[str, Any] = {"counts": res.counts}
             if len(res.seconds):
                 extra["timing"] = timing_summary(res.seconds)
             if name == "constant_motion":
@@ -119,6 +120,7 @@ def run_fold_baselines(
     scored = held_out if scored is None else scored
     seq = read_sequence(raw, scored, cameras=("image_0", "image_1"), require_poses=True)
     gt = seq.poses()
+    assert gt is not None  # read with require_poses
     mono = MonoOptions(ratio=cfg.ratio, ransac_threshold=cfg.ransac_threshold)
     stereo = StereoOptions(
         ratio=cfg.ratio,
