@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import difflib
 import math
+import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -373,7 +374,7 @@ MOVED_KEYS = {
 }
 
 
-def load_params(path: str | Path = "params.yaml") -> Params:
+def load_params(path: str | os.PathLike[str] = "params.yaml") -> Params:
     """Load and validate the whole params file; missing keys take their defaults."""
     data = read_yaml(path)
     if data is None:

@@ -20,6 +20,7 @@ import difflib
 import hashlib
 import json
 import math
+import os
 import re
 import types
 import typing
@@ -219,7 +220,7 @@ def validate(cfg: Any, path: str) -> Any:
     return cfg
 
 
-def read_yaml(path: str | Path) -> Any:
+def read_yaml(path: str | os.PathLike[str]) -> Any:
     """Read YAML 1.2 as DVC does (ruamel.yaml, safe loader)."""
     from ruamel.yaml import YAML, YAMLError
 

@@ -27,6 +27,7 @@ renamed into place (`fsutil.atomic_dir`), so it never holds a partial or corrupt
 
 from __future__ import annotations
 
+import functools
 import os
 import re
 import shutil
@@ -177,8 +178,8 @@ def plan_kitti(
             assert remote.size is not None
             box: list[list[ZipMember]] = []
 
-            def read_directory(remote: RemoteFile = remote, box: list = box, name: str = name) -> None:
-                box[:] = [read_central_directory(remote.read, remote.size, name)]
+            def read_directory(remote: RemoteFile = remote, box: list = box, name: str = name, size: int = remote.size) -> None:
+                box[:] = [read_central_directory(remote.read, size, name)]
 
             retry(read_directory, url, retries, backoff)
             plan.members = choose_members(name, box[0], sequences, cameras, max_frames)
@@ -283,7 +284,7 @@ def _fetch_archive(plan: ArchivePlan, kitti: KittiPlan, progress: ProgressFn | N
                 progress(n)
 
         for run in _runs(plan.members, cache, plan.name):
-            retry(lambda run=run: _fetch_run(plan, run, cache, counted), plan.url, kitti.retries, kitti.backoff,
+            retry(functools.partial(_fetch_run, plan, run, cache, counted), plan.url, kitti.retries, kitti.backoff,
                   position=lambda: done[0])
         return
     # Whole-archive fallback: download (resumably), then read the archive from disk.

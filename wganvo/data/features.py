@@ -83,13 +83,15 @@ def detect(
     (a, b), (c, d) = window if window is not None else ((0, image.shape[1]), (0, image.shape[0]))
     if b - a < 2 or d - c < 2:
         return Features.empty()
-    sift = cv2.SIFT_create(nfeatures=opts.features, enable_precise_upscale=opts.precise_upscale)
+    sift = cv2.SIFT_create(  # type: ignore[attr-defined]  # missing from OpenCV's stubs
+        nfeatures=opts.features, enable_precise_upscale=opts.precise_upscale)
     keypoints, desc = sift.detectAndCompute(image[c:d, a:b], None)
     if desc is None or not keypoints:
         return Features.empty()
-    uv = cv2.KeyPoint_convert(keypoints).astype(np.float32).reshape(-1, 2)
+    uv = cv2.KeyPoint_convert(keypoints)  # type: ignore[attr-defined]  # missing from OpenCV's stubs
+    uv = uv.astype(np.float32).reshape(-1, 2)
     if a or c:
-        uv += np.float32([a, c])
+        uv += np.array([a, c], dtype=np.float32)
     return Features(uv, desc.astype(np.float32, copy=False))
 
 

@@ -24,7 +24,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, overload
 
 import numpy as np
 import pyarrow as pa
@@ -133,7 +133,8 @@ def content_digest(*arrays: np.ndarray | None) -> str:
     digest = hashlib.sha256()
     for a in arrays:
         # The raw bytes, empty arrays included (a memoryview cast refuses a zero in the shape).
-        digest.update(b"-" if a is None else np.ascontiguousarray(a).reshape(-1).view(np.uint8))
+        data = b"-" if a is None else np.ascontiguousarray(a).reshape(-1).view(np.uint8)
+        digest.update(data)  # type: ignore[arg-type]  # an ndarray is a buffer; numpy's stubs do not say so
     return digest.hexdigest()[:16]
 
 
@@ -196,6 +197,10 @@ def open_ipc(path: str | os.PathLike[str], kind: str) -> tuple[pa.RecordBatch, d
     return batch, read_metadata(reader.schema, path)
 
 
+@overload
+def _column(batch: pa.RecordBatch, name: str, path: Path) -> pa.Array: ...
+@overload
+def _column(batch: pa.RecordBatch, name: str, path: Path, required: bool) -> pa.Array | None: ...
 def _column(batch: pa.RecordBatch, name: str, path: Path, required: bool = True) -> pa.Array | None:
     idx = batch.schema.get_field_index(name)
     if idx < 0:
@@ -262,6 +267,8 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
         raise DataError(f"{path}: metadata K has shape {K.shape}, expected 3x3")
     check_finite(K, f"{path}: metadata K", "row")
     verify_checksum(meta, path, frames, images, None if pose_rows is None else pose_rows.reshape(-1))
+    native_w, native_h = meta_ints(meta, "native_size", 2, path)
+    x0, y0, x1, y1 = meta_ints(meta, "crop_box", 4, path)
     return FrameTable(
         path=path,
         sequence=str(meta["sequence"]),
@@ -271,7 +278,7 @@ def open_frames(path: str | os.PathLike[str]) -> FrameTable:
         poses=poses,
         K=K,
         frames=frames,
-        native_size=meta_ints(meta, "native_size", 2, path),
-        crop_box=meta_ints(meta, "crop_box", 4, path),
+        native_size=(native_w, native_h),
+        crop_box=(x0, y0, x1, y1),
         metadata=meta,
     )

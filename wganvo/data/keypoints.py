@@ -95,7 +95,7 @@ def features_batch(
     sequence: str,
     camera: str,
     features: Sequence[Features],
-    seconds: Sequence[float],
+    seconds: Sequence[float] | np.ndarray,
     image_size: tuple[int, int],
     opts: DetectOptions,
 ) -> pa.RecordBatch:
@@ -214,7 +214,9 @@ def detect_sequence(
             for k, size in enumerate(sizes):
                 if size != sizes[0]:
                     raise DataError(f"{paths[k]}: image is {size[0]}x{size[1]}, frame 0 is {sizes[0][0]}x{sizes[0][1]}")
-            tables[camera] = (found, seconds, sizes[0] if sizes else (0, 0))
+            first = sizes[0] if sizes else (0, 0)
+            assert first is not None  # every frame's size was set by `one`
+            tables[camera] = (found, seconds, first)
     finally:
         cv2.setNumThreads(threads)
     batches = [

@@ -305,7 +305,7 @@ def write_prefix(src: str | os.PathLike[str], dest: str | os.PathLike[str], entr
         f.write(b"".join(out))
 
 
-def write_times(path: str | os.PathLike[str], times: Sequence[float]) -> None:
+def write_times(path: str | os.PathLike[str], times: Sequence[float] | np.ndarray) -> None:
     with atomic_open(path, "w") as f:
         f.write("".join(f"{t:.6e}\n" for t in times))
 

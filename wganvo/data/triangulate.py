@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
+from typing import Any
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -180,7 +181,7 @@ def triangulate_sequence(
         calib = seq.calib()
         P0, P1 = calib["P0"], calib["P1"]
         calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
-    opts = dict(
+    opts: dict[str, Any] = dict(
         ratio=cfg.ratio,
         max_dy=cfg.max_dy,
         min_depth=cfg.min_depth,

@@ -97,11 +97,13 @@ def preprocess_stream(
                 raise DataError(f"{source}: {e} (choose a smaller --crop)") from None
         elif size != native:
             raise DataError(f"{source}: frame {k} is {size[0]}x{size[1]}, the first is {native[0]}x{native[1]}")
+        assert box is not None  # set with the first frame
         out.append(crop_and_resize(image, box, NETWORK_SIZE))
         if progress is not None:
             progress(1)
     if len(out) < 2:
         raise DataError(f"{source}: {len(out)} frame(s), need at least 2")
+    assert native is not None and box is not None
     return np.stack(out), native, box
 
 

@@ -72,12 +72,14 @@ def kitti_frames(root: str | Path, sequence: str, frames: int | None = None, nam
                               max_frames=frames or 0)  # fmt: skip
     if len(seq) < 2:
         raise DataError(f"{seq.path / 'image_0'}: need at least 2 frames, found {len(seq)}")
+    poses = seq.poses()
+    assert poses is not None  # read with require_poses
     calib = seq.calib()
     return FrameSet(
         name=name or f"KITTI {sequence}",
         left=[read_grey(p) for p in seq.images["image_0"]],
         right=[read_grey(p) for p in seq.images["image_1"]],
-        poses=seq.poses(),
+        poses=poses,
         P0=calib["P0"],
         P1=calib["P1"],
     )
@@ -206,7 +208,7 @@ def measure(
     std = float(np.sqrt(hist @ (levels - mean) ** 2 / hist.sum()))
     say(f"{frames.name}: image statistics of {n} frames")
 
-    sift = cv2.SIFT_create()
+    sift = cv2.SIFT_create()  # type: ignore[attr-defined]  # missing from OpenCV's stubs
     keypoints = np.array([len(sift.detect(img, None)) for img in frames.left[::keypoint_every]], float)
     opts = DetectOptions(features=n_features)  # as the features stage detects them
     left = [detect(img, opts) for img in frames.left]

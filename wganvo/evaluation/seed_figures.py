@@ -72,6 +72,7 @@ def seed_intervals_figure(
                 ax.annotate("no interval\n(1 seed)", (xm, est.mean), xytext=(4, 0), textcoords="offset points",
                             fontsize=6.5, va="center", color="0.25")  # fmt: skip
             else:
+                assert est.high is not None  # an interval has both ends
                 ax.errorbar([xm], [est.mean], yerr=[[est.mean - est.low], [est.high - est.mean]], fmt="D", ms=5,
                             color=colour, ecolor=colour, elinewidth=2.0, capsize=4, zorder=4)  # fmt: skip
         ax.set_xticks(range(len(methods)), methods, rotation=25, ha="right", fontsize=8)
@@ -115,6 +116,7 @@ def paired_differences_figure(
             if est.low is None:
                 ax.scatter([est.mean], [y - 0.1], s=46, facecolor="white", edgecolor="black", lw=1.5, zorder=4)
             else:
+                assert est.high is not None  # an interval has both ends
                 ax.errorbar([est.mean], [y - 0.1], xerr=[[est.mean - est.low], [est.high - est.mean]], fmt="D",
                             ms=5, color="black", elinewidth=2.0, capsize=4, zorder=4)  # fmt: skip
         better = "A lower" if c.lower_is_better else "A higher"

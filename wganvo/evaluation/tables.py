@@ -150,8 +150,8 @@ def build_table(spec: TableSpec, results: Mapping[str, FoldResults], show_paper:
             prs = [p[k][1] for p in per_fold_paper]
             paper_means.append(
                 (
-                    float(np.mean(pts)) if all(v is not None for v in pts) else None,
-                    float(np.mean(prs)) if all(v is not None for v in prs) else None,
+                    _mean_of_all(pts),
+                    _mean_of_all(prs),
                 )
             )
         rows.append(row("mean", means, paper_means))
@@ -201,3 +201,9 @@ def plain_table(header: Sequence[str], rows: Sequence[Sequence[str]]) -> tuple[s
     ht += "\n".join("<tr>" + "".join(f"<td>{e(c)}</td>" for c in r) + "</tr>" for r in rows)
     ht += "\n</tbody>\n</table>\n"
     return "\n".join(md) + "\n", ht
+
+
+def _mean_of_all(values: list[float | None]) -> float | None:
+    """The mean of `values`, or None when any is None."""
+    known = [v for v in values if v is not None]
+    return float(np.mean(known)) if len(known) == len(values) else None

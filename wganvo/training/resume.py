@@ -19,7 +19,7 @@ from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 from wganvo.config import flatten
 from wganvo.errors import TrainingError
@@ -105,8 +105,8 @@ def resume(
         barrier(ctx)  # every rank has read the stale checkpoint before rank 0 removes it
         if found and ctx.is_main:
             n = remove_checkpoints(checkpoint_dir)
-            notice(f"{checkpoint_dir}: {n} checkpoint(s) of another config replaced ({found[0]})")
+            notice(f"{checkpoint_dir}: {n} checkpoint(s) of another config replaced ({cast(list[str], found)[0]})")
         return 0
-    state.restore(path, found, ctx)
+    state.restore(path, cast(Checkpoint, found), ctx)  # found goes with path (find_resume's return type)
     notice(f"resuming from {path} (step {state.step})")
     return state.step

@@ -296,6 +296,7 @@ def make_trajectory(rng: np.random.Generator, frames: int, style: DrivingStyle, 
             best = tr
         if length >= needed:
             return tr
+    assert best is not None, "at least one attempt"
     return best
 
 
