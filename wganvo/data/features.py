@@ -131,6 +131,7 @@ def match_ratio(a: Features, b: Features, policy: MatchPolicy) -> np.ndarray:
     ia = np.flatnonzero(keep)
     ib = best[ia]
     if policy.one_to_one == "mutual":
+        assert nearest_a is not None
         mutual = nearest_a[ib] == ia
         ia, ib = ia[mutual], ib[mutual]
     elif policy.one_to_one == "unique":

@@ -211,12 +211,12 @@ def detect_sequence(
                 seconds[k] = time.perf_counter() - t0
 
             map_ordered(one, len(paths), workers, progress)
-            for k, size in enumerate(sizes):
-                if size != sizes[0]:
-                    raise DataError(f"{paths[k]}: image is {size[0]}x{size[1]}, frame 0 is {sizes[0][0]}x{sizes[0][1]}")
-            first = sizes[0] if sizes else (0, 0)
-            assert first is not None  # every frame's size was set by `one`
-            tables[camera] = (found, seconds, first)
+            read = [size for size in sizes if size is not None]
+            assert len(read) == len(sizes)  # `one` ran for every frame
+            for k, size in enumerate(read):
+                if size != read[0]:
+                    raise DataError(f"{paths[k]}: image is {size[0]}x{size[1]}, frame 0 is {read[0][0]}x{read[0][1]}")
+            tables[camera] = (found, seconds, read[0] if read else (0, 0))
     finally:
         cv2.setNumThreads(threads)
     batches = [

@@ -99,6 +99,7 @@ def render_frame(seq: SyntheticSequence, index: int, cameras: Sequence[str], cfg
     """{camera: (376, 1241) uint8} of frame `index`, as the configured camera records it (sensor.py)."""
     motion = None
     if cfg.motion_blur > 0 and seq.velocity is not None:
+        assert seq.angular is not None  # recorded with the velocity
         motion = Motion(seq.velocity[index], seq.angular[index], cfg.motion_blur * 1e-3)
     images = render_stereo(
         seq.scene, seq.trajectory.poses[index], cameras, quads=seq.scene.quads_at(index), motion=motion

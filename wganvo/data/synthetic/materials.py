@@ -13,7 +13,7 @@ import numpy as np
 
 from wganvo.data.synthetic.textures import fractal, to_u8, value_noise
 
-GRAIN = {1: 7.0, 2: 6.0, 4: 6.0, 16: 7.0, 64: 10.0, 256: 12.0}  # plaster/concrete: every scale
+GRAIN: dict[float, float] = {1: 7.0, 2: 6.0, 4: 6.0, 16: 7.0, 64: 10.0, 256: 12.0}  # plaster/concrete: every scale
 
 
 # --------------------------------------------------------------------------------------------
@@ -124,7 +124,7 @@ def facade(rng: np.random.Generator, width_m: float = 48.0, height_m: float = 24
 # Walls, fences, hedges, barriers: long runs, so they tile along u (TILE texels, noise cells dividing it)
 
 TILE = 2000
-GRAIN_TILE = {1: 7.0, 2: 6.0, 4: 6.0, 16: 7.0, 80: 10.0, 400: 12.0}
+GRAIN_TILE: dict[float, float] = {1: 7.0, 2: 6.0, 4: 6.0, 16: 7.0, 80: 10.0, 400: 12.0}
 
 
 def wall(rng, height_m: float = 3.0, texel: float = 0.025) -> np.ndarray:

@@ -36,6 +36,7 @@ Nothing is approximated in the geometry: every pixel shows the surface point its
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
@@ -181,7 +182,7 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
     cv2.copyTo(w, valid, inv_depth[first:])
 
 
-def _bands(levels: np.ndarray, rect: tuple[int, int, int, int]):
+def _bands(levels: np.ndarray, rect: Sequence[int]):
     """((first, stop) rows, (first, stop) columns, level) of the runs of rows with one mip level
     (levels: per row) inside a rectangle (x, y, w, h), as cv2.boundingRect gives it."""
     x, y, w, h = rect

@@ -117,9 +117,9 @@ def estimate_pair(
     if n_inliers < opts.min_inliers:
         return "failure", None, empty, np.zeros(0)
     inl = pose_mask.ravel() > 0
-    t = t.ravel() / max(np.linalg.norm(t), 1e-12)
-    depths = _triangulate_depths(K, R, t, p1[inl], p2[inl])
-    return "ok", make_pose(R, t), pairs[inl], depths
+    t_unit = t.ravel() / max(float(np.linalg.norm(t)), 1e-12)
+    depths = _triangulate_depths(K, R, t_unit, p1[inl], p2[inl])
+    return "ok", make_pose(R, t_unit), pairs[inl], depths
 
 
 def run_mono_vo(
@@ -160,6 +160,7 @@ def run_mono_vo(
                 length = float(np.median(before / depths[common]))
             elif i > 0:
                 scale_kept[i] = True
+            assert T_b_a is not None  # an "ok" pair has its motion
             T = T_b_a.copy()
             T[:3, 3] *= length
             motions[i] = inverse(T)
