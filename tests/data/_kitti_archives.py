@@ -166,7 +166,7 @@ class _Handler(BaseHTTPRequestHandler):
     def log_message(self, *args) -> None:  # quiet
         pass
 
-    def do_GET(self) -> None:  # noqa: N802 (http.server's name)
+    def do_GET(self) -> None:
         cfg: ServerConfig = self.server.cfg  # type: ignore[attr-defined]
         path = self.path.lstrip("/")
         if path in cfg.redirect:

@@ -7,9 +7,8 @@ import hashlib
 import os
 from pathlib import Path
 
-import pytest
-
 import numpy as np
+import pytest
 
 from tests.data._kitti_archives import make_kitti_tree, tiny_png
 from wganvo.data.kitti import read_poses

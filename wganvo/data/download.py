@@ -178,7 +178,9 @@ def plan_kitti(
             assert remote.size is not None
             box: list[list[ZipMember]] = []
 
-            def read_directory(remote: RemoteFile = remote, box: list = box, name: str = name, size: int = remote.size) -> None:
+            def read_directory(
+                remote: RemoteFile = remote, box: list = box, name: str = name, size: int = remote.size
+            ) -> None:
                 box[:] = [read_central_directory(remote.read, size, name)]
 
             retry(read_directory, url, retries, backoff)

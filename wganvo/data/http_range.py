@@ -41,7 +41,7 @@ def check_http_url(url: str) -> None:
 
 
 class _HttpOnlyRedirects(urllib.request.HTTPRedirectHandler):
-    def redirect_request(self, req, fp, code, msg, headers, newurl):  # noqa: ANN001 (urllib's signature)
+    def redirect_request(self, req, fp, code, msg, headers, newurl):
         if urlsplit(newurl).scheme not in ("http", "https"):
             raise DownloadError(f"{req.full_url}: redirected to {newurl!r}, which is not http(s); refusing")
         return super().redirect_request(req, fp, code, msg, headers, newurl)
@@ -85,7 +85,7 @@ class RemoteFile:
         self.size: int | None = None
         self.ranges = False
 
-    def _request(self, start: int | None = None, end: int | None = None):  # noqa: ANN202 (urllib response)
+    def _request(self, start: int | None = None, end: int | None = None):
         headers = {"User-Agent": USER_AGENT, "Accept-Encoding": "identity"}
         if start is not None:
             headers["Range"] = f"bytes={start}-" if end is None else f"bytes={start}-{end - 1}"
@@ -141,7 +141,7 @@ class RemoteFile:
         finally:
             resp.close()
 
-    def _chunks(self, resp, skip: int, expected: int | None) -> Iterator[bytes]:  # noqa: ANN001
+    def _chunks(self, resp, skip: int, expected: int | None) -> Iterator[bytes]:
         got = 0
         try:
             while skip:

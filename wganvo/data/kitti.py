@@ -18,9 +18,9 @@ import math
 import os
 import re
 from collections.abc import Iterator, Mapping, Sequence
-from typing import TypeVar, overload
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TypeVar, overload
 
 import numpy as np
 

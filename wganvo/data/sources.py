@@ -12,7 +12,7 @@ plans the build of whichever source `data.source` names.
 from __future__ import annotations
 
 import os
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,8 +88,8 @@ def plan_raw(
             build_synthetic(cfg, out, progress)
             return []  # every sequence rendered whole: nothing to say
 
-        return RawBuild("render", len(cfg.sequences) * n, "frame", render,
-                        f"synthetic sequences {seqs} ({n} frames each, seed {cfg.synthetic.seed}) -> {out}")  # fmt: skip
+        what = f"synthetic sequences {seqs} ({n} frames each, seed {cfg.synthetic.seed}) -> {out}"
+        return RawBuild("render", len(cfg.sequences) * n, "frame", render, what)
     if cfg.source == "kitti":
         from wganvo.data.download import fetch_kitti, plan_kitti
 
