@@ -115,33 +115,44 @@ def baseline_trajectory(folder: Path, method: str) -> Path:
 def stage_outputs(stage: str, **ids: str) -> list[Path]:
     """The paths (relative to the project root) a dvc.yaml stage writes, for one of its items:
     `stage_outputs("evaluate", fold="03", run="wganvo_L_beta", seed="0")`. A folder stands for everything in it."""
-    fold, run, seq, seed = ids.get("fold"), ids.get("run"), ids.get("seq"), ids.get("seed")
+
+    def need(key: str) -> str:
+        value = ids.get(key)
+        if value is None:
+            raise KeyError(f"stage {stage!r} needs {key}=")
+        return value
+
+    seq = ids.get("seq")
     if stage == "download":
         return [RAW]
     if stage == "preprocess":
-        return [frames_table(FRAMES, seq)]
+        return [frames_table(FRAMES, need("seq"))]
     if stage == "mirror":
-        return [frames_table(FRAMES, seq, mirrored=True)]
+        return [frames_table(FRAMES, need("seq"), mirrored=True)]
     if stage == "features":
-        return [FEATURES / seq]
+        return [FEATURES / need("seq")]
     if stage == "triangulate":
+        seq = need("seq")
         return [points_table(POINTS, seq), points_table(POINTS, seq, mirrored=True)]
     if stage == "pretrain":
+        fold, seed = need("fold"), need("seed")
         folder = pretrain_dir(MODELS, fold, seed)
         return [gan(MODELS, fold, seed), samples(MODELS, fold, seed), folder / "checkpoints", folder / "curves"]
     if stage == "finetune":
+        fold, run, seed = need("fold"), need("run"), need("seed")
         folder = finetune_dir(MODELS, fold, run, seed)
         return [pose_model(MODELS, fold, run, seed), run_info(MODELS, fold, run, seed), folder / "checkpoints",
                 folder / "curves"]  # fmt: skip
     if stage in ("evaluate", "cross_evaluate"):
-        folder = evaluation_dir(EVAL, fold, run, seed, seq)
+        folder = evaluation_dir(EVAL, need("fold"), need("run"), need("seed"), seq)
         return [folder / name for name in EVALUATION_FILES] + [folder / "plots"] + [
             folder / "series" / name for name in EVALUATION_SERIES.values()
         ]
     if stage in ("baselines", "cross_baselines"):
-        folder = baselines_dir(EVAL, fold, seq)
+        folder = baselines_dir(EVAL, need("fold"), seq)
         return [folder / name for name in BASELINE_FILES] + [folder / d for d in ("trajectories", "plots", "series")]
     if stage == "cross_data":
+        seq = need("seq")
         return [CROSS / "raw" / seq, frames_table(CROSS / "frames", seq)]
     if stage == "report":
         return [REPORTS / name for name in ("report.md", "report.html", "summary.json", CLAIM, "figures")]
