@@ -44,8 +44,10 @@ def main() -> None:
         detection = time.perf_counter() - t0
         results = run_baselines(seq, mean_relative_motion([gt]), features)
         total = time.perf_counter() - t0
-        print(f"all baselines: {total:.1f} s, {args.frames / total:.1f} frames/s (detection shared); "
-              f"SIFT {detection:.1f} s of it (the features stage's part), the rest {total - detection:.1f} s")
+        print(
+            f"all baselines: {total:.1f} s, {args.frames / total:.1f} frames/s (detection shared); "
+            f"SIFT {detection:.1f} s of it (the features stage's part), the rest {total - detection:.1f} s"
+        )
         for name, res in results.items():
             score = score_method(gt, res.poses, name, REPORTED_ALIGNMENT[name]).headline
             timing = (

@@ -53,8 +53,13 @@ def compare(args: argparse.Namespace) -> None:
     passed += ["--device", args.device] if args.device else []
     for r in range(args.rounds):
         for policy in args.policies:
-            out = subprocess.run([sys.executable, __file__, *passed, "--policy", policy], env=env, check=True,
-                                 capture_output=True, text=True).stdout  # fmt: skip
+            out = subprocess.run(
+                [sys.executable, __file__, *passed, "--policy", policy],
+                env=env,
+                check=True,
+                capture_output=True,
+                text=True,
+            ).stdout
             for line in out.splitlines():
                 print(f"round {r + 1} {policy:8s} {line}", flush=True)
 
@@ -79,9 +84,11 @@ def measure(args: argparse.Namespace) -> None:
     reference.measure(3)
     rate = reference.rate()
     wait = ", ".join(f"{k}={os.environ[k]}" for k in runtime.POLICY_KEYS if k in os.environ)
-    print(f"device {device} ({runtime.cpu_name()}), torch {torch.__version__}, {torch.get_num_threads()} CPU "
-          f"threads, {wait}; dense fp32 rate {rate / 1e9:.0f} GFLOP/s; "
-          f"load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+    print(
+        f"device {device} ({runtime.cpu_name()}), torch {torch.__version__}, {torch.get_num_threads()} CPU "
+        f"threads, {wait}; dense fp32 rate {rate / 1e9:.0f} GFLOP/s; "
+        f"load average {os.getloadavg()[0]:.2f}"
+    )
     for width in (ModelConfig().width, 1.0):  # the CPU profile's and the paper's
         torch.manual_seed(0)
         critic = Critic(ModelConfig(width=width)).to(device).eval()

@@ -75,10 +75,12 @@ def main() -> None:
             cpu.append((time.process_time() - c) / len(table))
         parallel = [fps for w, fps in runs if w == 0]
         cores = available_cores()
-        print(f"preprocess: {statistics.median(parallel):.0f} frames/s with {cores} threads "
-              f"(runs {', '.join(f'{f:.0f}' for f in parallel)}), {runs[-1][1]:.0f} frames/s with 1 thread; "
-              f"{statistics.median(cpu) * 1e3:.2f} CPU ms a frame, i.e. {cores / statistics.median(cpu):.0f} "
-              f"frames/s on {cores} idle cores; load average {os.getloadavg()[0]:.2f}")  # fmt: skip
+        print(
+            f"preprocess: {statistics.median(parallel):.0f} frames/s with {cores} threads "
+            f"(runs {', '.join(f'{f:.0f}' for f in parallel)}), {runs[-1][1]:.0f} frames/s with 1 thread; "
+            f"{statistics.median(cpu) * 1e3:.2f} CPU ms a frame, i.e. {cores / statistics.median(cpu):.0f} "
+            f"frames/s on {cores} idle cores; load average {os.getloadavg()[0]:.2f}"
+        )
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 

@@ -90,8 +90,10 @@ def main() -> None:
 
 def _report(label: str, total: int, workers: int, wall: float, cpu: float) -> tuple[float, float]:
     rate, cpu_rate = total / wall, total * workers / cpu
-    print(f"{label}: {total} stereo frames in {wall:.1f} s wall, {cpu:.1f} s CPU: {rate:.1f} stereo frames/s wall, "
-          f"{cpu_rate:.1f} stereo frames/s on {workers} idle cores (CPU time)")  # fmt: skip
+    print(
+        f"{label}: {total} stereo frames in {wall:.1f} s wall, {cpu:.1f} s CPU: {rate:.1f} stereo frames/s wall, "
+        f"{cpu_rate:.1f} stereo frames/s on {workers} idle cores (CPU time)"
+    )
     return rate, cpu_rate
 
 
@@ -115,8 +117,13 @@ def _shares(sequence: str, cfg) -> None:
 
         return wrapper
 
-    patched = [(render, "_sky"), (render, "_draw_ground"), (render, "_draw_quads"), (sensor, "expose"),
-               (scene_mod.Scene, "quads_at")]  # fmt: skip
+    patched = [
+        (render, "_sky"),
+        (render, "_draw_ground"),
+        (render, "_draw_quads"),
+        (sensor, "expose"),
+        (scene_mod.Scene, "quads_at"),
+    ]
     saved = [(obj, name, getattr(obj, name)) for obj, name in patched]
     try:
         render._sky = timed("sky", render._sky)
@@ -148,11 +155,18 @@ def _shares(sequence: str, cfg) -> None:
         for obj, name, fn in saved:
             setattr(obj, name, fn)
     rest = frame - sum(steps.values())
-    parts = {"world (built once per sequence)": build, **steps, "rest of render_frame (buffers, set-up)": rest,
-             "PNG encoding": png, "writing files": write}  # fmt: skip
+    parts = {
+        "world (built once per sequence)": build,
+        **steps,
+        "rest of render_frame (buffers, set-up)": rest,
+        "PNG encoding": png,
+        "writing files": write,
+    }
     total = sum(parts.values())
-    print(f"one process, sequence {sequence}, {n} stereo frames: {total / n * 1e3:.1f} ms CPU a stereo frame "
-          f"({n / total:.1f} stereo frames per CPU-second), of which")  # fmt: skip
+    print(
+        f"one process, sequence {sequence}, {n} stereo frames: {total / n * 1e3:.1f} ms CPU a stereo frame "
+        f"({n / total:.1f} stereo frames per CPU-second), of which"
+    )
     for name, sec in parts.items():
         print(f"  {name:44s} {sec / n * 1e3:7.2f} ms  {100 * sec / total:5.1f} %")
 

@@ -49,9 +49,15 @@ def main() -> None:
         folder = Path(tmp)
         (folder / "params.yaml").write_text("{}\n")
         rng = np.random.default_rng(0)
-        write_frames(folder / "03.arrow", sequence="03", images=rng.integers(0, 256, (300, 96, 128), dtype=np.uint8),
-                     K=np.eye(3), native_size=(1241, 376), crop_box=(370, 0, 500, 375),
-                     poses=np.tile(np.eye(4), (300, 1, 1)))  # fmt: skip
+        write_frames(
+            folder / "03.arrow",
+            sequence="03",
+            images=rng.integers(0, 256, (300, 96, 128), dtype=np.uint8),
+            K=np.eye(3),
+            native_size=(1241, 376),
+            crop_box=(370, 0, 500, 375),
+            poses=np.tile(np.eye(4), (300, 1, 1)),
+        )
         commands = {
             "wganvo --help": ["--help"],
             "wganvo mirror (300 frames)": ["mirror", "--frames", "03.arrow", "--out", "03m.arrow"],
@@ -60,8 +66,10 @@ def main() -> None:
             runs = [timed(argv, folder) for _ in range(args.repeat)]
             wall = statistics.median(r[0] for r in runs)
             cpu = statistics.median(r[1] for r in runs)
-            print(f"{name:28s} median {wall:5.2f} s wall, {cpu:5.2f} s CPU over {args.repeat} runs; "
-                  f"imports: {runs[-1][2] or 'none of ' + ', '.join(HEAVY)}")  # fmt: skip
+            print(
+                f"{name:28s} median {wall:5.2f} s wall, {cpu:5.2f} s CPU over {args.repeat} runs; "
+                f"imports: {runs[-1][2] or 'none of ' + ', '.join(HEAVY)}"
+            )
 
 
 if __name__ == "__main__":

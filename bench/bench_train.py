@@ -89,8 +89,16 @@ def random_tables(folder: Path, sequences: int = 4, frames: int = 150) -> list[P
         poses[:, 2, 3] = np.arange(frames) * 1.2
         for name, imgs in ((f"{s:02d}", images), (f"{s:02d}m", images[:, :, ::-1])):
             path = folder / f"{name}.arrow"
-            write_frames(path, sequence=f"{s:02d}", images=np.ascontiguousarray(imgs), K=K, native_size=(128, 96),
-                         crop_box=(0, 0, 128, 96), poses=poses, mirrored=name.endswith("m"))  # fmt: skip
+            write_frames(
+                path,
+                sequence=f"{s:02d}",
+                images=np.ascontiguousarray(imgs),
+                K=K,
+                native_size=(128, 96),
+                crop_box=(0, 0, 128, 96),
+                poses=poses,
+                mirrored=name.endswith("m"),
+            )
             paths.append(path)
     return paths
 
@@ -147,15 +155,26 @@ def _threads(n: int):
 
 
 def build(
-    params: Params, train: TrainConfig, kind: str, dataset: PairDataset, frames: Path, tmp: Path,
+    params: Params,
+    train: TrainConfig,
+    kind: str,
+    dataset: PairDataset,
+    frames: Path,
+    tmp: Path,
     ctx: DistContext | None = None,
-) -> Runner:  # fmt: skip
+) -> Runner:
     run = KINDS[kind]
     job = TrainJob(
-        fold="99", run=run, data=TrainData(frames, None, ("99",)), out=Outputs(tmp / "model.pt", tmp / "ckpt"),
-        model=params.model, train=train, pretrain=params.pretrain, finetune=params.finetune,
+        fold="99",
+        run=run,
+        data=TrainData(frames, None, ("99",)),
+        out=Outputs(tmp / "model.pt", tmp / "ckpt"),
+        model=params.model,
+        train=train,
+        pretrain=params.pretrain,
+        finetune=params.finetune,
         tracking=params.tracking,
-    )  # fmt: skip
+    )
     if ctx is None:
         ctx = DistContext(rank=0, world_size=1, local_rank=0, device=resolve_device(train.device))
     check_switches(train, ctx.device)
@@ -334,13 +353,40 @@ def launch(lever: Lever, args, frames: Path, rounds_dir: Path) -> list[dict[str,
     for i in range(lever.runs):
         out = rounds_dir / f"{lever.name}-{i}.json"
         out.unlink(missing_ok=True)
-        script = [str(Path(__file__).resolve()), "--worker", "--params", args.params, "--frames", str(frames),
-                  "--only", args.only, "--seconds", str(args.seconds), "--ready", str(ready),
-                  "--peers", str(lever.runs), "--out", str(out), "--config", config]  # fmt: skip
+        script = [
+            str(Path(__file__).resolve()),
+            "--worker",
+            "--params",
+            args.params,
+            "--frames",
+            str(frames),
+            "--only",
+            args.only,
+            "--seconds",
+            str(args.seconds),
+            "--ready",
+            str(ready),
+            "--peers",
+            str(lever.runs),
+            "--out",
+            str(out),
+            "--config",
+            config,
+        ]
         if lever.processes > 1:
             port = 29500 + 17 * i + os.getpid() % 1000
-            cmd = [sys.executable, "-m", "torch.distributed.run", "--nnodes", "1", "--nproc-per-node",
-                   str(lever.processes), "--master-port", str(port), *script]  # fmt: skip
+            cmd = [
+                sys.executable,
+                "-m",
+                "torch.distributed.run",
+                "--nnodes",
+                "1",
+                "--nproc-per-node",
+                str(lever.processes),
+                "--master-port",
+                str(port),
+                *script,
+            ]
         else:
             cmd = [sys.executable, *script]
         procs.append(subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True))
@@ -371,11 +417,13 @@ def compare_levers(args) -> None:
         frames, source = Path(tmp.name), "random"
         tables = sorted(frames.glob("*.arrow"))
     cores = available_cores()
-    print(f"{cpu_name()}, {cores} available cores, torch {torch.__version__}, ATen "
-          f"{torch.backends.cpu.get_cpu_capability()}, native bf16 {native_bf16(torch.device('cpu'))}; width "
-          f"{params.model.width}, batch {params.train.batch}, n_critic {params.pretrain.n_critic}; "
-          f"{len(tables)} tables ({source}); OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}; "
-          f"{args.rounds} interleaved rounds of {', '.join(names)}, about {args.seconds} s per kind")  # fmt: skip
+    print(
+        f"{cpu_name()}, {cores} available cores, torch {torch.__version__}, ATen "
+        f"{torch.backends.cpu.get_cpu_capability()}, native bf16 {native_bf16(torch.device('cpu'))}; width "
+        f"{params.model.width}, batch {params.train.batch}, n_critic {params.pretrain.n_critic}; "
+        f"{len(tables)} tables ({source}); OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}; "
+        f"{args.rounds} interleaved rounds of {', '.join(names)}, about {args.seconds} s per kind"
+    )
     results: dict[str, list[list[dict[str, float]]]] = {n: [] for n in names}
     for r in range(args.rounds):
         for name in names:
@@ -393,19 +441,25 @@ def compare_levers(args) -> None:
         cpu = statistics.median(statistics.mean(run[f"{kind}.cpu"] for run in rnd) for rnd in results[name])
         return one, together, cpu
 
-    print(f"{'lever':16s} {'kind':13s} {'runs':>4s} {'procs':>5s} {'threads':>7s} {'it/s run':>9s} "
-          f"{'it/s all':>9s} {'x today':>7s} {'runs/h':>7s} {'cpu ms/it':>9s}")  # fmt: skip
+    print(
+        f"{'lever':16s} {'kind':13s} {'runs':>4s} {'procs':>5s} {'threads':>7s} {'it/s run':>9s} "
+        f"{'it/s all':>9s} {'x today':>7s} {'runs/h':>7s} {'cpu ms/it':>9s}"
+    )
     for kind in kinds:
         base = rate("today", kind)[1]
         for name in names:
             lv = LEVERS[name]
             one, together, cpu = rate(name, kind)
             per_hour = 3600 * together / run_iterations(params, kind)
-            print(f"{name:16s} {kind:13s} {lv.runs:4d} {lv.processes:5d} {lv.threads or cores:7d} {one:9.2f} "
-                  f"{together:9.2f} {together / base:7.2f} {per_hour:7.2f} {cpu * 1e3:9.1f}")  # fmt: skip
-    print("it/s run: iterations/s of one training run; it/s all: of all the lever's runs together on the "
-          f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only); cpu ms/it: "
-          "CPU time of one process (rank 0) per iteration")
+            print(
+                f"{name:16s} {kind:13s} {lv.runs:4d} {lv.processes:5d} {lv.threads or cores:7d} {one:9.2f} "
+                f"{together:9.2f} {together / base:7.2f} {per_hour:7.2f} {cpu * 1e3:9.1f}"
+            )
+    print(
+        "it/s run: iterations/s of one training run; it/s all: of all the lever's runs together on the "
+        f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only); cpu ms/it: "
+        "CPU time of one process (rank 0) per iteration"
+    )
     tmp.cleanup()
 
 
@@ -443,11 +497,13 @@ def main() -> None:
     device = resolve_device(params.train.device)
     ref = Reference(device)
     name = f"{runtime.cpu_name()}, {os.cpu_count()} CPUs" if device.type == "cpu" else torch.cuda.get_device_name()
-    print(f"device {device} ({name}), torch "
-          f"{torch.__version__}, ATen {torch.backends.cpu.get_cpu_capability()}, ONEDNN_MAX_CPU_ISA "
-          f"{os.environ.get('ONEDNN_MAX_CPU_ISA', '-')}; width {params.model.width}, batch {params.train.batch}, "
-          f"n_critic {params.pretrain.n_critic}; {len(dataset)} pairs from {len(tables)} tables ({source}); "
-          f"OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}")  # fmt: skip
+    print(
+        f"device {device} ({name}), torch "
+        f"{torch.__version__}, ATen {torch.backends.cpu.get_cpu_capability()}, ONEDNN_MAX_CPU_ISA "
+        f"{os.environ.get('ONEDNN_MAX_CPU_ISA', '-')}; width {params.model.width}, batch {params.train.batch}, "
+        f"n_critic {params.pretrain.n_critic}; {len(dataset)} pairs from {len(tables)} tables ({source}); "
+        f"OMP_WAIT_POLICY {os.environ.get('OMP_WAIT_POLICY', '-')}"
+    )
 
     runners = {}
     for label, train in zip(labels, trains, strict=True):
@@ -464,8 +520,14 @@ def main() -> None:
             runners[label, kind] = (r, n, ResidentFeed(r.feed) if args.pipeline else None, first)
     flops = {}
     for kind in kinds:  # counted in eager fp32 (the switches change the kernels, not the work)
-        r = build(params, replace(params.train, compile=False, bf16=False), kind, dataset, Path(tmp.name),
-                  Path(tmp.name) / f"flops-{kind}")  # fmt: skip
+        r = build(
+            params,
+            replace(params.train, compile=False, bf16=False),
+            kind,
+            dataset,
+            Path(tmp.name),
+            Path(tmp.name) / f"flops-{kind}",
+        )
         flops[kind] = count_flops(r, kind, params.pretrain.n_critic)
         r.feed.close()
 
@@ -480,8 +542,10 @@ def main() -> None:
 
     rate = ref.rate()
     mm, conv = (statistics.median(ref.rates[k]) / 1e9 for k in ("matmul", "conv"))
-    print(f"machine's dense fp32 rate ({ref.threads} threads, medians of {args.rounds} rounds): matmul 2048^3 "
-          f"{mm:.0f} GFLOP/s, conv 5x5/2 64->128 at 48x64 (batch 32) {conv:.0f} GFLOP/s: {rate / 1e9:.0f}")  # fmt: skip
+    print(
+        f"machine's dense fp32 rate ({ref.threads} threads, medians of {args.rounds} rounds): matmul 2048^3 "
+        f"{mm:.0f} GFLOP/s, conv 5x5/2 64->128 at 48x64 (batch 32) {conv:.0f} GFLOP/s: {rate / 1e9:.0f}"
+    )
     print(
         f"{'config':34s} {'kind':13s} {'threads':>7s} {'it/s':>8s} {'wall ms':>8s} {'cpu ms':>8s} "
         f"{'GFLOP/it':>8s} {'GFLOP/s':>8s} {'of rate':>7s}  first (s)" + ("  in memory ms" if args.pipeline else "")
@@ -491,9 +555,11 @@ def main() -> None:
         wall = statistics.median(s[0] for s in samples)
         cpu = statistics.median(s[1] for s in samples)
         achieved = flops[kind] / wall
-        line = (f"{label:34s} {kind:13s} {r.train.threads or DEFAULT_THREADS:7d} {1 / wall:8.2f} {wall * 1e3:8.1f} "
-                f"{cpu * 1e3:8.1f} {flops[kind] / 1e9:8.3f} {achieved / 1e9:8.1f} {achieved / rate:7.1%}  "
-                f"{first:6.1f}")  # fmt: skip
+        line = (
+            f"{label:34s} {kind:13s} {r.train.threads or DEFAULT_THREADS:7d} {1 / wall:8.2f} {wall * 1e3:8.1f} "
+            f"{cpu * 1e3:8.1f} {flops[kind] / 1e9:8.3f} {achieved / 1e9:8.1f} {achieved / rate:7.1%}  "
+            f"{first:6.1f}"
+        )
         if args.pipeline:
             line += f"  {statistics.median(s[0] for s in times[label, kind, 'memory']) * 1e3:8.1f}"
         print(line)

@@ -72,8 +72,13 @@ def build_frames(raw: Path, n: int) -> str:
     img = cv2.GaussianBlur(rng.normal(size=(376, 1241)).astype(np.float32), (0, 0), 2.0)
     left = cv2.normalize(img, None, 0, 255, cv2.NORM_MINMAX).astype(np.uint8)
     f, b, z = 718.856, 0.5371, 10.0
-    right = cv2.warpAffine(left, np.float64([[1, 0, f * b / z], [0, 1, 0]]), (1241, 376),
-                           flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT)  # fmt: skip
+    right = cv2.warpAffine(
+        left,
+        np.float64([[1, 0, f * b / z], [0, 1, 0]]),
+        (1241, 376),
+        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+        borderMode=cv2.BORDER_REFLECT,
+    )
     K = np.array([[f, 0, 620.0], [0, f, 187.5], [0, 0, 1]])
     folder = sequence_dir(raw, "00")
     for cam, image in (("image_0", left), ("image_1", right)):
@@ -102,8 +107,12 @@ def export(rev: str, dest: Path) -> Path | None:
 
 def measure(code: Path, raw: Path, frames: Path, out: Path, threads: int) -> dict:
     out.mkdir(parents=True, exist_ok=True)
-    proc = subprocess.run([sys.executable, "-c", RUNNER, str(code), str(raw), str(frames), str(out), str(threads)],
-                          capture_output=True, text=True, cwd=out)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", RUNNER, str(code), str(raw), str(frames), str(out), str(threads)],
+        capture_output=True,
+        text=True,
+        cwd=out,
+    )
     if proc.returncode != 0:
         raise SystemExit(f"{code}: triangulate failed:\n{proc.stderr}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
@@ -129,15 +138,19 @@ def main() -> None:
             r = measure(code, tmp / "raw", tmp / "00.arrow", tmp / name.split()[0], args.threads)
             n = len(r["counts"])
             rates[name] = n / r["wall"], r["cpu"] / n
-            print(f"{name:>18}: {n / r['wall']:5.1f} stereo frames/s wall, {r['cpu'] / n * 1e3:4.0f} CPU ms a frame "
-                  f"({args.threads / (r['cpu'] / n):5.1f} frames/s on {args.threads} idle cores), "
-                  f"points per frame median {np.median(r['counts']):.0f} (min {min(r['counts'])}); "
-                  f"load average {load:.2f} before")  # fmt: skip
+            print(
+                f"{name:>18}: {n / r['wall']:5.1f} stereo frames/s wall, {r['cpu'] / n * 1e3:4.0f} CPU ms a frame "
+                f"({args.threads / (r['cpu'] / n):5.1f} frames/s on {args.threads} idle cores), "
+                f"points per frame median {np.median(r['counts']):.0f} (min {min(r['counts'])}); "
+                f"load average {load:.2f} before"
+            )
             if "features_wall" in r:
-                print(f"{'':>18}  of which the features stage (SIFT on every left and right image): "
-                      f"{r['features_wall'] / r['wall']:.0%} of the wall time, "
-                      f"{r['features_cpu'] / n * 1e3:4.0f} CPU ms a frame; "
-                      f"triangulate alone {n / (r['wall'] - r['features_wall']):5.1f} frames/s")  # fmt: skip
+                print(
+                    f"{'':>18}  of which the features stage (SIFT on every left and right image): "
+                    f"{r['features_wall'] / r['wall']:.0%} of the wall time, "
+                    f"{r['features_cpu'] / n * 1e3:4.0f} CPU ms a frame; "
+                    f"triangulate alone {n / (r['wall'] - r['features_wall']):5.1f} frames/s"
+                )
         if len(rates) == 2:
             (w0, c0), (w1, c1) = rates.values()
             print(f"speed-up: {w1 / w0:.2f}x wall, {c0 / c1:.2f}x CPU time")

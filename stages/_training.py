@@ -83,9 +83,19 @@ def train_run(
     from wganvo.training.scaffold import train
 
     job = TrainJob.from_params(
-        p, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained, out=Outputs(**outputs),
-        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
-    )  # fmt: skip
+        p,
+        fold=fold,
+        run=run,
+        frames=frames,
+        points=points,
+        pretrained=pretrained,
+        out=Outputs(**outputs),
+        iterations=iterations,
+        seed=seed,
+        device=device,
+        resume=resume,
+        fresh=fresh,
+    )
     total = job.pretrain.iterations if run == PRETRAIN else job.finetune.iterations.get(job.run)
     with lazy_progress(description, total) as advance:
         return train(job, progress=advance, notice=echo if is_main_rank() else None)
@@ -120,6 +130,16 @@ def in_processes(train, command: str, what: str):
     echo(f"{what}: {n} processes of {threads} thread{'s' * (threads > 1)} (train.processes, torchrun over gloo)")
     env = {**os.environ, "OMP_NUM_THREADS": str(threads)}
     # "--": the command's own options (--run) are not torchrun's, even where they look like an abbreviation
-    cmd = [sys.executable, "-m", "torch.distributed.run", "--standalone", "--nproc-per-node", str(n),
-           "-m", "--", "stages.cli", *argv]  # fmt: skip
+    cmd = [
+        sys.executable,
+        "-m",
+        "torch.distributed.run",
+        "--standalone",
+        "--nproc-per-node",
+        str(n),
+        "-m",
+        "--",
+        "stages.cli",
+        *argv,
+    ]
     raise typer.Exit(subprocess.run(cmd, env=env).returncode)

@@ -48,8 +48,9 @@ def main(
         from wganvo.evaluation.baselines.sequence import METHODS
 
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
-        handles = record.start_baseline_runs(uri, experiment_id, fold=fold, methods=METHODS, params_hash=params_hash,
-                                             cross=sequence)  # fmt: skip
+        handles = record.start_baseline_runs(
+            uri, experiment_id, fold=fold, methods=METHODS, params_hash=params_hash, cross=sequence
+        )
     start = time.perf_counter()
     with contextlib.ExitStack() as stack:
         for handle in handles.values():  # each ended FINISHED, or FAILED if the stage fails
@@ -63,8 +64,10 @@ def main(
         for name, m in metrics.items():
             counts = m["counts"]
             fails = f", {counts['failures']} failure frames" if "failures" in counts else ""
-            echo(f"{scored} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
-                 f"{fails}, {counts['frames']} frames")  # fmt: skip
+            echo(
+                f"{scored} {name} ({m['reported']}): t_rel {_fmt(m['t_rel'])} %, r_rel {_fmt(m['r_rel'])} deg/100m"
+                f"{fails}, {counts['frames']} frames"
+            )
         echo(f"{out}: baselines of sequence {scored} in {time.perf_counter() - start:.0f} s")
         for name, handle in handles.items():
             files = {k: f for k, f in paths.items() if k.endswith(name) or k in ("trajectory_plot", "metrics")}

@@ -15,7 +15,6 @@ app = typer.Typer(
 )
 
 
-
 @app.callback()
 def _root() -> None:
     """WGANVO: monocular visual odometry with a WGAN-GP critic, as a DVC + MLflow pipeline."""

@@ -29,5 +29,7 @@ def main(
         table, notes = prepare_cross_sequence(p.cross, p.preprocess, project, sequence, raw, out, progress=advance)
     for note in notes:
         echo(note)
-    echo(f"{out}: {len(table)} frames of {p.cross.root} sequence {sequence} "
-         f"({'with' if table.poses is not None else 'no'} poses)")  # fmt: skip
+    echo(
+        f"{out}: {len(table)} frames of {p.cross.root} sequence {sequence} "
+        f"({'with' if table.poses is not None else 'no'} poses)"
+    )

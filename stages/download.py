@@ -28,8 +28,14 @@ def _bytes_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
         TransferSpeedColumn,
     )
 
-    columns = [TextColumn("[bold]{task.description}"), BarColumn(), DownloadColumn(), TransferSpeedColumn(),
-               TextColumn("eta"), TimeRemainingColumn()]
+    columns = [
+        TextColumn("[bold]{task.description}"),
+        BarColumn(),
+        DownloadColumn(),
+        TransferSpeedColumn(),
+        TextColumn("eta"),
+        TimeRemainingColumn(),
+    ]
     with Progress(*columns, console=Console(stderr=True)) as bar:
         task = bar.add_task(description, total=total)
         yield lambda n: bar.advance(task, n)
@@ -58,9 +64,7 @@ def _say(notes: list[str]) -> None:
 def main(
     out: Annotated[Path, typer.Option("--out", help="output folder (KITTI layout), replaced atomically")],
     source: Annotated[str | None, typer.Option("--source", help="synthetic | kitti | local")] = None,
-    sequence: Annotated[
-        list[str] | None, typer.Option("--sequence", help="sequence id, e.g. 08 (repeatable)")
-    ] = None,
+    sequence: Annotated[list[str] | None, typer.Option("--sequence", help="sequence id, e.g. 08 (repeatable)")] = None,
     camera: Annotated[list[str] | None, typer.Option("--camera", help="image_0..image_3 (repeatable)")] = None,
     frames: Annotated[int | None, typer.Option("--frames", help="synthetic: frames per sequence")] = None,
     max_frames: Annotated[
@@ -98,13 +102,20 @@ def main(
     cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
     cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
     cfg = _override(cfg, "--max-frames", max_frames=max_frames)
-    for option, value, wanted in (("--frames", frames, "synthetic"), ("--seed", seed, "synthetic"),
-                                  ("--root", root, "local"), ("--base-url", base_url, "kitti")):
+    for option, value, wanted in (
+        ("--frames", frames, "synthetic"),
+        ("--seed", seed, "synthetic"),
+        ("--root", root, "local"),
+        ("--base-url", base_url, "kitti"),
+    ):
         if value is not None and cfg.source != wanted:
             raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
     build = plan_raw(cfg, out, cache, notice=echo)
-    bar = _bytes_bar(build.label, build.total) if build.unit == "byte" else progress_bar(build.label, build.total,
-                                                                                          build.unit)  # fmt: skip
+    bar = (
+        _bytes_bar(build.label, build.total)
+        if build.unit == "byte"
+        else progress_bar(build.label, build.total, build.unit)
+    )
     with bar as advance:
         notes = build.run(advance)
     _say(notes)

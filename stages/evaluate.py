@@ -59,14 +59,23 @@ def main(
     handle = None
     if mlflow_run is not None:
         uri, experiment_id = record.store(p.tracking.uri, p.tracking.experiment)
-        handle = record.start_evaluation_run(mlflow_run, uri, experiment_id, fold=fold, run=run,
-                                             params_hash=config_hash(to_dict(cfg)), cross=cross, seed=seed)  # fmt: skip
+        handle = record.start_evaluation_run(
+            mlflow_run,
+            uri,
+            experiment_id,
+            fold=fold,
+            run=run,
+            params_hash=config_hash(to_dict(cfg)),
+            cross=cross,
+            seed=seed,
+        )
         handle.log_datasets([table_identity(table)], "evaluation")
     start = time.perf_counter()
     scored = fold if cross is None else cross
     with record.tracked(handle) if handle is not None else contextlib.nullcontext():
-        with progress_bar(f"evaluate {fold} {run}" + (f" on {cross}" if cross else ""), len(table) - 1,
-                          "pairs") as advance:  # fmt: skip
+        with progress_bar(
+            f"evaluate {fold} {run}" + (f" on {cross}" if cross else ""), len(table) - 1, "pairs"
+        ) as advance:
             ev = evaluate_model(critic, table.images, table.poses, scored, run, cfg, torch_device, progress=advance)
         ids = {"fold": fold, "run": run, "model": str(model)} | ({"cross": cross} if cross else {})
         ids |= {"seed": seed} if seed is not None else {}

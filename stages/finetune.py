@@ -56,11 +56,20 @@ def main(
     check_ids(fold=fold, run=run)
     check_options(device, iterations=iterations)
     result = train_run(
-        params, fold=fold, run=run, frames=frames, points=points, pretrained=pretrained,
+        params,
+        fold=fold,
+        run=run,
+        frames=frames,
+        points=points,
+        pretrained=pretrained,
         description=f"finetune {fold} {run}",
         outputs={"model": model, "checkpoints": checkpoints, "run_info": run_info, "curves": curves},
-        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
-    )  # fmt: skip
+        iterations=iterations,
+        seed=seed,
+        device=device,
+        resume=resume,
+        fresh=fresh,
+    )
     if is_main_rank():
         m = result.metrics
         trained, it_s = rate(result)

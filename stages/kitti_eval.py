@@ -44,12 +44,12 @@ def main(
     for col in ("sequence", "t_rel [%]", "r_rel [deg/100m]", "ATE [m]", "RPE t [m]", "RPE r [deg]", "segments"):
         table.add_column(col, justify="right")
     for sid, s in result.scores.items():
-        table.add_row(sid, f"{s.t_rel:.4f}", f"{s.r_rel:.4f}", f"{s.ate:.4f}", f"{s.rpe_t:.4f}",
-                      f"{s.rpe_r:.4f}", str(s.segments))
+        table.add_row(
+            sid, f"{s.t_rel:.4f}", f"{s.r_rel:.4f}", f"{s.ate:.4f}", f"{s.rpe_t:.4f}", f"{s.rpe_r:.4f}", str(s.segments)
+        )
     if len(result.scores) > 1:
         p = result.pooled
-        table.add_row("pooled", f"{p['t_rel']:.4f}", f"{p['r_rel']:.4f}", "", "", "", str(p["segments"]),
-                      style="bold")
+        table.add_row("pooled", f"{p['t_rel']:.4f}", f"{p['r_rel']:.4f}", "", "", "", str(p["segments"]), style="bold")
     Console().print(table)
 
     if json_out is not None:
@@ -62,7 +62,9 @@ def main(
         plots.mkdir(parents=True, exist_ok=True)
         for sid, s in result.scores.items():
             plot_trajectories_topdown(
-                plots / f"{sid}_trajectory.png", s.gt_anchored, {"estimate": s.est_aligned},
+                plots / f"{sid}_trajectory.png",
+                s.gt_anchored,
+                {"estimate": s.est_aligned},
                 title=f"sequence {sid} (align: {result.align})",
             )
             plot_errors_by_length(plots / f"{sid}_errors.png", s.errors, title=f"sequence {sid}")

@@ -34,9 +34,7 @@ def main(
     frames: FramesOption,
     model: Annotated[Path, typer.Option("--model", help="output: the GAN (critic + generator), e.g. gan.pt")],
     checkpoints: CheckpointsOption,
-    samples: Annotated[
-        Path | None, typer.Option("--samples", help="output: PNG grid of generated pairs")
-    ] = None,
+    samples: Annotated[Path | None, typer.Option("--samples", help="output: PNG grid of generated pairs")] = None,
     curves: CurvesOption = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
@@ -50,10 +48,18 @@ def main(
     check_ids(fold=fold)
     check_options(device, iterations=iterations)
     result = train_run(
-        params, fold=fold, run="pretrain", frames=frames, description=f"pretrain {fold}",
+        params,
+        fold=fold,
+        run="pretrain",
+        frames=frames,
+        description=f"pretrain {fold}",
         outputs={"model": model, "checkpoints": checkpoints, "samples": samples, "curves": curves},
-        iterations=iterations, seed=seed, device=device, resume=resume, fresh=fresh,
-    )  # fmt: skip
+        iterations=iterations,
+        seed=seed,
+        device=device,
+        resume=resume,
+        fresh=fresh,
+    )
     if is_main_rank():
         m = result.metrics
         trained, it_s = rate(result)

@@ -48,9 +48,19 @@ def main(
             cross = collect_cross(eval_dir, p.folds, p.runs, p.cross.sequences, seed)
             first = p.folds[0]
             cross_gt = {s: layout.baselines_dir(eval_dir, first, s) / layout.GROUND_TRUTH for s in p.cross.sequences}
-        inputs = ReportInputs(results, gt, p.report.title, p.data.source, samples=samples, curves=curves, cross=cross,
-                              cross_gt=cross_gt, cross_source=p.cross.root, seed=seed,
-                              seed_results=seed_results)  # fmt: skip
+        inputs = ReportInputs(
+            results,
+            gt,
+            p.report.title,
+            p.data.source,
+            samples=samples,
+            curves=curves,
+            cross=cross,
+            cross_gt=cross_gt,
+            cross_source=p.cross.root,
+            seed=seed,
+            seed_results=seed_results,
+        )
         report = build_report(inputs, out)
         for check in report.learning:
             echo(
@@ -59,12 +69,16 @@ def main(
             )
         for c in report.claim.get("t_rel", {}).get("comparisons", []):
             d, w = c["difference"], c["wilcoxon"]
-            interval = (f"[{d['low']:.2f}, {d['high']:.2f}]" if d["low"] is not None
-                        else "no interval (" + str(d["reason"]) + ")")  # fmt: skip
+            interval = (
+                f"[{d['low']:.2f}, {d['high']:.2f}]"
+                if d["low"] is not None
+                else "no interval (" + str(d["reason"]) + ")"
+            )
             p_text = f"Wilcoxon p {w['p']:.2g}" if w["p"] is not None else "no Wilcoxon p"
             mean = "n/a" if d["mean"] is None else f"{d['mean']:+.2f}"
-            echo(f"{c['a']} - {c['b']}: t_rel {mean} points over {c['n_pairs']} (fold, seed) pairs, "
-                 f"{interval}, {p_text}")  # fmt: skip
+            echo(
+                f"{c['a']} - {c['b']}: t_rel {mean} points over {c['n_pairs']} (fold, seed) pairs, {interval}, {p_text}"
+            )
         echo(f"{report.paths['report_html']}, {report.paths['report_md']}, {report.paths['summary']}")
         if handle is not None:
             record.log_report(handle, report.summary, list(report.paths.values()), list(report.figures.values()))
@@ -72,5 +86,7 @@ def main(
         from wganvo import tracking
 
         url = tracking.ui_url(handle.experiment_id, "tags.scored = 'true'")
-        echo(f"logged to MLflow run {handle.run_id} ({handle.uri}); compare the runs: "
-             f"mlflow ui --backend-store-uri {handle.uri}, then open {url}")  # fmt: skip
+        echo(
+            f"logged to MLflow run {handle.run_id} ({handle.uri}); compare the runs: "
+            f"mlflow ui --backend-store-uri {handle.uri}, then open {url}"
+        )

@@ -70,8 +70,10 @@ def pick_from_menu(driver, button: str, item: str, search: str = "input[placehol
     box = wait_for(driver, shown, 30, f"the {button} menu's search box")
     box.send_keys(item)
     menus = "@role='dialog' or @role='menu' or @role='listbox' or @role='tree'"
-    entry = (f"//*[@role='menuitemcheckbox' or @role='option'][normalize-space(.)='{item}'] | "
-             f"//*[{menus}]//*[normalize-space(.)='{item}' and normalize-space(..)='{item}']")  # fmt: skip
+    entry = (
+        f"//*[@role='menuitemcheckbox' or @role='option'][normalize-space(.)='{item}'] | "
+        f"//*[{menus}]//*[normalize-space(.)='{item}' and normalize-space(..)='{item}']"
+    )
     wait_for(driver, lambda d: next(iter(d.find_elements("xpath", entry)), None), 30, f"{item!r} in {button}").click()
     time.sleep(0.5)  # the menu applies the choice, then closes on Escape
     driver.find_element("tag name", "body").send_keys(Keys.ESCAPE)
@@ -89,8 +91,11 @@ def grouped_rows(driver) -> list[tuple[str, int, float]]:
     labels = []
     for inner, _ in texts:
         cells = inner.split("\n")
-        labels += [(c, int(cells[i + 1])) for i, c in enumerate(cells[:-1])
-                   if c.startswith("Group: ") and cells[i + 1].isdigit()]  # fmt: skip
+        labels += [
+            (c, int(cells[i + 1]))
+            for i, c in enumerate(cells[:-1])
+            if c.startswith("Group: ") and cells[i + 1].isdigit()
+        ]
     # unsigned: the empty cells before it read "-", so a sign could not be told from them (t_rel, r_rel >= 0)
     number = re.compile(r"(\d+(?:\.\d+)?(?:e[-+]?\d+)?) \(average\)")
     values = [float(m.group(1)) for _, content in texts if (m := number.search(content))]

@@ -173,13 +173,43 @@ def test_command_line_ids_are_checked_before_they_become_paths(tmp_path):
     from stages.cli import app
 
     for args, option in [
-        (["preprocess", "--raw", str(tmp_path), "--sequence", "../etc", "--out", str(tmp_path / "x.arrow")],
-         "--sequence"),
-        (["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "3", "--run", "wganvo_L_beta",
-          "--out", str(tmp_path / "e")], "--fold"),
-        (["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "03", "--run", "../x_L_beta",
-          "--out", str(tmp_path / "e")], "--run"),
-    ]:  # fmt: skip
+        (
+            ["preprocess", "--raw", str(tmp_path), "--sequence", "../etc", "--out", str(tmp_path / "x.arrow")],
+            "--sequence",
+        ),
+        (
+            [
+                "evaluate",
+                "--model",
+                "m.pt",
+                "--frames",
+                "f.arrow",
+                "--fold",
+                "3",
+                "--run",
+                "wganvo_L_beta",
+                "--out",
+                str(tmp_path / "e"),
+            ],
+            "--fold",
+        ),
+        (
+            [
+                "evaluate",
+                "--model",
+                "m.pt",
+                "--frames",
+                "f.arrow",
+                "--fold",
+                "03",
+                "--run",
+                "../x_L_beta",
+                "--out",
+                str(tmp_path / "e"),
+            ],
+            "--run",
+        ),
+    ]:
         result = CliRunner().invoke(app, args)
         assert result.exit_code == 2, result.output
         assert result.stderr.strip().startswith(f"error: {option}: ") and "\n" not in result.stderr.strip()
@@ -211,8 +241,12 @@ def test_duplicate_strides_are_refused(tmp_path, strides):
 def test_seeds_are_distinct_non_negative_integers_and_train_seed_is_per_stage(tmp_path):
     assert load_params(ROOT / "params.yaml").seeds == (0,)
     assert load_params(write(tmp_path, "seeds: [0, 1, 4]\n")).seeds == (0, 1, 4)
-    for text, fragment in (("seeds: []\n", "seeds"), ("seeds: [1, 1]\n", "seeds"), ("seeds: [-1]\n", "seeds"),
-                           ("seeds: ['a']\n", "seeds")):  # fmt: skip
+    for text, fragment in (
+        ("seeds: []\n", "seeds"),
+        ("seeds: [1, 1]\n", "seeds"),
+        ("seeds: [-1]\n", "seeds"),
+        ("seeds: ['a']\n", "seeds"),
+    ):
         with pytest.raises(ConfigError, match=fragment):
             load_params(write(tmp_path, text))
     with pytest.raises(ConfigError, match=r"train\.seed: set per stage from the top-level seeds"):

@@ -39,12 +39,15 @@ OVERRIDES = {
     "pretrain": {"iterations": 2, "checkpoint_every": 2, "log_every": 1, "sample_every": 2},
     "finetune": {
         "iterations": {"wganvo_L_beta": 2, "only_vo_L_beta": 2, "simultaneous_L_beta": 2, "wganvo_L_p": 2},
-        "warmup": 0, "checkpoint_every": 2, "log_every": 1, "sample_every": 2,
+        "warmup": 0,
+        "checkpoint_every": 2,
+        "log_every": 1,
+        "sample_every": 2,
     },
     "evaluate": {"timing_frames": 2, "warmup": 1, "throughput_batch": 8},
     "baselines": {"features": 150},
     "cross": {"root": "cross_raw", "sequences": ["00"], "max_frames": 30},
-}  # fmt: skip
+}
 SKIP_FILES = ("schema.py", "dataclasses.py", "<string>")  # the loader and dataclass internals
 
 

@@ -43,12 +43,26 @@ def test_dvc_outputs_are_the_layout(name):
 
 def test_every_stage_and_kind_of_item_is_covered():
     assert {i.stage for i in INSTANCES.values()} == {
-        "download", "preprocess", "mirror", "features", "triangulate", "pretrain", "finetune", "evaluate", "baselines",
-        "cross_data", "cross_evaluate", "cross_baselines", "report",
-    }  # fmt: skip
+        "download",
+        "preprocess",
+        "mirror",
+        "features",
+        "triangulate",
+        "pretrain",
+        "finetune",
+        "evaluate",
+        "baselines",
+        "cross_data",
+        "cross_evaluate",
+        "cross_baselines",
+        "report",
+    }
     assert INSTANCES["cross_evaluate@03-wganvo_L_beta-0-01"].ids == {
-        "fold": "03", "run": "wganvo_L_beta", "seed": "0", "seq": "01",
-    }  # fmt: skip
+        "fold": "03",
+        "run": "wganvo_L_beta",
+        "seed": "0",
+        "seq": "01",
+    }
 
 
 def test_seeds_expand_the_training_stages_and_nothing_else():

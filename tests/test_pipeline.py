@@ -143,7 +143,7 @@ def project(tmp_path_factory):
                 stdout=subprocess.PIPE,
                 stderr=subprocess.STDOUT,
                 text=True,
-            )  # fmt: skip
+            )
         )
     for proc in procs:
         out, _ = proc.communicate(timeout=900)
@@ -224,18 +224,34 @@ def test_mlflow_runs_through_the_rest_api_and_in_a_real_browser(project, tmp_pat
         with chromium() as driver:
             query = urllib.parse.quote("tags.scored = 'true'")
             driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
-            text = wait_for(driver, lambda d: (t := d.execute_script("return document.body.innerText"))
-                            and all(n in t for n in scored) and t, timeout=90, what="every scored run")  # fmt: skip
+            text = wait_for(
+                driver,
+                lambda d: (
+                    (t := d.execute_script("return document.body.innerText")) and all(n in t for n in scored) and t
+                ),
+                timeout=90,
+                what="every scored run",
+            )
             driver.save_screenshot(str(tmp_path / "mlflow_runs.png"))
             assert f"{2 * len(scored)} matching runs" not in text  # the training runs are not in this view
             run_id = scored[f"{FOLDS[0]}/wganvo_L_beta/s0/evaluate"]
             driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}?workflowType=machine_learning")
-            wait_for(driver, lambda d: "t_rel" in d.execute_script("return document.body.innerText"),
-                     timeout=60, what="the run page's metrics")  # fmt: skip
+            wait_for(
+                driver,
+                lambda d: "t_rel" in d.execute_script("return document.body.innerText"),
+                timeout=60,
+                what="the run page's metrics",
+            )
             driver.save_screenshot(str(tmp_path / "mlflow_run.png"))
             driver.get(f"{base}/#/experiments/{eid}/runs/{run_id}/artifacts?workflowType=machine_learning")
-            wait_for(driver, lambda d: "trajectory.txt" in d.execute_script("return document.body.innerText")
-                     or _expand_evaluation(d), timeout=60, what="the run's artifacts")  # fmt: skip
+            wait_for(
+                driver,
+                lambda d: (
+                    "trajectory.txt" in d.execute_script("return document.body.innerText") or _expand_evaluation(d)
+                ),
+                timeout=60,
+                what="the run's artifacts",
+            )
             driver.save_screenshot(str(tmp_path / "mlflow_artifacts.png"))
 
 
@@ -339,13 +355,21 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
         with chromium(width=2400, height=2400) as driver:  # every group drawn (the grid draws only what shows)
             query = urllib.parse.quote(search)
             driver.get(f"{base}/#/experiments/{eid}/runs?workflowType=machine_learning&searchFilter={query}")
-            wait_for(driver, lambda d: f"{FOLDS[0]}/wganvo_L_beta/s1/evaluate" in d.execute_script(
-                "return document.body.innerText"), timeout=90, what="the seed-1 evaluations")  # fmt: skip
+            wait_for(
+                driver,
+                lambda d: f"{FOLDS[0]}/wganvo_L_beta/s1/evaluate" in d.execute_script("return document.body.innerText"),
+                timeout=90,
+                what="the seed-1 evaluations",
+            )
             pick_from_menu(driver, "Group by", "fold")
             pick_from_menu(driver, "Group by", "method")
             pick_from_menu(driver, "Columns", "t_rel")
-            groups = wait_for(driver, lambda d: len(rows := grouped_rows(d)) == len(expected) and rows,
-                              timeout=60, what="a group per fold and method")  # fmt: skip
+            groups = wait_for(
+                driver,
+                lambda d: len(rows := grouped_rows(d)) == len(expected) and rows,
+                timeout=60,
+                what="a group per fold and method",
+            )
             driver.save_screenshot(str(tmp_path / "mlflow_grouped.png"))
         for label, count, shown in groups:
             assert count == 2, (label, shown)

@@ -40,8 +40,21 @@ REAL = {
 def kitti_folder(root: Path, project: Path) -> Path:
     """A KITTI folder whose 00 links to the real 00 and whose 03 is a synthetic render."""
     synthetic = root / "synthetic"
-    sh(project, str(BIN / "wganvo"), "download", "--params", "params.yaml", "--source", "synthetic",
-       "--sequence", "03", "--frames", str(SYNTHETIC_FRAMES), "--out", str(synthetic))  # fmt: skip
+    sh(
+        project,
+        str(BIN / "wganvo"),
+        "download",
+        "--params",
+        "params.yaml",
+        "--source",
+        "synthetic",
+        "--sequence",
+        "03",
+        "--frames",
+        str(SYNTHETIC_FRAMES),
+        "--out",
+        str(synthetic),
+    )
     kitti = root / "kitti"
     (kitti / "sequences").mkdir(parents=True)
     (kitti / "poses").mkdir()
@@ -70,8 +83,15 @@ def project(tmp_path_factory):
 def test_every_stage_runs_and_the_report_exists(project):
     project, out = project
     ran = ran_stages(out)
-    for stage in ("download", "preprocess@00", "mirror@00", "triangulate@00", "pretrain@00-0", "baselines@00",
-                  "report"):  # fmt: skip
+    for stage in (
+        "download",
+        "preprocess@00",
+        "mirror@00",
+        "triangulate@00",
+        "pretrain@00-0",
+        "baselines@00",
+        "report",
+    ):
         assert stage in ran, (stage, ran)
     assert {f"evaluate@00-{r}-0" for r in RUNS} <= set(ran)
     assert "sequence 00: 300 frames (image_0); image_1 100 frames; cut to the frames present" in " ".join(out.split())
@@ -122,5 +142,6 @@ def test_cross_evaluation_scores_every_model_on_the_other_folder(project):
     client = MlflowClient(f"sqlite:///{project / 'mlflow.db'}")
     (experiment,) = [e.experiment_id for e in client.search_experiments() if e.name == "wganvo"]
     names = {r.info.run_name for r in client.search_runs([experiment], "tags.scored = 'cross'")}
-    assert names == {f"00/{r}/s0/cross-00" for r in RUNS} | {f"00/{m}/cross-00" for m in
-                                                             ("constant_motion", "classical_mono", "classical_stereo")}
+    assert names == {f"00/{r}/s0/cross-00" for r in RUNS} | {
+        f"00/{m}/cross-00" for m in ("constant_motion", "classical_mono", "classical_stereo")
+    }

@@ -61,8 +61,11 @@ def test_paper_then_cpu_round_trip_keeps_comments_quotes_and_other_keys(project)
     assert paper.model.layer_norm == "channel" and paper.finetune.betas == (0.0, 0.9)  # the authors' code
     assert paper.pretrain.iterations == 10000
     assert paper.finetune.iterations == {
-        "wganvo_L_beta": 40000, "only_vo_L_beta": 50000, "simultaneous_L_beta": 50000, "wganvo_L_p": 40000,
-    }  # fmt: skip
+        "wganvo_L_beta": 40000,
+        "only_vo_L_beta": 50000,
+        "simultaneous_L_beta": 50000,
+        "wganvo_L_p": 40000,
+    }
     assert paper.data == before.data and paper.evaluate == before.evaluate  # other sections untouched
     text = params.read_text()
     assert "folds: ['00', '01', '02'," in text  # quoted ids, flow style kept

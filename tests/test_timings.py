@@ -9,16 +9,29 @@ from wganvo import timings
 
 
 def _rec(stage, start, end, cpu, pid=7, dvc_start=100.0):
-    return {"stage": stage, "command": stage.split("@")[0], "ok": True, "start": start, "end": end,
-            "wall": end - start, "cpu": cpu, "dvc_pid": pid, "dvc_start": dvc_start}  # fmt: skip
+    return {
+        "stage": stage,
+        "command": stage.split("@")[0],
+        "ok": True,
+        "start": start,
+        "end": end,
+        "wall": end - start,
+        "cpu": cpu,
+        "dvc_pid": pid,
+        "dvc_start": dvc_start,
+    }
 
 
 def test_breakdown_groups_stages_and_counts_dvcs_own_time(tmp_path):
     log = tmp_path / ".dvc" / "tmp" / "wganvo-timings.jsonl"
     log.parent.mkdir(parents=True)
     old = [_rec("download", 10, 20, 5, pid=3, dvc_start=9.0)]  # an earlier repro
-    new = [_rec("download", 101, 111, 18), _rec("preprocess@00", 112, 114, 3), _rec("preprocess@01", 115, 118, 4),
-           _rec("report", 120, 121, 1)]  # fmt: skip
+    new = [
+        _rec("download", 101, 111, 18),
+        _rec("preprocess@00", 112, 114, 3),
+        _rec("preprocess@01", 115, 118, 4),
+        _rec("report", 120, 121, 1),
+    ]
     log.write_text("\n".join(json.dumps(r) for r in old + new) + "\n{truncated\n")
     records = timings.last_repro(timings.read_log(log))
     assert [r["stage"] for r in records] == ["download", "preprocess@00", "preprocess@01", "report"]

@@ -68,8 +68,13 @@ def test_queued_experiment_worker_writes_to_the_projects_store(tmp_path, clean_e
         f"stages:\n  probe:\n    cmd: {sys.executable} probe.py\n    deps: [probe.py]\n    outs: [out.txt]\n"
     )
     env = {k: v for k, v in os.environ.items() if not k.startswith(("DVC_", "MLFLOW_"))}
-    env.update(GIT_AUTHOR_NAME="t", GIT_AUTHOR_EMAIL="t@t", GIT_COMMITTER_NAME="t", GIT_COMMITTER_EMAIL="t@t",
-               DVC_NO_ANALYTICS="1")  # fmt: skip
+    env.update(
+        GIT_AUTHOR_NAME="t",
+        GIT_AUTHOR_EMAIL="t@t",
+        GIT_COMMITTER_NAME="t",
+        GIT_COMMITTER_EMAIL="t@t",
+        DVC_NO_ANALYTICS="1",
+    )
     dvc = str(Path(sys.executable).with_name("dvc"))
 
     def run(*cmd):
@@ -106,8 +111,15 @@ def test_a_run_logs_params_metrics_images_and_can_be_reopened(tmp_path, monkeypa
     monkeypatch.chdir(tmp_path)
     uri = f"sqlite:///{tmp_path / 'mlflow.db'}"
     exp = tracking.init_store(uri, "wganvo")
-    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta",
-                             params_hash="abc", root=tmp_path)  # fmt: skip
+    tags = tracking.run_tags(
+        stage="finetune",
+        fold="03",
+        variant="wganvo",
+        loss="L_beta",
+        method="wganvo_L_beta",
+        params_hash="abc",
+        root=tmp_path,
+    )
     run = tracking.start_run(uri, exp, "wganvo_L_beta-03", tags)
     run.log_params({"model.width": 0.125, "data.train_tables": ["00", "00m"]})
     run.log_params({"model.width": 0.125, "train.batch": 8})  # already-logged keys are skipped

@@ -53,9 +53,17 @@ from wganvo.schema import (
 
 # The generic typed loader lives in wganvo.schema; these names are re-exported as the params API.
 __all__ = [
-    "config_hash", "flatten", "from_dict", "load_params", "load_section", "read_yaml", "replace", "sequence_id",
-    "to_dict", "validate",
-]  # fmt: skip
+    "config_hash",
+    "flatten",
+    "from_dict",
+    "load_params",
+    "load_section",
+    "read_yaml",
+    "replace",
+    "sequence_id",
+    "to_dict",
+    "validate",
+]
 
 KITTI_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(11))  # sequences with ground truth
 KITTI_ALL_SEQUENCES: tuple[str, ...] = tuple(f"{i:02d}" for i in range(22))  # 00-21

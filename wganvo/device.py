@@ -95,9 +95,7 @@ def maybe_compile(module: torch.nn.Module, cfg: TrainConfig) -> torch.nn.Module:
     return cast(torch.nn.Module, torch.compile(module))  # an OptimizedModule; the stub says any callable
 
 
-def to_device(
-    array: torch.Tensor, device: torch.device, channels_last: bool = False
-) -> torch.Tensor:
+def to_device(array: torch.Tensor, device: torch.device, channels_last: bool = False) -> torch.Tensor:
     """A host tensor on `device`: pinned + non_blocking on CUDA; NHWC when `channels_last` (4-d)."""
     if device.type == "cuda":
         array = array.pin_memory().to(device, non_blocking=True)

@@ -95,8 +95,16 @@ def _parents_undone_on_error(path: Path) -> Iterator[None]:
 
 
 # Why an output cannot be created where it was asked for: its path, not the machine, is wrong.
-PATH_ERRNOS = (errno.ENOTDIR, errno.EEXIST, errno.EISDIR, errno.EACCES, errno.EPERM, errno.EROFS, errno.ELOOP,
-                errno.ENAMETOOLONG)  # fmt: skip
+PATH_ERRNOS = (
+    errno.ENOTDIR,
+    errno.EEXIST,
+    errno.EISDIR,
+    errno.EACCES,
+    errno.EPERM,
+    errno.EROFS,
+    errno.ELOOP,
+    errno.ENAMETOOLONG,
+)
 
 
 def blocked_output(path: Path, error: OSError) -> OutputError | None:

@@ -141,13 +141,19 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
     if stage == "finetune":
         fold, run, seed = need("fold"), need("run"), need("seed")
         folder = finetune_dir(MODELS, fold, run, seed)
-        return [pose_model(MODELS, fold, run, seed), run_info(MODELS, fold, run, seed), folder / "checkpoints",
-                folder / "curves"]  # fmt: skip
+        return [
+            pose_model(MODELS, fold, run, seed),
+            run_info(MODELS, fold, run, seed),
+            folder / "checkpoints",
+            folder / "curves",
+        ]
     if stage in ("evaluate", "cross_evaluate"):
         folder = evaluation_dir(EVAL, need("fold"), need("run"), need("seed"), seq)
-        return [folder / name for name in EVALUATION_FILES] + [folder / "plots"] + [
-            folder / "series" / name for name in EVALUATION_SERIES.values()
-        ]
+        return (
+            [folder / name for name in EVALUATION_FILES]
+            + [folder / "plots"]
+            + [folder / "series" / name for name in EVALUATION_SERIES.values()]
+        )
     if stage in ("baselines", "cross_baselines"):
         folder = baselines_dir(EVAL, need("fold"), seq)
         return [folder / name for name in BASELINE_FILES] + [folder / d for d in ("trajectories", "plots", "series")]

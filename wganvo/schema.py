@@ -137,9 +137,7 @@ def _convert(value: Any, tp: Any, path: str, moved: Mapping[str, str]) -> Any:
         key_tp, value_tp = typing.get_args(tp)
         if not isinstance(value, Mapping):
             raise ConfigError(f"{path}: expected a mapping, got {_describe(value)}")
-        return {
-            _convert(k, key_tp, path, moved): _convert(v, value_tp, f"{path}.{k}", moved) for k, v in value.items()
-        }
+        return {_convert(k, key_tp, path, moved): _convert(v, value_tp, f"{path}.{k}", moved) for k, v in value.items()}
     if origin is tuple:
         args = typing.get_args(tp)
         if not isinstance(value, list | tuple):
@@ -148,9 +146,7 @@ def _convert(value: Any, tp: Any, path: str, moved: Mapping[str, str]) -> Any:
             return tuple(_convert(v, args[0], f"{path}[{i}]", moved) for i, v in enumerate(value))
         if len(value) != len(args):
             raise ConfigError(f"{path}: expected a list of {len(args)} values, got {len(value)}")
-        return tuple(
-            _convert(v, a, f"{path}[{i}]", moved) for i, (v, a) in enumerate(zip(value, args, strict=True))
-        )
+        return tuple(_convert(v, a, f"{path}[{i}]", moved) for i, (v, a) in enumerate(zip(value, args, strict=True)))
     if tp is bool:
         if not isinstance(value, bool):
             raise ConfigError(f"{path}: expected bool (true/false), got {_describe(value)}")

@@ -31,8 +31,9 @@ def _proc_start(pid: int) -> float | None:
     try:
         fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
         ticks = int(fields[19])  # starttime, in clock ticks after boot
-        boot = next(float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines()
-                    if line.startswith("btime"))  # fmt: skip
+        boot = next(
+            float(line.split()[1]) for line in Path("/proc/stat").read_text().splitlines() if line.startswith("btime")
+        )
         return boot + ticks / os.sysconf("SC_CLK_TCK")
     except (OSError, ValueError, IndexError, StopIteration):
         return None
@@ -74,10 +75,16 @@ def record_stage(command: str, ok: bool, root: Path | None = None) -> dict[str, 
     end = time.time()
     dvc = _dvc_ancestor()
     entry = {
-        "stage": os.environ.get("DVC_STAGE", command), "command": command, "ok": ok,
-        "start": end - wall, "end": end, "wall": wall, "cpu": cpu,
-        "dvc_pid": dvc[0] if dvc else None, "dvc_start": dvc[1] if dvc else None,
-    }  # fmt: skip
+        "stage": os.environ.get("DVC_STAGE", command),
+        "command": command,
+        "ok": ok,
+        "start": end - wall,
+        "end": end,
+        "wall": wall,
+        "cpu": cpu,
+        "dvc_pid": dvc[0] if dvc else None,
+        "dvc_start": dvc[1] if dvc else None,
+    }
     log = root / LOG
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as f:  # one short line, appended: records of concurrent stages do not interleave

@@ -211,8 +211,9 @@ def _get_or_create_experiment(uri: str, name: str, artifact_location: str | None
         if found.tags.get(EXPERIMENT_KIND_TAG) != EXPERIMENT_KIND:  # a store made by an older version
             client.set_experiment_tag(found.experiment_id, EXPERIMENT_KIND_TAG, EXPERIMENT_KIND)
         return found.experiment_id
-    return client.create_experiment(name, artifact_location=artifact_location,
-                                    tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND})  # fmt: skip
+    return client.create_experiment(
+        name, artifact_location=artifact_location, tags={EXPERIMENT_KIND_TAG: EXPERIMENT_KIND}
+    )
 
 
 # --------------------------------------------------------------------------------------------
@@ -228,8 +229,12 @@ def git_commit(root: Path | None = None) -> str:
         ).stdout.strip()
         dirty = subprocess.run(
             ["git", "status", "--porcelain", "--untracked-files=no"],
-            cwd=cwd, capture_output=True, text=True, timeout=30, check=True,
-        ).stdout.strip()  # fmt: skip
+            cwd=cwd,
+            capture_output=True,
+            text=True,
+            timeout=30,
+            check=True,
+        ).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return "unknown"
     return f"{head}-dirty" if dirty else head
@@ -242,7 +247,14 @@ def run_name(fold: str, method: str, part: str | None = None, seed: int | None =
 
 
 def run_tags(
-    *, stage: str, fold: str, variant: str, loss: str, method: str, params_hash: str, root: Path | None = None,
+    *,
+    stage: str,
+    fold: str,
+    variant: str,
+    loss: str,
+    method: str,
+    params_hash: str,
+    root: Path | None = None,
     seed: int | None = None,
 ) -> dict[str, str]:
     """The tags every run carries, for the UI's filters and Group by: stage (pretrain, finetune,
@@ -364,9 +376,12 @@ class TrackedRun:
         for t in tables:
             profile = {k: v for k, v in t.items() if k not in ("name", "path", "sha256")}
             dataset = Dataset(
-                name=t["name"], digest=t["sha256"][:16], source_type="local",
-                source=json.dumps({"uri": str(t["path"])}), profile=json.dumps(profile),
-            )  # fmt: skip
+                name=t["name"],
+                digest=t["sha256"][:16],
+                source_type="local",
+                source=json.dumps({"uri": str(t["path"])}),
+                profile=json.dumps(profile),
+            )
             inputs.append(DatasetInput(dataset, [InputTag("mlflow.data.context", context)]))
         for k in range(0, len(inputs), 50):
             _retry(self._client.log_inputs, self.run_id, datasets=inputs[k : k + 50])
@@ -404,8 +419,13 @@ class TrackedRun:
         mlflow.set_tracking_uri(self.uri)
         with mlflow.start_run(run_id=self.run_id), warnings.catch_warnings():  # the fluent API logs into the active run
             warnings.filterwarnings("ignore", message=".*An input example was not provided")  # the signature says it
-            info = mlflow.pyfunc.log_model(name=name, loader_module=loader_module, data_path=str(data_path),
-                                           signature=signature, pip_requirements=requirements)  # fmt: skip
+            info = mlflow.pyfunc.log_model(
+                name=name,
+                loader_module=loader_module,
+                data_path=str(data_path),
+                signature=signature,
+                pip_requirements=requirements,
+            )
         _retry(self._client.update_run, self.run_id, status="RUNNING")  # the block ended it; end() decides
         return info.model_uri
 

@@ -78,11 +78,30 @@ def to_zip64(data: bytes) -> bytes:
         dt = zi.date_time
         dosdate = (dt[0] - 1980) << 9 | dt[1] << 5 | dt[2]
         dostime = dt[3] << 11 | dt[4] << 5 | (dt[5] // 2)
-        cd += struct.pack(
-            "<4sHHHHHHIIIHHHHHII", b"PK\x01\x02", (zi.create_system << 8) | 45, 45, flags, zi.compress_type,
-            dostime, dosdate, zi.CRC, 0xFFFFFFFF, 0xFFFFFFFF, len(name), len(extra), 0, 0, zi.internal_attr,
-            zi.external_attr, 0xFFFFFFFF,
-        ) + name + extra
+        cd += (
+            struct.pack(
+                "<4sHHHHHHIIIHHHHHII",
+                b"PK\x01\x02",
+                (zi.create_system << 8) | 45,
+                45,
+                flags,
+                zi.compress_type,
+                dostime,
+                dosdate,
+                zi.CRC,
+                0xFFFFFFFF,
+                0xFFFFFFFF,
+                len(name),
+                len(extra),
+                0,
+                0,
+                zi.internal_attr,
+                zi.external_attr,
+                0xFFFFFFFF,
+            )
+            + name
+            + extra
+        )
     n = len(infos)
     eocd64 = struct.pack("<4sQHHIIQQQQ", b"PK\x06\x06", 44, 45, 45, 0, 0, n, n, len(cd), cd_offset)
     locator = struct.pack("<4sIQI", b"PK\x06\x07", 0, cd_offset + len(cd), 1)
@@ -105,6 +124,7 @@ def build_archives(tree: Path, zip64: bool = True) -> dict[str, bytes]:
     """The four KITTI odometry archives of a folder made by `make_kitti_tree`, in the official layout
     (`dataset/...`), members ordered as in the real ones (sequence, camera, frame). The grey archive
     is ZIP64 with deflated members; colour is stored (and ZIP64); calib and poses plain deflated."""
+
     def files(pattern: str) -> list[tuple[str, bytes]]:
         found = sorted(p for p in tree.glob(pattern) if p.is_file())
         return [("dataset/" + p.relative_to(tree).as_posix(), p.read_bytes()) for p in found]

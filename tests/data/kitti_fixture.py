@@ -43,8 +43,9 @@ def shift_left(image: np.ndarray, disparity: float) -> np.ndarray:
     """The right camera's view of a fronto-parallel plane: right(x) = left(x + disparity)."""
     M = np.array([[1.0, 0.0, disparity], [0.0, 1.0, 0.0]])
     h, w = image.shape
-    return cv2.warpAffine(image, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                          borderMode=cv2.BORDER_REFLECT)  # fmt: skip
+    return cv2.warpAffine(
+        image, M, (w, h), flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP, borderMode=cv2.BORDER_REFLECT
+    )
 
 
 def trajectory(n: int) -> np.ndarray:

@@ -101,8 +101,9 @@ def test_central_directory_and_extraction_match_zipfile(kind, tmp_path):
     if kind == "data-descriptor":
         data = _data_descriptor_zip(entries)
     else:
-        data = build_zip(entries, zipfile.ZIP_DEFLATED, zip64=kind == "zip64",
-                         comment=b"x" * 3000 if kind == "long-comment" else b"")
+        data = build_zip(
+            entries, zipfile.ZIP_DEFLATED, zip64=kind == "zip64", comment=b"x" * 3000 if kind == "long-comment" else b""
+        )
     if kind == "zip64":
         assert data[-22:-18] == b"PK\x05\x06" and data[-12:-4] == b"\xff" * 8  # the ZIP64 path is taken
     reads = []
@@ -119,8 +120,12 @@ def test_central_directory_and_extraction_match_zipfile(kind, tmp_path):
     for m in members:
         zi = ref[m.name]
         assert (m.header_offset, m.compressed_size, m.size, m.crc) == (
-            zi.header_offset, zi.compress_size, zi.file_size, zi.CRC)
-        extract_member(io.BytesIO(data[m.header_offset:m.span_end]), m, tmp_path / "x", "test.zip")
+            zi.header_offset,
+            zi.compress_size,
+            zi.file_size,
+            zi.CRC,
+        )
+        extract_member(io.BytesIO(data[m.header_offset : m.span_end]), m, tmp_path / "x", "test.zip")
         assert (tmp_path / "x").read_bytes() == zf.read(m.name)
     if kind == "long-comment":
         assert len(reads) >= 2  # the 1 KiB tail missed the end record; the long tail found it
@@ -131,12 +136,12 @@ def test_extraction_refuses_a_corrupt_or_short_member(tmp_path):
     for method in (zipfile.ZIP_STORED, zipfile.ZIP_DEFLATED):
         data = build_zip([("a.bin", payload)], method)
         (m,) = read_central_directory(lambda a, b, d=data: d[a:b], len(data))
-        span = bytearray(data[m.header_offset:m.span_end])
+        span = bytearray(data[m.header_offset : m.span_end])
         span[len(span) // 2] ^= 0x01
         with pytest.raises(DownloadError, match="a.bin: (CRC-32 mismatch|corrupt deflate|inflates|extracted)"):
             extract_member(io.BytesIO(bytes(span)), m, tmp_path / "a.bin")
         with pytest.raises(DownloadError, match="a.bin: .*(ends|incomplete|extracted)"):
-            extract_member(io.BytesIO(data[m.header_offset:m.header_offset + 200]), m, tmp_path / "a.bin")
+            extract_member(io.BytesIO(data[m.header_offset : m.header_offset + 200]), m, tmp_path / "a.bin")
         assert not (tmp_path / "a.bin").exists()
         assert not list(tmp_path.iterdir())  # no temporary left either
 
@@ -303,14 +308,18 @@ def test_archive_with_an_unsafe_member_is_refused(tree, archives, tmp_path):
 
 
 def test_member_missing_from_the_archive_is_named(archives, tmp_path):
-    with serve(ServerConfig(files=dict(archives))) as url, pytest.raises(
-        DownloadError, match=r"data_odometry_calib.zip: no member dataset/sequences/05/calib.txt"
+    with (
+        serve(ServerConfig(files=dict(archives))) as url,
+        pytest.raises(DownloadError, match=r"data_odometry_calib.zip: no member dataset/sequences/05/calib.txt"),
     ):
         _fetch(url, tmp_path, sequences=("05",))
     only_left = [(f"dataset/sequences/01/image_0/{i:06d}.png", b"x") for i in range(4)]
     cfg = ServerConfig(files={**archives, GRAY: build_zip(only_left, zipfile.ZIP_STORED)})
-    with serve(cfg) as url, pytest.raises(
-        DownloadError, match=r"data_odometry_gray.zip: no frames dataset/sequences/01/image_1/NNNNNN.png"
+    with (
+        serve(cfg) as url,
+        pytest.raises(
+            DownloadError, match=r"data_odometry_gray.zip: no frames dataset/sequences/01/image_1/NNNNNN.png"
+        ),
     ):
         _fetch(url, tmp_path, cameras=("image_0", "image_1"))
 
@@ -319,8 +328,10 @@ def test_only_http_urls_and_redirects(archives, tmp_path):
     for bad in ("file:///etc/passwd", "ftp://example.org/x.zip", "http://"):
         with pytest.raises(DownloadError, match="only http"):
             RemoteFile(bad)
-    for target, message in (("file:///etc/passwd", "Redirection to url 'file:///etc/passwd' is not allowed"),
-                            ("ftp://example.org/x.zip", "redirected to 'ftp://example.org/x.zip', which is not http")):
+    for target, message in (
+        ("file:///etc/passwd", "Redirection to url 'file:///etc/passwd' is not allowed"),
+        ("ftp://example.org/x.zip", "redirected to 'ftp://example.org/x.zip', which is not http"),
+    ):
         cfg = ServerConfig(files=dict(archives), redirect={CALIB: target})
         with serve(cfg) as url, pytest.raises(DownloadError, match=message):
             _fetch(url, tmp_path)

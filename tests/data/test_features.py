@@ -136,8 +136,9 @@ def test_lone_target_in_whole_image_matching():
 def _table(image):
     opts = DetectOptions(features=400)
     found = [detect(image, opts), Features.empty(), detect(image[:, ::-1].copy(), opts)]
-    return found, dict(sequence="04", camera="image_1", features=found, seconds=[0.1, 0.2, 0.3],
-                       image_size=(640, 240), opts=opts)  # fmt: skip
+    return found, dict(
+        sequence="04", camera="image_1", features=found, seconds=[0.1, 0.2, 0.3], image_size=(640, 240), opts=opts
+    )
 
 
 def test_the_table_round_trips_losslessly(tmp_path, image):

@@ -13,8 +13,9 @@ def _write(path, rng, n=7, poses=True, **kw):
     images = rng.integers(0, 256, size=(n, 96, 128), dtype=np.uint8)
     T = random_poses(rng, n) if poses else None
     K = np.array([[184.0, 0, 63.2], [0, 184.0, 47.1], [0, 0, 1]])
-    write_frames(path, sequence="05", images=images, K=K, native_size=(1241, 376), crop_box=(370, 0, 500, 375),
-                 poses=T, **kw)  # fmt: skip
+    write_frames(
+        path, sequence="05", images=images, K=K, native_size=(1241, 376), crop_box=(370, 0, 500, 375), poses=T, **kw
+    )
     return images, T, K
 
 

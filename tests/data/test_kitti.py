@@ -44,14 +44,16 @@ def rows_text(rng, n=3):
     "mutate, match",
     [
         (lambda lines: lines.__setitem__(1, " ".join(lines[1].split()[:11])), r":2: expected 12 numbers .*got 11"),
-        (lambda lines: lines.__setitem__(2, lines[2].replace(lines[2].split()[4], "abc", 1)),
-         r":3: number 5 is not a number: 'abc'"),
-        (lambda lines: lines.__setitem__(0, lines[0].replace(lines[0].split()[0], "nan", 1)),
-         r":1: number 1 is nan"),
-        (lambda lines: lines.__setitem__(1, lines[1].replace(lines[1].split()[3], "inf", 1)),
-         r":2: number 4 is inf"),
-        (lambda lines: lines.__setitem__(1, "1.5 " + " ".join(lines[1].split()[1:])),
-         r":2: rotation is not orthonormal"),
+        (
+            lambda lines: lines.__setitem__(2, lines[2].replace(lines[2].split()[4], "abc", 1)),
+            r":3: number 5 is not a number: 'abc'",
+        ),
+        (lambda lines: lines.__setitem__(0, lines[0].replace(lines[0].split()[0], "nan", 1)), r":1: number 1 is nan"),
+        (lambda lines: lines.__setitem__(1, lines[1].replace(lines[1].split()[3], "inf", 1)), r":2: number 4 is inf"),
+        (
+            lambda lines: lines.__setitem__(1, "1.5 " + " ".join(lines[1].split()[1:])),
+            r":2: rotation is not orthonormal",
+        ),
         (lambda lines: lines.__setitem__(2, "7 " + lines[2]), r":3: expected 12 numbers like the lines above"),
         (lambda lines: lines.clear(), r"empty pose file"),
     ],
@@ -166,8 +168,10 @@ def test_partial_sequences(tmp_path, rng):
     assert (seq.poses_lines, seq.times_lines) == (5, 5)
     np.testing.assert_array_equal(seq.poses(), read_poses(tmp_path / "poses/02.txt")[:3])
     assert seq.times().tolist() == [0.0, 0.1, 0.2]
-    assert seq.partial_note() == ("sequence 02: 3 frames (image_0); image_1 1, image_2 0 frames; cut to the frames "
-                                  "present: times.txt 5 -> 3 lines, 02.txt 5 -> 3 lines")  # fmt: skip
+    assert seq.partial_note() == (
+        "sequence 02: 3 frames (image_0); image_1 1, image_2 0 frames; cut to the frames "
+        "present: times.txt 5 -> 3 lines, 02.txt 5 -> 3 lines"
+    )
     short = read_sequence(tmp_path, "02", cameras=("image_0", "image_1"), max_frames=1)
     assert (len(short), short.stereo_frames) == (1, 1)
     # the counter-example: a full sequence has nothing to say

@@ -109,8 +109,10 @@ def test_an_absent_or_shorter_camera_has_fewer_frames(kitti, tmp_path):
 def test_a_camera_longer_than_the_left_one_is_cut(kitti, tmp_path):
     (kitti / "sequences/00/image_0/000002.png").unlink()
     notes = link_local(kitti, tmp_path / "raw", ["00"], CAMS, with_poses=["00"])
-    assert notes == ["sequence 00: 2 frames (image_0); image_1 3 -> 2 frames; cut to the frames present: "
-                     "times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines"]  # fmt: skip
+    assert notes == [
+        "sequence 00: 2 frames (image_0); image_1 3 -> 2 frames; cut to the frames present: "
+        "times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines"
+    ]
     assert sorted(p.name for p in (tmp_path / "raw/sequences/00/image_1").iterdir()) == ["000000.png", "000001.png"]
 
 
@@ -123,8 +125,10 @@ def test_a_partial_folder_gets_poses_and_times_cut_to_its_frames(kitti, tmp_path
     before = _snapshot(kitti)
     out = tmp_path / "raw"
     notes = link_local(kitti, out, ["00", "13"], CAMS, with_poses=["00"])
-    assert notes == ["sequence 00: 1 frames (image_0); image_1 2 -> 1 frames; cut to the frames present: "
-                     "times.txt 3 -> 1 lines, 00.txt 3 -> 1 lines"]  # fmt: skip
+    assert notes == [
+        "sequence 00: 1 frames (image_0); image_1 2 -> 1 frames; cut to the frames present: "
+        "times.txt 3 -> 1 lines, 00.txt 3 -> 1 lines"
+    ]
     for cut, full in ((out / "poses/00.txt", poses), (out / "sequences/00/times.txt", times)):
         assert not cut.is_symlink() and cut.read_bytes() == full.read_bytes().splitlines(True)[0]
     assert _snapshot(kitti) == before  # the cut files are copies: the user's files are untouched
@@ -135,8 +139,9 @@ def test_max_frames_keeps_the_first_frames_and_ignores_what_follows(kitti, tmp_p
     (kitti / "sequences/00/image_1/000002.png").unlink()  # beyond max_frames: not a gap, not a short camera
     out = tmp_path / "raw"
     notes = link_local(kitti, out, ["00", "13"], CAMS, with_poses=["00"], max_frames=2)
-    assert notes == ["sequence 00: 2 frames (image_0); cut to the frames present: times.txt 3 -> 2 lines, "
-                     "00.txt 3 -> 2 lines"]  # fmt: skip
+    assert notes == [
+        "sequence 00: 2 frames (image_0); cut to the frames present: times.txt 3 -> 2 lines, 00.txt 3 -> 2 lines"
+    ]
     for cam in CAMS:
         assert sorted(p.name for p in (out / "sequences/00" / cam).iterdir()) == ["000000.png", "000001.png"]
     assert len((out / "poses/00.txt").read_text().splitlines()) == 2

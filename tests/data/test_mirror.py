@@ -39,8 +39,9 @@ T_W_C = np.stack([np.eye(4), make_pose(_yaw(-0.05), np.array([0.7, 0.05, 1.2]))]
 def scene(tmp_path):
     K = intrinsics(SIZE)
     cam = [transform_points(inverse(T), X_W) for T in T_W_C]  # points in each camera's coordinates
-    write_sequence(tmp_path / "raw", "00", images=[blob_image(SIZE, project(K, X)) for X in cam], stereo=False,
-                   T_w_c=T_W_C)  # fmt: skip
+    write_sequence(
+        tmp_path / "raw", "00", images=[blob_image(SIZE, project(K, X)) for X in cam], stereo=False, T_w_c=T_W_C
+    )
     frames = tmp_path / "frames"
     preprocess_sequence(tmp_path / "raw", "00", frames / "00.arrow", PreprocessConfig(workers=1))
     mirror_table(frames / "00.arrow", frames / "00m.arrow")

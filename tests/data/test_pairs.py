@@ -32,9 +32,16 @@ def make_tables(root, rng, lengths=(9, 6, 7, 5), poses=True):
             images = np.zeros((n, 96, 128), np.uint8)
             for k in range(n):
                 images[k, 0, :2] = _code(full, k)
-            write_frames(root / "frames" / f"{full}.arrow", sequence=name, images=images, K=np.eye(3) * (k + 2),
-                         native_size=(1241, 376), crop_box=(370, 0, 500, 375), poses=T if poses else None,
-                         mirrored=mirrored)  # fmt: skip
+            write_frames(
+                root / "frames" / f"{full}.arrow",
+                sequence=name,
+                images=images,
+                K=np.eye(3) * (k + 2),
+                native_size=(1241, 376),
+                crop_box=(370, 0, 500, 375),
+                poses=T if poses else None,
+                mirrored=mirrored,
+            )
             # Frame k has k % 4 points, each point (code, k, slot).
             pts = [np.array([[_code(full, k)[0], k, s] for s in range(k % 4)], np.float32) for k in range(n)]
             write_points(root / "points" / f"{full}.arrow", sequence=name, points=pts, mirrored=mirrored)
@@ -63,8 +70,10 @@ def test_labels_are_T_i_j_and_frame_i_comes_first(tmp_path, rng):
 
 def test_points_of_frame_j_padded_with_a_mask(tmp_path, rng):
     make_tables(tmp_path, rng)
-    ds = PairDataset([tmp_path / "frames/00.arrow", tmp_path / "frames/03m.arrow"],
-                     [tmp_path / "points/00.arrow", tmp_path / "points/03m.arrow"])  # fmt: skip
+    ds = PairDataset(
+        [tmp_path / "frames/00.arrow", tmp_path / "frames/03m.arrow"],
+        [tmp_path / "points/00.arrow", tmp_path / "points/03m.arrow"],
+    )
     idx = np.array([2, 9, 0, 3, 11])
     b = ds.batch(idx)
     names, _, fj = ds.pair_frames(idx)

@@ -28,7 +28,14 @@ def test_not_a_points_table(tmp_path, rng):
     from wganvo.data.frames import write_frames
 
     path = tmp_path / "00.arrow"
-    write_frames(path, sequence="00", images=np.zeros((2, 4, 4), np.uint8), K=np.eye(3), native_size=(4, 4),
-                 crop_box=(0, 0, 4, 4), poses=None)  # fmt: skip
+    write_frames(
+        path,
+        sequence="00",
+        images=np.zeros((2, 4, 4), np.uint8),
+        K=np.eye(3),
+        native_size=(4, 4),
+        crop_box=(0, 0, 4, 4),
+        poses=None,
+    )
     with pytest.raises(DataError, match="expected columns frame"):
         open_points(path)

@@ -73,9 +73,20 @@ class Real00:
         if k in self.cache:
             return self.cache[k]
         c = self.cfg
-        sp = stereo_points(self.left(k), self.right(k), self.calib["P0"], self.calib["P1"], features=2000,
-                           ratio=c.ratio, max_dy=c.max_dy, min_depth=c.min_depth, max_depth=c.max_depth,
-                           box=self.frames.crop_box, max_points=c.max_points, seed=(c.seed, k))  # fmt: skip
+        sp = stereo_points(
+            self.left(k),
+            self.right(k),
+            self.calib["P0"],
+            self.calib["P1"],
+            features=2000,
+            ratio=c.ratio,
+            max_dy=c.max_dy,
+            min_depth=c.min_depth,
+            max_depth=c.max_depth,
+            box=self.frames.crop_box,
+            max_points=c.max_points,
+            seed=(c.seed, k),
+        )
         np.testing.assert_array_equal(sp.points.astype(np.float32), self.points.points(k))
         self.cache[k] = sp
         return sp
@@ -92,8 +103,9 @@ def real00(tmp_path_factory) -> Real00:
     mirrored = mirror_table(frames, root / "frames/00m.arrow")
     cfg = TriangulateConfig()
     detect_sequence(raw, "00", root / "features/00", FeaturesConfig())
-    points, points_m = triangulate_sequence(raw, "00", frames.path, root / "features/00", root / "points/00.arrow",
-                                            root / "points/00m.arrow", cfg)  # fmt: skip
+    points, points_m = triangulate_sequence(
+        raw, "00", frames.path, root / "features/00", root / "points/00.arrow", root / "points/00m.arrow", cfg
+    )
     return Real00(raw, read_calib(raw / "sequences/00/calib.txt"), frames, mirrored, points, points_m, cfg)
 
 
@@ -143,8 +155,15 @@ def test_stereo_points_land_on_the_next_frames_matches_under_the_ground_truth(re
         assert len(ia) >= 50, (i, len(ia))
         T_i_j = inverse(T[i]) @ T[i + 1]
         X, uv = sp.points[ia], uv_j[ib]
-        rows.append((i, len(ia), median_px(K, inverse(T_i_j), X, uv), median_px(K, np.eye(4), X, uv),
-                     median_px(K, T_i_j, X, uv)))  # fmt: skip
+        rows.append(
+            (
+                i,
+                len(ia),
+                median_px(K, inverse(T_i_j), X, uv),
+                median_px(K, np.eye(4), X, uv),
+                median_px(K, T_i_j, X, uv),
+            )
+        )
     print("\nframe  matches  ground truth  identity  reversed (median px)")
     for i, n, gt, ident, rev in rows:
         print(f"{i:5d}  {n:7d}  {gt:12.3f}  {ident:8.2f}  {rev:8.2f}")
@@ -180,8 +199,15 @@ def test_the_mirrored_tables_fit_the_flipped_images(real00):
         T_i_j = inverse(T_m[i]) @ T_m[i + 1]
         unmirrored = inverse(inverse(T[i]) @ T[i + 1])
         unmirrored_K = real00.calib.intrinsics("P0")  # c_x not mirrored
-        rows.append((i, median_px(K_m, inverse(T_i_j), X, uv), median_px(K_m, np.eye(4), X, uv),
-                     median_px(K_m, unmirrored, X, uv), median_px(unmirrored_K, inverse(T_i_j), X, uv)))  # fmt: skip
+        rows.append(
+            (
+                i,
+                median_px(K_m, inverse(T_i_j), X, uv),
+                median_px(K_m, np.eye(4), X, uv),
+                median_px(K_m, unmirrored, X, uv),
+                median_px(unmirrored_K, inverse(T_i_j), X, uv),
+            )
+        )
     print("\nframe  mirrored pose  identity  unmirrored pose  unmirrored K (median px)")
     for i, gt, ident, unm, unk in rows:
         print(f"{i:5d}  {gt:13.3f}  {ident:8.2f}  {unm:15.2f}  {unk:14.2f}")
@@ -212,8 +238,9 @@ def test_points_land_on_the_128x96_frames_features(real00):
     W = real00.frames.native_size[0]
     for i in TESTED[::2]:
         sp = real00.stereo(i)
-        ours, corner, uncropped = _small_image_medians(real00.frames.images[i], real00.frames.K, sp.points,
-                                                       sp.descriptors, real00.frames.crop_box, native_K)  # fmt: skip
+        ours, corner, uncropped = _small_image_medians(
+            real00.frames.images[i], real00.frames.K, sp.points, sp.descriptors, real00.frames.crop_box, native_K
+        )
         print(f"\n00 frame {i}: {ours:.3f} px (128x96), c s: {corner:.3f}, no crop shift: {uncropped:.1f}")
         assert ours < 0.5 and corner > ours + 0.2 and uncropped > 10.0, (i, ours, corner, uncropped)
         # the mirrored table: its flipped small image, its K, the mirrored points, descriptors of the flipped frame
@@ -224,9 +251,14 @@ def test_points_land_on_the_128x96_frames_features(real00):
         near, found = dist.argmin(axis=1), dist.min(axis=1) < 0.75
         box = real00.frames.crop_box
         mirrored_box = (W - box[0] - box[2], box[1], box[2], box[3])
-        ours_m, _, _ = _small_image_medians(real00.mirrored.images[i], real00.mirrored.K,
-                                            real00.points_m.points(i)[found], desc_f[near[found]], mirrored_box,
-                                            mirror_intrinsics(native_K, W))  # fmt: skip
+        ours_m, _, _ = _small_image_medians(
+            real00.mirrored.images[i],
+            real00.mirrored.K,
+            real00.points_m.points(i)[found],
+            desc_f[near[found]],
+            mirrored_box,
+            mirror_intrinsics(native_K, W),
+        )
         assert ours_m < 0.5, (i, ours_m)
 
 
@@ -242,18 +274,27 @@ def test_06_frames_crop_cut_to_370_rows(tmp_path):
             os.symlink(src / cam / f"{k:06d}.png", seq / cam / f"{new:06d}.png")
     os.symlink(src / "calib.txt", seq / "calib.txt")
     (tmp_path / "raw/poses").mkdir()
-    (tmp_path / "raw/poses/06.txt").write_text("".join((SHARED_KITTI / "poses/06.txt").read_text()
-                                                       .splitlines(True)[12:14]))  # fmt: skip
+    (tmp_path / "raw/poses/06.txt").write_text(
+        "".join((SHARED_KITTI / "poses/06.txt").read_text().splitlines(True)[12:14])
+    )
     write_prefix(src / "times.txt", seq / "times.txt", 2)
     table = preprocess_sequence(tmp_path / "raw", "06", tmp_path / "06.arrow", PreprocessConfig())
     assert table.native_size == (1226, 370) and table.crop_box == (363, 0, 500, 370)
     calib = read_calib(src / "calib.txt")
     cfg = TriangulateConfig()
-    sp = stereo_points(read_grey(seq / "image_0/000000.png"), read_grey(seq / "image_1/000000.png"), calib["P0"],
-                       calib["P1"], min_depth=cfg.min_depth, max_depth=cfg.max_depth, box=table.crop_box,
-                       max_points=cfg.max_points)  # fmt: skip
-    ours, corner, uncropped = _small_image_medians(table.images[0], table.K, sp.points, sp.descriptors,
-                                                   table.crop_box, calib.intrinsics("P0"))  # fmt: skip
+    sp = stereo_points(
+        read_grey(seq / "image_0/000000.png"),
+        read_grey(seq / "image_1/000000.png"),
+        calib["P0"],
+        calib["P1"],
+        min_depth=cfg.min_depth,
+        max_depth=cfg.max_depth,
+        box=table.crop_box,
+        max_points=cfg.max_points,
+    )
+    ours, corner, uncropped = _small_image_medians(
+        table.images[0], table.K, sp.points, sp.descriptors, table.crop_box, calib.intrinsics("P0")
+    )
     # K as if the crop had its 375 rows (f_y and c_y scaled by 96/375 instead of 96/370)
     as_if_375 = table.K.copy()
     as_if_375[1, 1] = calib.intrinsics("P0")[1, 1] * 96 / 375

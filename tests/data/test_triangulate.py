@@ -96,8 +96,9 @@ def test_real_kitti_points_land_on_their_matches_in_the_next_frame(shared_kitti)
     sp = stereo_points(left, right, c["P0"], c["P1"])
     keypoints, desc = cv2.SIFT_create(nfeatures=4000).detectAndCompute(nxt, None)
     uv13 = np.array([kp.pt for kp in keypoints])
-    pairs = match_ratio(Features(sp.left, sp.descriptors), Features(uv13.astype(np.float32), desc),
-                        MatchPolicy(0.8, one_to_one="none"))  # fmt: skip
+    pairs = match_ratio(
+        Features(sp.left, sp.descriptors), Features(uv13.astype(np.float32), desc), MatchPolicy(0.8, one_to_one="none")
+    )
     ia, ib = pairs[:, 0], pairs[:, 1]
     assert len(ia) > 100
     K0 = c.intrinsics("P0")
@@ -124,8 +125,15 @@ def test_sequence_tables_do_not_depend_on_the_thread_count(tmp_path):
         feats = tmp_path / f"features{workers}"
         detect_sequence(tmp_path / "raw", "00", feats, FeaturesConfig(features=800, workers=workers))
         cfg = TriangulateConfig(max_points=40, workers=workers)
-        a, m = triangulate_sequence(tmp_path / "raw", "00", tmp_path / "00.arrow", feats, tmp_path / f"{workers}.arrow",
-                                    tmp_path / f"{workers}m.arrow", cfg)  # fmt: skip
+        a, m = triangulate_sequence(
+            tmp_path / "raw",
+            "00",
+            tmp_path / "00.arrow",
+            feats,
+            tmp_path / f"{workers}.arrow",
+            tmp_path / f"{workers}m.arrow",
+            cfg,
+        )
         assert (a.counts == 40).all() and m.mirrored
         blobs.append((a.path.read_bytes(), m.path.read_bytes()))
     assert blobs[0] == blobs[1]

@@ -31,8 +31,15 @@ def test_progress_total_is_what_the_run_reports(tmp_path, right_frames):
     n, m = 20, right_frames or 20
     assert expected == 2 * n + 2 * m - 2
     done = []
-    run_fold_baselines(tmp_path / "raw", tmp_path / "frames", ["00", "03"], "03", BaselinesConfig(),
-                       DetectOptions(features=400, precise_upscale=True), progress=done.append)  # fmt: skip
+    run_fold_baselines(
+        tmp_path / "raw",
+        tmp_path / "frames",
+        ["00", "03"],
+        "03",
+        BaselinesConfig(),
+        DetectOptions(features=400, precise_upscale=True),
+        progress=done.append,
+    )
     assert sum(done) == expected
 
 

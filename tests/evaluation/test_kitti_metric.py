@@ -86,8 +86,14 @@ def test_constant_scale_error(s):
     # |E.t| = |1 - s| * |displacement| and displacement is length + one step (< 0.05 %).
     assert score.t_rel == pytest.approx(abs(1 - s) * 100, rel=1e-3)
     assert score.r_rel == pytest.approx(0.0, abs=1e-9)
-    exact = abs(1 - s) * 100 * np.mean((trajectory_distances(gt)[score.errors.last]
-                                        - trajectory_distances(gt)[score.errors.first]) / score.errors.length)
+    exact = (
+        abs(1 - s)
+        * 100
+        * np.mean(
+            (trajectory_distances(gt)[score.errors.last] - trajectory_distances(gt)[score.errors.first])
+            / score.errors.length
+        )
+    )
     assert score.t_rel == pytest.approx(exact, rel=1e-9)
 
 

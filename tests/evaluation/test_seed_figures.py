@@ -14,8 +14,12 @@ METHODS = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta", "wganvo_L_p
 def _observations(seeds=5) -> list[Observation]:
     rng = np.random.default_rng(0)
     base = {"wganvo_L_beta": 8.0, "only_vo_L_beta": 6.0, "simultaneous_L_beta": 11.0, "wganvo_L_p": 8.5}
-    out = [Observation(f, m, s, base[m] + (4.0 if f == "07" else 0.0) + rng.normal(0, 1.2))
-           for f in ("03", "07") for m in METHODS for s in range(seeds)]  # fmt: skip
+    out = [
+        Observation(f, m, s, base[m] + (4.0 if f == "07" else 0.0) + rng.normal(0, 1.2))
+        for f in ("03", "07")
+        for m in METHODS
+        for s in range(seeds)
+    ]
     out.append(Observation("07", "constant_motion", 0, 25.0))  # one seed: no interval
     return out
 

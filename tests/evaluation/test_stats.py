@@ -76,8 +76,12 @@ def test_wilcoxon_without_nonzero_differences_gives_no_p():
     w = wilcoxon_signed_rank([0.0, 0.0, 1e-17], scale=8.0)
     assert w.p is None and w.n == 0 and w.zeros == 3 and "no nonzero" in w.reason
     # the same two runs compared: no test, and every pair a tie
-    same = [Observation(f, m, s, 0.1 * (s + 1) + 8.09 - 6.05) for f in ("03", "07") for s in range(3)
-            for m in ("wganvo_L_beta", "only_vo_L_beta")]  # fmt: skip
+    same = [
+        Observation(f, m, s, 0.1 * (s + 1) + 8.09 - 6.05)
+        for f in ("03", "07")
+        for s in range(3)
+        for m in ("wganvo_L_beta", "only_vo_L_beta")
+    ]
     c = paired_comparison(same, "wganvo_L_beta", "only_vo_L_beta", seed=0)
     assert c.wilcoxon.p is None and c.p_improvement == 0.5 and c.difference.mean == 0.0
 
@@ -144,12 +148,16 @@ def _obs(table):
 
 def test_paired_comparison_pairs_by_fold_and_seed():
     table = {
-        ("03", "wganvo_L_beta", 0): 8.0, ("03", "only_vo_L_beta", 0): 6.0,
-        ("03", "wganvo_L_beta", 1): 7.0, ("03", "only_vo_L_beta", 1): 7.5,
-        ("07", "wganvo_L_beta", 0): 12.0, ("07", "only_vo_L_beta", 0): 9.0,
-        ("07", "wganvo_L_beta", 1): 10.0, ("07", "only_vo_L_beta", 1): 11.0,
+        ("03", "wganvo_L_beta", 0): 8.0,
+        ("03", "only_vo_L_beta", 0): 6.0,
+        ("03", "wganvo_L_beta", 1): 7.0,
+        ("03", "only_vo_L_beta", 1): 7.5,
+        ("07", "wganvo_L_beta", 0): 12.0,
+        ("07", "only_vo_L_beta", 0): 9.0,
+        ("07", "wganvo_L_beta", 1): 10.0,
+        ("07", "only_vo_L_beta", 1): 11.0,
         ("07", "wganvo_L_beta", 2): 5.0,  # no Only-VO partner
-    }  # fmt: skip
+    }
     c = paired_comparison(_obs(table), "wganvo_L_beta", "only_vo_L_beta", seed=0)
     # d = 2, -0.5, 3, -1 (fold 03 seeds 0, 1; fold 07 seeds 0, 1)
     assert c.n_pairs == 4 and c.unpaired == 1
@@ -171,8 +179,11 @@ def test_one_pair_gives_no_interval():
 
 
 def test_a_duplicate_run_is_refused():
-    table = [Observation("03", "wganvo_L_beta", 0, 1.0), Observation("03", "wganvo_L_beta", 0, 2.0),
-             Observation("03", "only_vo_L_beta", 0, 1.0)]  # fmt: skip
+    table = [
+        Observation("03", "wganvo_L_beta", 0, 1.0),
+        Observation("03", "wganvo_L_beta", 0, 2.0),
+        Observation("03", "only_vo_L_beta", 0, 1.0),
+    ]
     with pytest.raises(ValueError, match="two values for wganvo_L_beta on fold 03 with seed 0"):
         paired_comparison(table, "wganvo_L_beta", "only_vo_L_beta", seed=0)
 
@@ -189,8 +200,12 @@ def test_the_papers_table_gives_the_issues_figures():
 
 
 def test_claim_summary_is_json_and_groups_per_fold_and_method():
-    table = {(f, m, s): 5.0 + s + (m == "wganvo_L_beta") for f in ("03", "07") for s in range(3)
-             for m in ("wganvo_L_beta", "only_vo_L_beta")}  # fmt: skip
+    table = {
+        (f, m, s): 5.0 + s + (m == "wganvo_L_beta")
+        for f in ("03", "07")
+        for s in range(3)
+        for m in ("wganvo_L_beta", "only_vo_L_beta")
+    }
     out = json.loads(json.dumps(claim_summary(_obs(table), seed=0, n_boot=500)))
     assert len(out["groups"]) == 4
     g = next(g for g in out["groups"] if g["fold"] == "03" and g["method"] == "wganvo_L_beta")

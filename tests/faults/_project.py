@@ -55,8 +55,12 @@ def build(root: Path) -> Path:
         detect_sequence(root / "raw", seq, root / "features" / seq, FeaturesConfig(workers=1))
     torch.manual_seed(0)
     cfg = ModelConfig(width=0.125)
-    save_pose_model(root / "model.pt", Critic(cfg), cfg,
-                    {"fold": "03", "run": "wganvo_L_beta", **provenance(root / "frames", ["00", "00m"])})  # fmt: skip
+    save_pose_model(
+        root / "model.pt",
+        Critic(cfg),
+        cfg,
+        {"fold": "03", "run": "wganvo_L_beta", **provenance(root / "frames", ["00", "00m"])},
+    )
     return root
 
 

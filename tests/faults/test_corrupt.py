@@ -55,12 +55,14 @@ def project(tmp_path_factory):
         mirror_table(root / "frames" / f"{seq}.arrow", root / "frames" / f"{seq}m.arrow")
     cfg = ModelConfig(width=0.125)
     torch.manual_seed(0)
-    save_pose_model(root / "model.pt", Critic(cfg), cfg,
-                    {"fold": "01", "run": "only_vo_L_beta", "tables": [], "frame_digests": ""})  # fmt: skip
+    save_pose_model(
+        root / "model.pt", Critic(cfg), cfg, {"fold": "01", "run": "only_vo_L_beta", "tables": [], "frame_digests": ""}
+    )
     save_gan(root / "gan.pt", Critic(cfg), Generator(cfg), cfg, {"fold": "01"})
     state = {"critic": {k: v.clone() for k, v in Critic(cfg).state_dict().items()}}
-    save_checkpoint(root / "ckpt", Checkpoint(step=1, models=state, optimizers={}, rng={}, sampler={}, config={},
-                                              identity={}))  # fmt: skip
+    save_checkpoint(
+        root / "ckpt", Checkpoint(step=1, models=state, optimizers={}, rng={}, sampler={}, config={}, identity={})
+    )
     (root / "mlflow_run.json").write_text(json.dumps({"run_id": "x", "experiment_id": "1", "tracking_uri": "y"}))
     return root
 
@@ -164,8 +166,20 @@ def test_a_pose_model(copy):
     path = copy / "model.pt"
     flip_byte(path, 0.6)  # inside the weights
     out = copy / "eval"
-    result = run(copy, "evaluate", "--model", str(path), "--frames", str(copy / "frames/01.arrow"), "--fold", "01",
-                 "--run", "only_vo_L_beta", "--out", str(out))  # fmt: skip
+    result = run(
+        copy,
+        "evaluate",
+        "--model",
+        str(path),
+        "--frames",
+        str(copy / "frames/01.arrow"),
+        "--fold",
+        "01",
+        "--run",
+        "only_vo_L_beta",
+        "--out",
+        str(out),
+    )
     assert_refused(result, path, out)
 
 
@@ -173,9 +187,24 @@ def test_a_pretrained_gan(copy):
     path = copy / "gan.pt"
     flip_byte(path, 0.6)
     out = copy / "m" / "model.pt"
-    result = run(copy, "finetune", "--fold", "01", "--run", "wganvo_L_beta", "--frames", str(copy / "frames"),
-                 "--pretrained", str(path), "--model", str(out), "--run-info", str(copy / "m/run.json"),
-                 "--checkpoints", str(copy / "m/ck"))  # fmt: skip
+    result = run(
+        copy,
+        "finetune",
+        "--fold",
+        "01",
+        "--run",
+        "wganvo_L_beta",
+        "--frames",
+        str(copy / "frames"),
+        "--pretrained",
+        str(path),
+        "--model",
+        str(out),
+        "--run-info",
+        str(copy / "m/run.json"),
+        "--checkpoints",
+        str(copy / "m/ck"),
+    )
     assert_refused(result, path, out)
 
 
@@ -183,9 +212,24 @@ def test_a_checkpoint(copy):
     (path,) = (copy / "ckpt").glob("step_*.pt")
     flip_byte(path, 0.6)
     out = copy / "m" / "model.pt"
-    result = run(copy, "finetune", "--fold", "01", "--run", "only_vo_L_beta", "--frames", str(copy / "frames"),
-                 "--resume", str(path), "--model", str(out), "--run-info", str(copy / "m/run.json"),
-                 "--checkpoints", str(copy / "m/ck"))  # fmt: skip
+    result = run(
+        copy,
+        "finetune",
+        "--fold",
+        "01",
+        "--run",
+        "only_vo_L_beta",
+        "--frames",
+        str(copy / "frames"),
+        "--resume",
+        str(path),
+        "--model",
+        str(out),
+        "--run-info",
+        str(copy / "m/run.json"),
+        "--checkpoints",
+        str(copy / "m/ck"),
+    )
     assert_refused(result, path, out)
 
 
@@ -194,22 +238,67 @@ def test_a_run_record(copy):
     replace_text(path, '"run_id"', '"run_id')
     out = copy / "eval"
     frames = str(copy / "frames/01.arrow")
-    result = run(copy, "evaluate", "--model", str(copy / "model.pt"), "--mlflow-run", str(path), "--frames", frames,
-                 "--fold", "01", "--run", "only_vo_L_beta", "--out", str(out))  # fmt: skip
+    result = run(
+        copy,
+        "evaluate",
+        "--model",
+        str(copy / "model.pt"),
+        "--mlflow-run",
+        str(path),
+        "--frames",
+        frames,
+        "--fold",
+        "01",
+        "--run",
+        "only_vo_L_beta",
+        "--out",
+        str(out),
+    )
     assert_refused(result, path, out)
 
 
 def test_an_evaluation_read_by_the_report(copy):
     run_dir = copy / "eval/01/only_vo_L_beta/s0"
-    result = run(copy, "evaluate", "--model", str(copy / "model.pt"), "--frames", str(copy / "frames/01.arrow"),
-                 "--fold", "01", "--run", "only_vo_L_beta", "--out", str(run_dir))  # fmt: skip
+    result = run(
+        copy,
+        "evaluate",
+        "--model",
+        str(copy / "model.pt"),
+        "--frames",
+        str(copy / "frames/01.arrow"),
+        "--fold",
+        "01",
+        "--run",
+        "only_vo_L_beta",
+        "--out",
+        str(run_dir),
+    )
     assert result.exit_code == 0, result.output
-    result = run(copy, "baselines", "--raw", str(copy / "raw"), "--frames", str(copy / "frames"), "--fold", "01",
-                 "--out", str(copy / "eval/01/baselines"), "--no-track")  # fmt: skip
+    result = run(
+        copy,
+        "baselines",
+        "--raw",
+        str(copy / "raw"),
+        "--frames",
+        str(copy / "frames"),
+        "--fold",
+        "01",
+        "--out",
+        str(copy / "eval/01/baselines"),
+        "--no-track",
+    )
     assert result.exit_code == 0, result.output
     (copy / "runs.yaml").write_text(PARAMS + "runs: [only_vo_L_beta]\n")
-    report = ["report", "--eval", str(copy / "eval"), "--gt", str(copy / "raw/poses"),
-              "--params", str(copy / "runs.yaml"), "--no-track"]  # fmt: skip
+    report = [
+        "report",
+        "--eval",
+        str(copy / "eval"),
+        "--gt",
+        str(copy / "raw/poses"),
+        "--params",
+        str(copy / "runs.yaml"),
+        "--no-track",
+    ]
     for name in ("metrics.json", "trajectory.txt"):
         path = run_dir / name
         before = path.read_text()

@@ -26,9 +26,14 @@ def small_disk(tmp_path, monkeypatch):
     """A folder on a 1 MiB filesystem (a tmpfs), or None where mounting one is not allowed."""
     mount = tmp_path / "disk"
     mount.mkdir()
-    ok = shutil.which("mount") and os.geteuid() == 0 and subprocess.run(
-        ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True
-    ).returncode == 0  # fmt: skip
+    ok = (
+        shutil.which("mount")
+        and os.geteuid() == 0
+        and subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "size=1m", "tmpfs", str(mount)], capture_output=True
+        ).returncode
+        == 0
+    )
     yield mount if ok else None
     if ok:
         subprocess.run(["umount", str(mount)], check=False)
@@ -37,8 +42,9 @@ def small_disk(tmp_path, monkeypatch):
 def _table(path: Path, frames: int, seed: int) -> None:
     images = np.random.default_rng(seed).integers(0, 256, (frames, 96, 128), dtype=np.uint8)
     poses = np.tile(np.eye(4), (frames, 1, 1))
-    write_frames(path, sequence="00", images=images, K=K, native_size=(1241, 376), crop_box=(370, 0, 500, 375),
-                 poses=poses)  # fmt: skip
+    write_frames(
+        path, sequence="00", images=images, K=K, native_size=(1241, 376), crop_box=(370, 0, 500, 375), poses=poses
+    )
 
 
 def _fill_with_enospc(monkeypatch, module, name):
@@ -72,8 +78,15 @@ def test_a_checkpoint_write_on_a_full_disk(small_disk, tmp_path, monkeypatch):
     folder = (small_disk or tmp_path / "plain") / "checkpoints"
 
     def ckpt(step: int, size: int) -> Checkpoint:
-        return Checkpoint(step=step, models={"critic": {"w": torch.zeros(size)}}, optimizers={}, rng={}, sampler={},
-                          config={}, identity={})  # fmt: skip
+        return Checkpoint(
+            step=step,
+            models={"critic": {"w": torch.zeros(size)}},
+            optimizers={},
+            rng={},
+            sampler={},
+            config={},
+            identity={},
+        )
 
     save_checkpoint(folder, ckpt(1, 1000), keep=2)
     if small_disk is None:

@@ -24,8 +24,14 @@ from wganvo.models.export import tensor_digest
 def _derive(src, how: str):
     """(images, poses) of a table derived from training table `src` by `how`."""
     n = len(src)
-    cut = {"prefix2": slice(0, 2), "prefix_half": slice(0, n // 2), "all_but_last": slice(0, n - 1),
-           "middle": slice(n // 3, 2 * n // 3), "suffix": slice(n - 3, n), "copy": slice(0, n)}  # fmt: skip
+    cut = {
+        "prefix2": slice(0, 2),
+        "prefix_half": slice(0, n // 2),
+        "all_but_last": slice(0, n - 1),
+        "middle": slice(n // 3, 2 * n // 3),
+        "suffix": slice(n - 3, n),
+        "copy": slice(0, n),
+    }
     if how == "flipped":
         return np.ascontiguousarray(src.images[:, :, ::-1]), src.poses
     if how == "one_frame_inside":  # a fresh sequence with one training frame slipped in
@@ -41,8 +47,21 @@ MODES = ["fold", "cross"]
 
 
 def _evaluate(root, table, mode, out):
-    args = ["evaluate", "--model", str(root / "model.pt"), "--frames", str(table), "--fold", "03",
-            "--run", "wganvo_L_beta", "--out", str(out), "--params", str(root / "params.yaml")]  # fmt: skip
+    args = [
+        "evaluate",
+        "--model",
+        str(root / "model.pt"),
+        "--frames",
+        str(table),
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--out",
+        str(out),
+        "--params",
+        str(root / "params.yaml"),
+    ]
     if mode == "cross":
         args += ["--cross", "05"]
     return CliRunner().invoke(app, args)
@@ -51,15 +70,17 @@ def _evaluate(root, table, mode, out):
 @pytest.mark.parametrize("mode", MODES)
 @pytest.mark.parametrize("source", SOURCES)
 @pytest.mark.parametrize("how", HOWS)
-def test_a_table_sharing_training_frames_is_refused_whatever_its_metadata_says(tiny_project, tmp_path, how,
-                                                                               source, mode):  # fmt: skip
+def test_a_table_sharing_training_frames_is_refused_whatever_its_metadata_says(
+    tiny_project, tmp_path, how, source, mode
+):
     root = tiny_project
     src = open_frames(root / "frames" / f"{source}.arrow")
     images, poses = _derive(src, how)
     label = "03" if mode == "fold" else "05"
     table = tmp_path / f"{label}.arrow"
-    write_frames(table, sequence=label, images=images, K=src.K, native_size=src.native_size,
-                 crop_box=src.crop_box, poses=poses)  # fmt: skip
+    write_frames(
+        table, sequence=label, images=images, K=src.K, native_size=src.native_size, crop_box=src.crop_box, poses=poses
+    )
     res = _evaluate(root, table, mode, tmp_path / "eval")
     assert res.exit_code == 2, res.output
     errors = errors_of(res.stderr)
@@ -132,10 +153,24 @@ def test_a_model_without_its_checksum_or_provenance_is_refused(tiny_project, tmp
         del blob["meta"][key]
         blob["checksum"] = tensor_digest(blob["state_dict"])
     torch.save(blob, tmp_path / "stripped.pt")
-    res = CliRunner().invoke(app, ["evaluate", "--model", str(tmp_path / "stripped.pt"),
-                                   "--frames", str(root / "frames/03.arrow"), "--fold", "03", "--run",
-                                   "wganvo_L_beta", "--out", str(tmp_path / "eval"),
-                                   "--params", str(root / "params.yaml")])  # fmt: skip
+    res = CliRunner().invoke(
+        app,
+        [
+            "evaluate",
+            "--model",
+            str(tmp_path / "stripped.pt"),
+            "--frames",
+            str(root / "frames/03.arrow"),
+            "--fold",
+            "03",
+            "--run",
+            "wganvo_L_beta",
+            "--out",
+            str(tmp_path / "eval"),
+            "--params",
+            str(root / "params.yaml"),
+        ],
+    )
     errors = errors_of(res.stderr)
     assert res.exit_code == 2 and len(errors) == 1 and "stripped.pt" in errors[0], res.stderr
     assert (key or "checksum") in errors[0]

@@ -30,8 +30,9 @@ def test_kitti_eval_validates_every_seq_as_an_id(tmp_path, bad):
     (tmp_path / "est").mkdir()
     (tmp_path / "gt" / "00.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
     (tmp_path / "est" / "00.txt").write_text("1 0 0 0 0 1 0 0 0 0 1 0\n" * 3)
-    res = CliRunner().invoke(app, ["kitti-eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / "est"),
-                                   "--seq", "00", "--seq", bad])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["kitti-eval", "--gt", str(tmp_path / "gt"), "--est", str(tmp_path / "est"), "--seq", "00", "--seq", bad]
+    )
     errors = errors_of(res.stderr)
     assert res.exit_code == 2 and len(errors) == 1 and "--seq" in errors[0], res.stderr
 
@@ -45,31 +46,142 @@ from stages.cli import main
 main()
 """
 PRE_IMPORT = {
-    "pretrain --iterations 0": ["pretrain", "--fold", "03", "--frames", "f", "--model", "m.pt", "--checkpoints", "c",
-                                "--iterations", "0"],
-    "pretrain --iterations -5": ["pretrain", "--fold", "03", "--frames", "f", "--model", "m.pt", "--checkpoints", "c",
-                                 "--iterations", "-5"],
-    "pretrain --device tpu": ["pretrain", "--fold", "03", "--frames", "f", "--model", "m.pt", "--checkpoints", "c",
-                              "--device", "tpu"],
+    "pretrain --iterations 0": [
+        "pretrain",
+        "--fold",
+        "03",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--checkpoints",
+        "c",
+        "--iterations",
+        "0",
+    ],
+    "pretrain --iterations -5": [
+        "pretrain",
+        "--fold",
+        "03",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--checkpoints",
+        "c",
+        "--iterations",
+        "-5",
+    ],
+    "pretrain --device tpu": [
+        "pretrain",
+        "--fold",
+        "03",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--checkpoints",
+        "c",
+        "--device",
+        "tpu",
+    ],
     "pretrain --fold ../x": ["pretrain", "--fold", "../x", "--frames", "f", "--model", "m.pt", "--checkpoints", "c"],
-    "finetune --iterations 0": ["finetune", "--fold", "03", "--run", "only_vo_L_beta", "--frames", "f", "--model",
-                                "m.pt", "--run-info", "r.json", "--checkpoints", "c", "--iterations", "0"],
-    "finetune --device gpu": ["finetune", "--fold", "03", "--run", "only_vo_L_beta", "--frames", "f", "--model",
-                              "m.pt", "--run-info", "r.json", "--checkpoints", "c", "--device", "gpu"],
-    "finetune --run ../x": ["finetune", "--fold", "03", "--run", "../x", "--frames", "f", "--model", "m.pt",
-                            "--run-info", "r.json", "--checkpoints", "c"],
-    "evaluate --device gpu": ["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "03", "--run",
-                              "wganvo_L_beta", "--out", "o", "--device", "gpu"],
-    "evaluate --cross ../x": ["evaluate", "--model", "m.pt", "--frames", "f.arrow", "--fold", "03", "--run",
-                              "wganvo_L_beta", "--out", "o", "--cross", "../x"],
+    "finetune --iterations 0": [
+        "finetune",
+        "--fold",
+        "03",
+        "--run",
+        "only_vo_L_beta",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--run-info",
+        "r.json",
+        "--checkpoints",
+        "c",
+        "--iterations",
+        "0",
+    ],
+    "finetune --device gpu": [
+        "finetune",
+        "--fold",
+        "03",
+        "--run",
+        "only_vo_L_beta",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--run-info",
+        "r.json",
+        "--checkpoints",
+        "c",
+        "--device",
+        "gpu",
+    ],
+    "finetune --run ../x": [
+        "finetune",
+        "--fold",
+        "03",
+        "--run",
+        "../x",
+        "--frames",
+        "f",
+        "--model",
+        "m.pt",
+        "--run-info",
+        "r.json",
+        "--checkpoints",
+        "c",
+    ],
+    "evaluate --device gpu": [
+        "evaluate",
+        "--model",
+        "m.pt",
+        "--frames",
+        "f.arrow",
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--out",
+        "o",
+        "--device",
+        "gpu",
+    ],
+    "evaluate --cross ../x": [
+        "evaluate",
+        "--model",
+        "m.pt",
+        "--frames",
+        "f.arrow",
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--out",
+        "o",
+        "--cross",
+        "../x",
+    ],
     "infer --batch 0": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt", "--batch", "0"],
     "infer --batch -1": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt", "--batch", "-1"],
     "infer --crop 0 10": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt", "--crop", "0", "10"],
-    "infer --crop-tolerance -1": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt",
-                                  "--crop-tolerance", "-1"],
+    "infer --crop-tolerance -1": [
+        "infer",
+        "--model",
+        "m.pt",
+        "--images",
+        ".",
+        "--out",
+        "t.txt",
+        "--crop-tolerance",
+        "-1",
+    ],
     "infer --device npu": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt", "--device", "npu"],
     "kitti-eval --seq ../gt/00": ["kitti-eval", "--gt", ".", "--est", ".", "--seq", "../gt/00"],
-}  # fmt: skip
+}
 
 
 @pytest.mark.slow
@@ -77,8 +189,14 @@ PRE_IMPORT = {
 def test_a_bad_command_line_value_is_refused_before_torch_loads(tmp_path, case):
     (tmp_path / "params.yaml").write_text("{}\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    res = subprocess.run([sys.executable, "-c", textwrap.dedent(_PROBE), *PRE_IMPORT[case]], cwd=tmp_path,
-                         env=env, capture_output=True, text=True, timeout=120)  # fmt: skip
+    res = subprocess.run(
+        [sys.executable, "-c", textwrap.dedent(_PROBE), *PRE_IMPORT[case]],
+        cwd=tmp_path,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     errors = errors_of(res.stderr)
     assert res.returncode == 2 and len(errors) == 1, res.stderr
     assert "TORCH_NOT_LOADED" in res.stderr, f"refused only after torch loaded: {errors[0]}"
@@ -92,8 +210,13 @@ HOSTILE_VALUES = {
     "newlines": "a\nb\r\nc",
     "list": ["x" * 3000] * 4,
 }
-HOSTILE_KEYS = {"bad chars": "finetune.iterations.wganvo L_beta!?", "dots": "a/../b", "long": "k" * 400,
-                "non_utf8": os.fsdecode(b"key\xff"), "empty": ""}  # fmt: skip
+HOSTILE_KEYS = {
+    "bad chars": "finetune.iterations.wganvo L_beta!?",
+    "dots": "a/../b",
+    "long": "k" * 400,
+    "non_utf8": os.fsdecode(b"key\xff"),
+    "empty": "",
+}
 
 
 @pytest.fixture(scope="module")
@@ -150,10 +273,15 @@ def _model_files(tmp: Path) -> dict[str, tuple[Path, object]]:
     save_pose_model(tmp / "model.pt", Critic(cfg), cfg, {"fold": "03"})
     save_gan(tmp / "gan.pt", Critic(cfg), Generator(cfg), cfg, {"fold": "03"})
     state = {"critic": {k: v.clone() for k, v in Critic(cfg).state_dict().items()}}
-    ckpt = save_checkpoint(tmp / "ckpt", Checkpoint(step=1, models=state, optimizers={}, rng={"ranks": []},
-                                                    sampler={}, config={}, identity={}))  # fmt: skip
-    return {"pose model": (tmp / "model.pt", load_pose_model), "gan": (tmp / "gan.pt", load_gan),
-            "checkpoint": (ckpt, load_checkpoint)}  # fmt: skip
+    ckpt = save_checkpoint(
+        tmp / "ckpt",
+        Checkpoint(step=1, models=state, optimizers={}, rng={"ranks": []}, sampler={}, config={}, identity={}),
+    )
+    return {
+        "pose model": (tmp / "model.pt", load_pose_model),
+        "gan": (tmp / "gan.pt", load_gan),
+        "checkpoint": (ckpt, load_checkpoint),
+    }
 
 
 FILE_KEYS = {
@@ -171,8 +299,11 @@ def model_files(tmp_path_factory):
 
 def _fits(key: str, wrong: str) -> bool:
     """Whether this wrong value happens to be of the right kind for the key (then it is no case)."""
-    return (key in ("meta", "config", "identity", "sampler", "rng", "optimizers", "model") and wrong == "nested") or (
-        key == "step" and wrong == "int") or (key == "checksum" and wrong == "text")
+    return (
+        (key in ("meta", "config", "identity", "sampler", "rng", "optimizers", "model") and wrong == "nested")
+        or (key == "step" and wrong == "int")
+        or (key == "checksum" and wrong == "text")
+    )
 
 
 @pytest.mark.parametrize(("kind", "key", "wrong"), CRAFTED)
@@ -185,9 +316,11 @@ def test_a_crafted_file_with_a_wrong_inner_type_is_one_line(model_files, tmp_pat
     blob = torch.load(src, weights_only=True)
     blob[key] = WRONG[wrong]
     if key != "checksum":  # a careful forger recomputes the checksum
-        tree = {"checkpoint": lambda b: {"models": b["models"], "optimizers": b["optimizers"]},
-                "gan": lambda b: {"critic": b["critic"], "generator": b["generator"]},
-                "pose model": lambda b: b["state_dict"]}[kind]  # fmt: skip
+        tree = {
+            "checkpoint": lambda b: {"models": b["models"], "optimizers": b["optimizers"]},
+            "gan": lambda b: {"critic": b["critic"], "generator": b["generator"]},
+            "pose model": lambda b: b["state_dict"],
+        }[kind]
         blob["checksum"] = tensor_digest(tree(blob))
     path = tmp_path / src.name
     torch.save(blob, path)

@@ -48,36 +48,131 @@ def stages() -> list[tuple[str, list[str], list[str]]]:
     out = [("download", ["download", "--out", "data/raw"], ["data/raw"])]
     for s in ("00", "01"):
         out += [
-            (f"preprocess@{s}", ["preprocess", "--raw", "data/raw", "--sequence", s, "--out", f"data/frames/{s}.arrow"],
-             [f"data/frames/{s}.arrow"]),
-            (f"mirror@{s}", ["mirror", "--frames", f"data/frames/{s}.arrow", "--out", f"data/frames/{s}m.arrow"],
-             [f"data/frames/{s}m.arrow"]),
+            (
+                f"preprocess@{s}",
+                ["preprocess", "--raw", "data/raw", "--sequence", s, "--out", f"data/frames/{s}.arrow"],
+                [f"data/frames/{s}.arrow"],
+            ),
+            (
+                f"mirror@{s}",
+                ["mirror", "--frames", f"data/frames/{s}.arrow", "--out", f"data/frames/{s}m.arrow"],
+                [f"data/frames/{s}m.arrow"],
+            ),
             # the features tables hold detection times: compared through triangulate's points
             (f"features@{s}", ["features", "--raw", "data/raw", "--sequence", s, "--out", f"data/features/{s}"], []),
-            (f"triangulate@{s}", ["triangulate", "--raw", "data/raw", "--sequence", s, "--frames",
-                                  f"data/frames/{s}.arrow", "--features", f"data/features/{s}", "--out",
-                                  f"data/points/{s}.arrow", "--out-mirrored", f"data/points/{s}m.arrow"],
-             [f"data/points/{s}.arrow", f"data/points/{s}m.arrow"]),
-        ]  # fmt: skip
-    out.append(("pretrain", ["pretrain", "--fold", "01", "--frames", "data/frames", "--model",
-                             "models/pretrain/01/s0/gan.pt", "--checkpoints", "models/pretrain/01/s0/checkpoints"],
-                ["models/pretrain/01/s0/gan.pt"]))  # fmt: skip
+            (
+                f"triangulate@{s}",
+                [
+                    "triangulate",
+                    "--raw",
+                    "data/raw",
+                    "--sequence",
+                    s,
+                    "--frames",
+                    f"data/frames/{s}.arrow",
+                    "--features",
+                    f"data/features/{s}",
+                    "--out",
+                    f"data/points/{s}.arrow",
+                    "--out-mirrored",
+                    f"data/points/{s}m.arrow",
+                ],
+                [f"data/points/{s}.arrow", f"data/points/{s}m.arrow"],
+            ),
+        ]
+    out.append(
+        (
+            "pretrain",
+            [
+                "pretrain",
+                "--fold",
+                "01",
+                "--frames",
+                "data/frames",
+                "--model",
+                "models/pretrain/01/s0/gan.pt",
+                "--checkpoints",
+                "models/pretrain/01/s0/checkpoints",
+            ],
+            ["models/pretrain/01/s0/gan.pt"],
+        )
+    )
     for run in ("only_vo_L_beta", "wganvo_L_p"):
         d = f"models/finetune/01/{run}/s0"
-        out.append((f"finetune@{run}", ["finetune", "--fold", "01", "--run", run, "--frames", "data/frames",
-                                        "--points", "data/points", "--pretrained", "models/pretrain/01/s0/gan.pt",
-                                        "--model", f"{d}/model.pt", "--run-info", f"{d}/mlflow_run.json",
-                                        "--checkpoints", f"{d}/checkpoints", "--curves", f"{d}/curves"],
-                    [f"{d}/model.pt", f"{d}/curves"]))  # fmt: skip
-        out.append((f"evaluate@{run}", ["evaluate", "--model", f"{d}/model.pt", "--mlflow-run", f"{d}/mlflow_run.json",
-                                        "--frames", "data/frames/01.arrow", "--fold", "01", "--run", run,
-                                        "--out", f"eval/01/{run}/s0"],
-                    [f"eval/01/{run}/s0/{f}" for f in ("trajectory.txt", "info.json", "series")]))  # fmt: skip
-    out.append(("baselines", ["baselines", "--raw", "data/raw", "--frames", "data/frames", "--features",
-                              "data/features/01", "--fold", "01", "--out", "eval/01/baselines"],
-                ["eval/01/baselines/trajectories", "eval/01/baselines/series"]))  # fmt: skip
-    out.append(("report", ["report", "--eval", "eval", "--gt", "data/raw/poses", "--models", "models",
-                           "--out", "reports"], ["reports/summary.json"]))  # fmt: skip
+        out.append(
+            (
+                f"finetune@{run}",
+                [
+                    "finetune",
+                    "--fold",
+                    "01",
+                    "--run",
+                    run,
+                    "--frames",
+                    "data/frames",
+                    "--points",
+                    "data/points",
+                    "--pretrained",
+                    "models/pretrain/01/s0/gan.pt",
+                    "--model",
+                    f"{d}/model.pt",
+                    "--run-info",
+                    f"{d}/mlflow_run.json",
+                    "--checkpoints",
+                    f"{d}/checkpoints",
+                    "--curves",
+                    f"{d}/curves",
+                ],
+                [f"{d}/model.pt", f"{d}/curves"],
+            )
+        )
+        out.append(
+            (
+                f"evaluate@{run}",
+                [
+                    "evaluate",
+                    "--model",
+                    f"{d}/model.pt",
+                    "--mlflow-run",
+                    f"{d}/mlflow_run.json",
+                    "--frames",
+                    "data/frames/01.arrow",
+                    "--fold",
+                    "01",
+                    "--run",
+                    run,
+                    "--out",
+                    f"eval/01/{run}/s0",
+                ],
+                [f"eval/01/{run}/s0/{f}" for f in ("trajectory.txt", "info.json", "series")],
+            )
+        )
+    out.append(
+        (
+            "baselines",
+            [
+                "baselines",
+                "--raw",
+                "data/raw",
+                "--frames",
+                "data/frames",
+                "--features",
+                "data/features/01",
+                "--fold",
+                "01",
+                "--out",
+                "eval/01/baselines",
+            ],
+            ["eval/01/baselines/trajectories", "eval/01/baselines/series"],
+        )
+    )
+    out.append(
+        (
+            "report",
+            ["report", "--eval", "eval", "--gt", "data/raw/poses", "--models", "models", "--out", "reports"],
+            ["reports/summary.json"],
+        )
+    )
     return out
 
 
@@ -88,9 +183,15 @@ def _env(project: Path) -> dict[str, str]:
 
 
 def _start(project: Path, args: list[str]) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "stages.cli", *args, "--params", "params.yaml"], cwd=project,
-                            env=_env(project), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)  # fmt: skip
+    return subprocess.Popen(
+        [sys.executable, "-m", "stages.cli", *args, "--params", "params.yaml"],
+        cwd=project,
+        env=_env(project),
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        text=True,
+        start_new_session=True,
+    )
 
 
 def _run(project: Path, args: list[str]) -> float:
@@ -154,8 +255,9 @@ def test_sigkill_anywhere_then_rerun_gives_the_uninterrupted_outputs(tmp_path):
         _run(killed, args)
         for rel in outputs:
             _same(reference, killed, rel)
-        leftovers = [str(p.relative_to(killed)) for p in killed.rglob(".*")
-                     if ".tmp" in p.name or p.name.endswith(".old")]  # fmt: skip
+        leftovers = [
+            str(p.relative_to(killed)) for p in killed.rglob(".*") if ".tmp" in p.name or p.name.endswith(".old")
+        ]
         assert leftovers == [], (name, leftovers)
     from mlflow.tracking import MlflowClient
 

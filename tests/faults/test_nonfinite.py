@@ -84,8 +84,14 @@ NUMERIC_KEYS = [(p, k) for p, k in _numeric_keys(Params) if tuple(p[:2]) not in 
 def test_the_walk_finds_the_schema_numbers():
     keys = {k for _, k in NUMERIC_KEYS}
     # one of each kind: a float, an int, a tuple element, a run's iterations, a nested section's key
-    assert {"finetune.lr", "train.batch", "pretrain.betas[1]", "finetune.iterations.wganvo_L_p",
-            "data.synthetic.gain", "preprocess.crop[0]"} <= keys  # fmt: skip
+    assert {
+        "finetune.lr",
+        "train.batch",
+        "pretrain.betas[1]",
+        "finetune.iterations.wganvo_L_p",
+        "data.synthetic.gain",
+        "preprocess.crop[0]",
+    } <= keys
     assert len(keys) > 60
 
 
@@ -141,8 +147,10 @@ def _entry_points():
             lambda cfg: run_fold_baselines(missing, missing, ["00", "01"], "00", cfg, DetectOptions(2000, True)),
         ),
         "features": (FeaturesConfig, lambda cfg: detect_sequence(missing, "00", missing / "f", cfg)),
-        "evaluate": (EvaluateConfig, lambda cfg: evaluate_model(None, np.zeros((2, 96, 128)), np.zeros((2, 4, 4)),
-                                                                "00", "m", cfg, "cpu")),  # fmt: skip
+        "evaluate": (
+            EvaluateConfig,
+            lambda cfg: evaluate_model(None, np.zeros((2, 96, 128)), np.zeros((2, 4, 4)), "00", "m", cfg, "cpu"),
+        ),
     }
 
 
@@ -260,8 +268,15 @@ K = np.array([[50.0, 0, 63.5], [0, 50.0, 47.5], [0, 0, 1]])
 
 def _frames(path: Path, K=K, poses=None, extra_meta=None) -> Path:
     poses = np.tile(np.eye(4), (3, 1, 1)) if poses is None else poses
-    write_frames(path, sequence="00", images=np.zeros((3, 96, 128), np.uint8), K=K, native_size=(200, 100),
-                 crop_box=(0, 0, 200, 100), poses=poses)  # fmt: skip
+    write_frames(
+        path,
+        sequence="00",
+        images=np.zeros((3, 96, 128), np.uint8),
+        K=K,
+        native_size=(200, 100),
+        crop_box=(0, 0, 200, 100),
+        poses=poses,
+    )
     if extra_meta:
         batch = pa.ipc.open_file(pa.BufferReader(path.read_bytes())).get_batch(0)  # a copy: the file is rewritten
         meta = {k.decode(): v for k, v in batch.schema.metadata.items()}
@@ -289,8 +304,13 @@ def _table_cases():
         for key, n in (("image_size", 2), ("native_size", 2), ("crop_box", 4)):
             for i in range(n):
                 good = {"image_size": [128, 96], "native_size": [200, 100], "crop_box": [0, 0, 200, 100]}[key]
-                cases.append((f"{key}[{i}]", {"extra_meta": {key: [v if k == i else x for k, x in enumerate(good)]}},
-                              f"metadata {key}"))  # fmt: skip
+                cases.append(
+                    (
+                        f"{key}[{i}]",
+                        {"extra_meta": {key: [v if k == i else x for k, x in enumerate(good)]}},
+                        f"metadata {key}",
+                    )
+                )
     return cases
 
 

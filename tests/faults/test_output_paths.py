@@ -21,8 +21,18 @@ from stages.cli import COMMANDS, app
 from tests.faults._project import CROP, errors_of
 
 # Option names that are outputs (every other Path option is an input).
-OUTPUT_NAMES = {"--out", "--out-mirrored", "--model", "--samples", "--curves", "--checkpoints", "--run-info",
-                "--json", "--plots", "--plot"}  # fmt: skip
+OUTPUT_NAMES = {
+    "--out",
+    "--out-mirrored",
+    "--model",
+    "--samples",
+    "--curves",
+    "--checkpoints",
+    "--run-info",
+    "--json",
+    "--plots",
+    "--plot",
+}
 INPUT_MODEL = {"evaluate", "infer"}  # there --model is the model read
 
 
@@ -45,16 +55,29 @@ def _output_options() -> dict[tuple[str, str], None]:
 
 # (command, option) -> "file" | "folder"
 OUTPUTS = {
-    ("download", "--out"): "folder", ("preprocess", "--out"): "file", ("mirror", "--out"): "file",
+    ("download", "--out"): "folder",
+    ("preprocess", "--out"): "file",
+    ("mirror", "--out"): "file",
     ("features", "--out"): "folder",
-    ("triangulate", "--out"): "file", ("triangulate", "--out-mirrored"): "file",
-    ("pretrain", "--model"): "file", ("pretrain", "--checkpoints"): "folder", ("pretrain", "--samples"): "file",
-    ("pretrain", "--curves"): "folder", ("finetune", "--model"): "file", ("finetune", "--checkpoints"): "folder",
-    ("finetune", "--run-info"): "file", ("finetune", "--curves"): "folder", ("evaluate", "--out"): "folder",
-    ("baselines", "--out"): "folder", ("report", "--out"): "folder", ("cross-data", "--out"): "file",
-    ("kitti-eval", "--json"): "file", ("kitti-eval", "--plots"): "folder", ("infer", "--out"): "file",
+    ("triangulate", "--out"): "file",
+    ("triangulate", "--out-mirrored"): "file",
+    ("pretrain", "--model"): "file",
+    ("pretrain", "--checkpoints"): "folder",
+    ("pretrain", "--samples"): "file",
+    ("pretrain", "--curves"): "folder",
+    ("finetune", "--model"): "file",
+    ("finetune", "--checkpoints"): "folder",
+    ("finetune", "--run-info"): "file",
+    ("finetune", "--curves"): "folder",
+    ("evaluate", "--out"): "folder",
+    ("baselines", "--out"): "folder",
+    ("report", "--out"): "folder",
+    ("cross-data", "--out"): "file",
+    ("kitti-eval", "--json"): "file",
+    ("kitti-eval", "--plots"): "folder",
+    ("infer", "--out"): "file",
     ("infer", "--plot"): "file",
-}  # fmt: skip
+}
 
 # Not run here (each is a training or a long stage on this fixture), with the writer that covers them:
 # their outputs go through the same fsutil writers the run ones do (see test_writers_refuse_every_wrong_kind).
@@ -76,18 +99,55 @@ def _args(root: Path, command: str, option: str, target: Path) -> list[str]:
     if command == "mirror":
         return ["mirror", "--frames", str(root / "frames/03.arrow"), "--out", str(target)]
     if command == "features":
-        return ["features", "--raw", str(root / "raw"), "--sequence", "03", "--out", str(target), "--workers", "1",
-                *params]  # fmt: skip
+        return [
+            "features",
+            "--raw",
+            str(root / "raw"),
+            "--sequence",
+            "03",
+            "--out",
+            str(target),
+            "--workers",
+            "1",
+            *params,
+        ]
     if command == "triangulate":
         other = "--out-mirrored" if option == "--out" else "--out"
         spare = root / "spare" / f"{os.getpid()}.arrow"
         frames = str(root / "frames/03.arrow")
-        return ["triangulate", "--raw", str(root / "raw"), "--sequence", "03", "--frames", frames,
-                "--features", str(root / "features/03"), option, str(target), other, str(spare),
-                "--workers", "1", *params]  # fmt: skip
+        return [
+            "triangulate",
+            "--raw",
+            str(root / "raw"),
+            "--sequence",
+            "03",
+            "--frames",
+            frames,
+            "--features",
+            str(root / "features/03"),
+            option,
+            str(target),
+            other,
+            str(spare),
+            "--workers",
+            "1",
+            *params,
+        ]
     if command == "evaluate":
-        return ["evaluate", "--model", str(root / "model.pt"), "--frames", str(root / "frames/03.arrow"),
-                "--fold", "03", "--run", "wganvo_L_beta", "--out", str(target), *params]  # fmt: skip
+        return [
+            "evaluate",
+            "--model",
+            str(root / "model.pt"),
+            "--frames",
+            str(root / "frames/03.arrow"),
+            "--fold",
+            "03",
+            "--run",
+            "wganvo_L_beta",
+            "--out",
+            str(target),
+            *params,
+        ]
     if command == "kitti-eval":
         est = root / "est"
         est.mkdir(exist_ok=True)
@@ -95,13 +155,24 @@ def _args(root: Path, command: str, option: str, target: Path) -> list[str]:
         return ["kitti-eval", "--gt", str(root / "raw/poses"), "--est", str(est), option, str(target)]
     if command == "infer":
         out = ["--out", str(target)] if option == "--out" else ["--out", str(tmp / "spare.txt"), "--plot", str(target)]
-        return ["infer", "--model", str(root / "model.pt"), "--images", str(root / "raw/sequences/03/image_0"),
-                "--crop", str(CROP[0]), str(CROP[1]), *out]  # fmt: skip
+        return [
+            "infer",
+            "--model",
+            str(root / "model.pt"),
+            "--images",
+            str(root / "raw/sequences/03/image_0"),
+            "--crop",
+            str(CROP[0]),
+            str(CROP[1]),
+            *out,
+        ]
     raise AssertionError(command)
 
 
-KINDS = {"file": ["folder_in_place", "under_file", "under_file_deep", "unwritable"],
-         "folder": ["file_in_place", "under_file", "under_file_deep", "unwritable"]}  # fmt: skip
+KINDS = {
+    "file": ["folder_in_place", "under_file", "under_file_deep", "unwritable"],
+    "folder": ["file_in_place", "under_file", "under_file_deep", "unwritable"],
+}
 CASES = [(c, o, k) for (c, o), kind in OUTPUTS.items() if c not in NOT_RUN for k in KINDS[kind]]
 
 

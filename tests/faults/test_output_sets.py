@@ -40,9 +40,17 @@ def _fail_on(monkeypatch, module, name: str, call: int = 1):
 
 
 # ---- evaluate: every writer of write_outputs, in the order it writes
-EVALUATE_WRITERS = [("write_poses", 1), ("write_json", 1), ("write_json", 2), ("write_json", 3),
-                    ("plot_trajectories_topdown", 1), ("plot_errors_by_length", 1), ("write_csv", 1),
-                    ("write_csv", 2), ("write_csv", 3)]  # fmt: skip
+EVALUATE_WRITERS = [
+    ("write_poses", 1),
+    ("write_json", 1),
+    ("write_json", 2),
+    ("write_json", 3),
+    ("plot_trajectories_topdown", 1),
+    ("plot_errors_by_length", 1),
+    ("write_csv", 1),
+    ("write_csv", 2),
+    ("write_csv", 3),
+]
 
 
 @pytest.fixture(scope="module")
@@ -80,9 +88,20 @@ def test_infer_keeps_the_old_trajectory_and_plot_when_one_fails(tiny_project, tm
     import wganvo.data.kitti
     import wganvo.evaluation.plots
 
-    args = ["infer", "--model", str(tiny_project / "model.pt"), "--images",
-            str(tiny_project / "raw/sequences/03/image_0"), "--crop", str(CROP[0]), str(CROP[1]),
-            "--out", str(tmp_path / "out/t.txt"), "--plot", str(tmp_path / "out/t.png")]  # fmt: skip
+    args = [
+        "infer",
+        "--model",
+        str(tiny_project / "model.pt"),
+        "--images",
+        str(tiny_project / "raw/sequences/03/image_0"),
+        "--crop",
+        str(CROP[0]),
+        str(CROP[1]),
+        "--out",
+        str(tmp_path / "out/t.txt"),
+        "--plot",
+        str(tmp_path / "out/t.png"),
+    ]
     assert CliRunner().invoke(app, args).exit_code == 0
     (tmp_path / "out/t.txt").write_text("old trajectory\n")
     old = _snapshot(tmp_path / "out")
@@ -105,11 +124,16 @@ def test_pretrain_keeps_the_old_gan_and_samples_when_one_fails(tmp_path, monkeyp
     torch.manual_seed(0)
     critic, generator = Critic(cfg), Generator(cfg)
     fake = SimpleNamespace(
-        job=SimpleNamespace(out=SimpleNamespace(model=tmp_path / "out/gan.pt", samples=tmp_path / "out/samples.png"),
-                            model=cfg, pretrain=SimpleNamespace(samples=2), train=SimpleNamespace(seed=0)),
-        modules={"critic": critic, "generator": generator}, generator=generator,
+        job=SimpleNamespace(
+            out=SimpleNamespace(model=tmp_path / "out/gan.pt", samples=tmp_path / "out/samples.png"),
+            model=cfg,
+            pretrain=SimpleNamespace(samples=2),
+            train=SimpleNamespace(seed=0),
+        ),
+        modules={"critic": critic, "generator": generator},
+        generator=generator,
         ctx=SimpleNamespace(device=torch.device("cpu")),
-    )  # fmt: skip
+    )
     kinds.Pretrain.export(fake, {"fold": "03"})
     old = _snapshot(tmp_path / "out")
     assert set(old) == {"gan.pt", "samples.png"}

@@ -134,8 +134,11 @@ def _truncations(data: bytes) -> list[bytes]:
 
 
 JPEG = cv2.imencode(".jpg", np.dstack([GREY] * 3))[1].tobytes()
-TRUNCATED = {f"{kind}_{k}": (kind, cut) for kind, data in (("jpg", JPEG), ("png", GOOD["png"]))
-             for k, cut in enumerate(_truncations(data))}  # fmt: skip
+TRUNCATED = {
+    f"{kind}_{k}": (kind, cut)
+    for kind, data in (("jpg", JPEG), ("png", GOOD["png"]))
+    for k, cut in enumerate(_truncations(data))
+}
 
 
 @pytest.mark.parametrize("case", sorted(TRUNCATED))
@@ -163,6 +166,7 @@ def test_infer_takes_colour_and_grey_8_bit_images(tmp_path):
 
 
 # ---- the whole command, in a subprocess: a crash below Python is a failure here, not a dead test run
+
 
 def _wganvo(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
@@ -201,8 +205,19 @@ def test_infer_on_hostile_folders(tiny_project, tmp_path, case):
     elif extra == "000002.jpg~":
         (folder / "000002.jpg").write_bytes(JPEG[: len(JPEG) // 2])
     out = tmp_path / "t.txt"
-    res = _wganvo("infer", "--model", str(tiny_project / "model.pt"), "--images", os.fsencode(folder).decode(
-        "utf-8", "surrogateescape"), "--crop", str(CROP[0]), str(CROP[1]), "--out", str(out), cwd=tmp_path)
+    res = _wganvo(
+        "infer",
+        "--model",
+        str(tiny_project / "model.pt"),
+        "--images",
+        os.fsencode(folder).decode("utf-8", "surrogateescape"),
+        "--crop",
+        str(CROP[0]),
+        str(CROP[1]),
+        "--out",
+        str(out),
+        cwd=tmp_path,
+    )
     assert res.returncode >= 0, f"killed by signal {-res.returncode}: {res.stderr[-2000:]!r}"
     if extra == 0:
         assert res.returncode == 0, res.stderr
@@ -217,7 +232,15 @@ def test_infer_on_hostile_folders(tiny_project, tmp_path, case):
 def test_infer_on_a_video_with_a_non_utf8_name_is_one_line(tiny_project, tmp_path):
     video = Path(os.fsencode(tmp_path).decode("utf-8", "surrogateescape")) / f"{BAD_NAME}.avi"
     video.write_bytes(b"not really a video")
-    res = _wganvo("infer", "--model", str(tiny_project / "model.pt"), "--video", str(video),
-                  "--out", str(tmp_path / "t.txt"), cwd=tmp_path)  # fmt: skip
+    res = _wganvo(
+        "infer",
+        "--model",
+        str(tiny_project / "model.pt"),
+        "--video",
+        str(video),
+        "--out",
+        str(tmp_path / "t.txt"),
+        cwd=tmp_path,
+    )
     assert res.returncode == 2, f"rc {res.returncode}: {res.stderr[-2000:]!r}"
     assert b"not UTF-8" in res.stderr

@@ -44,8 +44,9 @@ print("done", flush=True)
 def _kill_during(script: str, uri: str, delay: float) -> bool:
     """Run `script`, SIGKILL it `delay` s after it is ready; True when the kill landed before it was done."""
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
-    proc = subprocess.Popen([sys.executable, "-c", textwrap.dedent(script), uri], stdout=subprocess.PIPE,
-                            env=env, text=True)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-c", textwrap.dedent(script), uri], stdout=subprocess.PIPE, env=env, text=True
+    )
     assert proc.stdout.readline().strip() == "ready"
     time.sleep(delay)
     proc.send_signal(signal.SIGKILL)

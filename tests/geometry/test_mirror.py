@@ -43,9 +43,7 @@ def test_mirror_flips_tx_only():
 def test_mirror_is_an_involution_and_commutes_with_relative(rng):
     T_w = random_poses(rng, 6)
     np.testing.assert_allclose(mirror_pose(mirror_pose(T_w)), T_w, atol=1e-12)
-    np.testing.assert_allclose(
-        relative_poses(mirror_trajectory(T_w)), mirror_pose(relative_poses(T_w)), atol=1e-9
-    )
+    np.testing.assert_allclose(relative_poses(mirror_trajectory(T_w)), mirror_pose(relative_poses(T_w)), atol=1e-9)
 
 
 def test_paper_variant_trajectory_has_paper_relative_poses(rng):

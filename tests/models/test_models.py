@@ -74,8 +74,11 @@ def test_width_scales_channels_and_head():
     assert critic.features == 128 * 12
     assert critic.pose_head[0].out_features == 128
     assert [d.out_channels for d in _convs(Generator(ModelConfig(width=0.25)), torch.nn.ConvTranspose2d)] == [
-        64, 32, 16, 2,
-    ]  # fmt: skip
+        64,
+        32,
+        16,
+        2,
+    ]
 
 
 def test_parameter_groups_split_the_heads():

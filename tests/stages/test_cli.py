@@ -31,8 +31,15 @@ def test_a_data_stage_loads_only_what_it_uses(tmp_path):
 
     from wganvo.data.frames import write_frames
 
-    write_frames(tmp_path / "00.arrow", sequence="00", images=np.zeros((3, 96, 128), np.uint8), K=np.eye(3),
-                 native_size=(1241, 376), crop_box=(370, 0, 500, 375), poses=np.tile(np.eye(4), (3, 1, 1)))  # fmt: skip
+    write_frames(
+        tmp_path / "00.arrow",
+        sequence="00",
+        images=np.zeros((3, 96, 128), np.uint8),
+        K=np.eye(3),
+        native_size=(1241, 376),
+        crop_box=(370, 0, 500, 375),
+        poses=np.tile(np.eye(4), (3, 1, 1)),
+    )
     (tmp_path / "params.yaml").write_text("{}\n")  # every default
     code = (
         "import sys; from stages.cli import main\n"

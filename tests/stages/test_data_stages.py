@@ -45,8 +45,9 @@ def run(root, *args):
 
 
 def preprocess(root, seq="00"):
-    return run(root, "preprocess", "--raw", str(root / "raw"), "--sequence", seq,
-               "--out", str(root / f"frames/{seq}.arrow"))  # fmt: skip
+    return run(
+        root, "preprocess", "--raw", str(root / "raw"), "--sequence", seq, "--out", str(root / f"frames/{seq}.arrow")
+    )
 
 
 def features(root, seq="00"):
@@ -58,10 +59,22 @@ def triangulate(root, seq="00"):
     result = features(root, seq)
     if result.exit_code != 0:
         return result
-    return run(root, "triangulate", "--raw", str(root / "raw"), "--sequence", seq,
-               "--frames", str(root / f"frames/{seq}.arrow"), "--features", str(root / f"features/{seq}"),
-               "--out", str(root / f"points/{seq}.arrow"),
-               "--out-mirrored", str(root / f"points/{seq}m.arrow"))  # fmt: skip
+    return run(
+        root,
+        "triangulate",
+        "--raw",
+        str(root / "raw"),
+        "--sequence",
+        seq,
+        "--frames",
+        str(root / f"frames/{seq}.arrow"),
+        "--features",
+        str(root / f"features/{seq}"),
+        "--out",
+        str(root / f"points/{seq}.arrow"),
+        "--out-mirrored",
+        str(root / f"points/{seq}m.arrow"),
+    )
 
 
 def assert_one_line_error(result, *fragments):
@@ -101,8 +114,9 @@ def test_the_features_stage_names_a_bad_png_and_writes_nothing(project):
 
 def test_the_four_stages_write_their_tables(project):
     assert preprocess(project).exit_code == 0
-    result = run(project, "mirror", "--frames", str(project / "frames/00.arrow"),
-                 "--out", str(project / "frames/00m.arrow"))  # fmt: skip
+    result = run(
+        project, "mirror", "--frames", str(project / "frames/00.arrow"), "--out", str(project / "frames/00m.arrow")
+    )
     assert result.exit_code == 0, result.output
     result = triangulate(project)
     assert result.exit_code == 0, result.output
@@ -120,10 +134,23 @@ def test_bad_png_through_the_real_command_line(project):
     """The real command line: exit status and stderr as a user sees them."""
     (project / "raw/sequences/00/image_0/000001.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
     out = subprocess.run(
-        [sys.executable, "-m", "stages.cli", "preprocess", "--raw", str(project / "raw"), "--sequence", "00",
-         "--out", str(project / "frames/00.arrow"), "--params", str(project / "params.yaml")],
-        capture_output=True, text=True,
-    )  # fmt: skip
+        [
+            sys.executable,
+            "-m",
+            "stages.cli",
+            "preprocess",
+            "--raw",
+            str(project / "raw"),
+            "--sequence",
+            "00",
+            "--out",
+            str(project / "frames/00.arrow"),
+            "--params",
+            str(project / "params.yaml"),
+        ],
+        capture_output=True,
+        text=True,
+    )
     assert out.returncode == 2
     assert out.stderr.strip().splitlines()[-1].startswith("error: ")
     assert "000001.png: truncated PNG" in out.stderr
@@ -211,8 +238,9 @@ def test_a_failed_run_keeps_the_previous_table(project):
 def test_a_sequence_without_ground_truth(project):
     write_sequence(project / "raw", "11", n=2, poses=False)
     assert preprocess(project, "11").exit_code == 0
-    result = run(project, "mirror", "--frames", str(project / "frames/11.arrow"),
-                 "--out", str(project / "frames/11m.arrow"))  # fmt: skip
+    result = run(
+        project, "mirror", "--frames", str(project / "frames/11.arrow"), "--out", str(project / "frames/11m.arrow")
+    )
     assert result.exit_code == 0 and "no poses" in result.stderr
     assert open_frames(project / "frames/11m.arrow").poses is None
 

@@ -69,13 +69,30 @@ def test_synthetic_source_is_validated_and_repeatable(tmp_path):
     params = _params(tmp_path / "params.yaml", "source: kitti\nsynthetic: {workers: 1, frames: 9}")
     outs = [tmp_path / "a", tmp_path / "b"]
     for out in outs:
-        result = _run("--params", str(params), "--out", str(out), "--source", "synthetic",
-                      "--sequence", "05", "--frames", "2", "--seed", "7")
+        result = _run(
+            "--params",
+            str(params),
+            "--out",
+            str(out),
+            "--source",
+            "synthetic",
+            "--sequence",
+            "05",
+            "--frames",
+            "2",
+            "--seed",
+            "7",
+        )
         assert result.exit_code == 0, result.output
     files = sorted(p.relative_to(outs[0]) for p in outs[0].rglob("*") if p.is_file())
     assert [str(p) for p in files] == [
-        "poses/05.txt", "sequences/05/calib.txt", "sequences/05/image_0/000000.png", "sequences/05/image_0/000001.png",
-        "sequences/05/image_1/000000.png", "sequences/05/image_1/000001.png", "sequences/05/times.txt",
+        "poses/05.txt",
+        "sequences/05/calib.txt",
+        "sequences/05/image_0/000000.png",
+        "sequences/05/image_0/000001.png",
+        "sequences/05/image_1/000000.png",
+        "sequences/05/image_1/000001.png",
+        "sequences/05/times.txt",
     ]
     for rel in files:  # same seed, same bytes
         assert (outs[0] / rel).read_bytes() == (outs[1] / rel).read_bytes(), rel
@@ -162,14 +179,26 @@ def _p1_not_rectified(kitti: Path) -> str:
 
 BAD_PARAMS = {
     "unknown source": ("source: foo", [], "data.source: expected one of 'synthetic', 'kitti', 'local', got 'foo'"),
-    "unquoted id": ("source: local\nsequences: [08]", [],
-                    "data.sequences[0]: expected a quoted sequence id such as '08'"),
-    "unknown kitti id": ("source: kitti\nsequences: ['22']", [],
-                         "data.sequences: '22' is not a KITTI odometry sequence"),
-    "unknown local id": ("source: local\nsequences: ['00', '30']\nlocal: {root: /x}", [],
-                         "'30' is not a KITTI odometry"),
-    "not http": ("source: kitti\nsequences: ['00']\nkitti: {base_url: 'file:///srv/kitti'}", [],
-                 "data.kitti.base_url: expected an http:// or https:// URL, got 'file:///srv/kitti'"),
+    "unquoted id": (
+        "source: local\nsequences: [08]",
+        [],
+        "data.sequences[0]: expected a quoted sequence id such as '08'",
+    ),
+    "unknown kitti id": (
+        "source: kitti\nsequences: ['22']",
+        [],
+        "data.sequences: '22' is not a KITTI odometry sequence",
+    ),
+    "unknown local id": (
+        "source: local\nsequences: ['00', '30']\nlocal: {root: /x}",
+        [],
+        "'30' is not a KITTI odometry",
+    ),
+    "not http": (
+        "source: kitti\nsequences: ['00']\nkitti: {base_url: 'file:///srv/kitti'}",
+        [],
+        "data.kitti.base_url: expected an http:// or https:// URL, got 'file:///srv/kitti'",
+    ),
     "empty root": ("source: local\nsequences: ['00']", [], "data.local.root: empty"),
     "unknown camera": ("cameras: [image_9]", [], "data.cameras: unknown camera 'image_9'"),
     "synthetic colour": ("cameras: [image_0, image_2]", [], "the synthetic source renders image_0 and image_1 only"),
@@ -190,8 +219,16 @@ def test_bad_params_are_one_line_and_nothing_written(tmp_path, case):
     assert not out.exists()
 
 
-BREAKERS = [_truncate_png, _drop_p1, _short_poses, _remove_left_camera, _frame_gap, _mixed_sizes_in_a_camera,
-            _right_of_another_size, _p1_not_rectified]
+BREAKERS = [
+    _truncate_png,
+    _drop_p1,
+    _short_poses,
+    _remove_left_camera,
+    _frame_gap,
+    _mixed_sizes_in_a_camera,
+    _right_of_another_size,
+    _p1_not_rectified,
+]
 
 
 @pytest.mark.parametrize("breaker", BREAKERS, ids=[b.__name__.strip("_") for b in BREAKERS])
@@ -215,8 +252,10 @@ def test_a_partial_local_folder_is_accepted_with_one_line(tmp_path, kitti):
     result = _run("--params", str(_local_params(tmp_path, kitti)), "--out", str(out), "--max-frames", "2")
     assert result.exit_code == 0, result.output
     notes = [line for line in result.stderr.splitlines() if line.startswith("sequence ")]
-    assert notes == ["sequence 00: 2 frames (image_0); image_1 1 frames; cut to the frames present: times.txt 3 -> 2 "
-                     "lines, 00.txt 3 -> 2 lines"], result.stderr  # one line, whatever the terminal's width
+    assert notes == [
+        "sequence 00: 2 frames (image_0); image_1 1 frames; cut to the frames present: times.txt 3 -> 2 "
+        "lines, 00.txt 3 -> 2 lines"
+    ], result.stderr  # one line, whatever the terminal's width
     assert len(list((out / "sequences/00/image_0").iterdir())) == 2
     assert len(list((out / "sequences/00/image_1").iterdir())) == 1
     assert len((out / "poses/00.txt").read_text().splitlines()) == 2
@@ -236,15 +275,23 @@ def test_kitti_source_with_max_frames_fetches_only_those_frames(tmp_path):
     for cam in ("image_0", "image_1"):
         assert sorted(p.name for p in (out / "sequences/04" / cam).iterdir()) == ["000000.png", "000001.png"]
     assert len((out / "poses/04.txt").read_text().splitlines()) == 2
-    assert (out / "sequences/04/times.txt").read_text() == "".join((tree / "sequences/04/times.txt").read_text()
-                                                                   .splitlines(True)[:2])  # fmt: skip
+    assert (out / "sequences/04/times.txt").read_text() == "".join(
+        (tree / "sequences/04/times.txt").read_text().splitlines(True)[:2]
+    )
     spans = member_ranges(files["data_odometry_gray.zip"])
-    fetched = {name for s in cfg.log if s.path.endswith("gray.zip")
-               for name, (a, b) in spans.items() if a < s.end and s.start < b}  # fmt: skip
+    fetched = {
+        name
+        for s in cfg.log
+        if s.path.endswith("gray.zip")
+        for name, (a, b) in spans.items()
+        if a < s.end and s.start < b
+    }
     assert fetched == {f"dataset/sequences/04/{cam}/00000{k}.png" for cam in ("image_0", "image_1") for k in (0, 1)}
     notes = [line for line in result.stderr.splitlines() if line.startswith("sequence 04: ")]
-    assert notes == ["sequence 04: 2 frames (image_0); cut to the frames present: times.txt 5 -> 2 lines, 04.txt 5 -> "
-                     "2 lines"], result.stderr  # fmt: skip
+    assert notes == [
+        "sequence 04: 2 frames (image_0); cut to the frames present: times.txt 5 -> 2 lines, 04.txt 5 -> 2 lines"
+    ], result.stderr
+
 
 def test_kitti_http_errors_are_one_line(tmp_path):
     cfg = ServerConfig(files={}, status={"data_odometry_calib.zip": 403})

@@ -57,12 +57,17 @@ def project(tmp_path_factory):
     detect_sequence(root / "raw", "03", root / "features/03", FeaturesConfig(features=800, workers=1))
     torch.manual_seed(0)
     model_dir = root / "models" / "finetune" / "03" / "wganvo_L_beta" / "s0"
-    save_pose_model(model_dir / "model.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
-                    {"fold": "03", "run": "wganvo_L_beta", **provenance(root / "frames", ["00", "00m"])})  # fmt: skip
+    save_pose_model(
+        model_dir / "model.pt",
+        Critic(ModelConfig(width=0.125)),
+        ModelConfig(width=0.125),
+        {"fold": "03", "run": "wganvo_L_beta", **provenance(root / "frames", ["00", "00m"])},
+    )
     uri = f"sqlite:///{root / 'mlflow.db'}"
     experiment = tracking.init_store(uri, "wganvo")
-    tags = tracking.run_tags(stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta",
-                             params_hash="x", root=root)  # fmt: skip
+    tags = tracking.run_tags(
+        stage="finetune", fold="03", variant="wganvo", loss="L_beta", method="wganvo_L_beta", params_hash="x", root=root
+    )
     run = tracking.start_run(uri, experiment, "finetune wganvo_L_beta 03", tags)
     run.log_metrics({"pose_loss": 2.0}, 1)
     run.log_metrics({"pose_loss": 1.0}, 2)
@@ -103,10 +108,25 @@ def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
 
     root, uri = project
     model_dir = root / "models/finetune/03/wganvo_L_beta/s0"
-    res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
-                 "--mlflow-run", str(model_dir / "mlflow_run.json"), "--frames", str(root / "frames/03.arrow"),
-                 "--fold", "03", "--run", "wganvo_L_beta", "--seed", "0",
-                 "--out", str(root / "eval/03/wganvo_L_beta/s0"))  # fmt: skip
+    res = invoke(
+        root,
+        uri,
+        "evaluate",
+        "--model",
+        str(model_dir / "model.pt"),
+        "--mlflow-run",
+        str(model_dir / "mlflow_run.json"),
+        "--frames",
+        str(root / "frames/03.arrow"),
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--seed",
+        "0",
+        "--out",
+        str(root / "eval/03/wganvo_L_beta/s0"),
+    )
     assert res.exit_code == 0, res.output
     out = root / "eval/03/wganvo_L_beta/s0"
     assert read_poses(out / "trajectory.txt").shape == (40, 4, 4)
@@ -122,12 +142,36 @@ def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
     with monkeypatch.context() as patch:  # the baselines stage detects nothing: SIFT cannot even be created
         patch.setattr(cv2, "SIFT_create", _no_sift)
         patch.setattr(cv2.SIFT, "create", _no_sift)
-        res = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
-                     "--features", str(root / "features/03"), "--fold", "03",
-                     "--out", str(root / "eval/03/baselines"))  # fmt: skip
+        res = invoke(
+            root,
+            uri,
+            "baselines",
+            "--raw",
+            str(root / "raw"),
+            "--frames",
+            str(root / "frames"),
+            "--features",
+            str(root / "features/03"),
+            "--fold",
+            "03",
+            "--out",
+            str(root / "eval/03/baselines"),
+        )
         # the patch bites: without the tables the stage detects, and fails here
-        detecting = invoke(root, uri, "baselines", "--raw", str(root / "raw"), "--frames", str(root / "frames"),
-                           "--fold", "03", "--out", str(root / "eval/03/detecting"), "--no-track")  # fmt: skip
+        detecting = invoke(
+            root,
+            uri,
+            "baselines",
+            "--raw",
+            str(root / "raw"),
+            "--frames",
+            str(root / "frames"),
+            "--fold",
+            "03",
+            "--out",
+            str(root / "eval/03/detecting"),
+            "--no-track",
+        )
         assert isinstance(detecting.exception, AssertionError) and "SIFT created" in str(detecting.exception)
     assert res.exit_code == 0, res.output
     bl = json.loads((root / "eval/03/baselines/metrics.json").read_text())
@@ -137,10 +181,25 @@ def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
     assert bl["classical_stereo"]["t_rel"] < 2.0  # metric scale, unaligned
     assert bl_info["classical_mono"]["reported"] == "sim3"
     assert {p.name for p in (root / "eval/03/baselines/series").iterdir()} == {
-        "ground_truth.csv", "constant_motion.csv", "classical_mono.csv", "classical_stereo.csv"}  # fmt: skip
+        "ground_truth.csv",
+        "constant_motion.csv",
+        "classical_mono.csv",
+        "classical_stereo.csv",
+    }
 
-    res = invoke(root, uri, "report", "--eval", str(root / "eval"), "--gt", str(root / "raw/poses"),
-                 "--models", str(root / "models"), "--out", str(root / "reports"))  # fmt: skip
+    res = invoke(
+        root,
+        uri,
+        "report",
+        "--eval",
+        str(root / "eval"),
+        "--gt",
+        str(root / "raw/poses"),
+        "--models",
+        str(root / "models"),
+        "--out",
+        str(root / "reports"),
+    )
     assert res.exit_code == 0, res.output
     summary = json.loads((root / "reports/summary.json").read_text())
     assert set(summary["folds"]["03"]) == {"wganvo_L_beta", "constant_motion", "classical_mono", "classical_stereo"}
@@ -166,7 +225,11 @@ def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
     assert "evaluation/trajectory.txt" in artifacts and "evaluation/metrics.json" in artifacts
     scored = client.search_runs([experiment], "tags.scored = 'true' and tags.fold = '03'")
     assert sorted(r.info.run_name for r in scored) == [
-        "03/classical_mono", "03/classical_stereo", "03/constant_motion", "03/wganvo_L_beta/s0/evaluate"]  # fmt: skip
+        "03/classical_mono",
+        "03/classical_stereo",
+        "03/constant_motion",
+        "03/wganvo_L_beta/s0/evaluate",
+    ]
     for r in scored:
         assert "t_rel" in r.data.metrics and r.info.status == "FINISHED" and "mlflow.parentRunId" not in r.data.tags
         assert r.info.end_time - r.info.start_time > 100  # ms: opened when the stage started
@@ -178,9 +241,21 @@ def test_evaluate_baselines_report_and_mlflow(project, monkeypatch):
 def test_evaluate_refuses_another_folds_frames(project):
     root, uri = project
     model_dir = root / "models/finetune/03/wganvo_L_beta/s0"
-    res = invoke(root, uri, "evaluate", "--model", str(model_dir / "model.pt"),
-                 "--frames", str(root / "frames/00.arrow"), "--fold", "03", "--run", "wganvo_L_beta",
-                 "--out", str(root / "eval/bad"))  # fmt: skip
+    res = invoke(
+        root,
+        uri,
+        "evaluate",
+        "--model",
+        str(model_dir / "model.pt"),
+        "--frames",
+        str(root / "frames/00.arrow"),
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--out",
+        str(root / "eval/bad"),
+    )
     assert_one_line_error(res, "frames/00.arrow", "sequence 00", "--fold is 03")
     assert not (root / "eval/bad").exists()
 
@@ -198,11 +273,28 @@ def test_evaluate_refuses_a_model_that_saw_the_held_out_sequence(project, tmp_pa
         identity = {**identity, "name": "01 frames", "sha256": "0" * 64}  # named 01, metadata says 03
     else:
         identity = {**identity, "name": "01 frames", "sequence": "01"}  # relabelled, same bytes
-    save_pose_model(tmp_path / "leaky.pt", Critic(ModelConfig(width=0.125)), ModelConfig(width=0.125),
-                    {"fold": "03", "run": "wganvo_L_beta", "tables": [identity], "frame_digests": ""})  # fmt: skip
+    save_pose_model(
+        tmp_path / "leaky.pt",
+        Critic(ModelConfig(width=0.125)),
+        ModelConfig(width=0.125),
+        {"fold": "03", "run": "wganvo_L_beta", "tables": [identity], "frame_digests": ""},
+    )
     frames = str(root / "frames/03.arrow")
-    res = invoke(root, uri, "evaluate", "--model", str(tmp_path / "leaky.pt"), "--frames", frames,
-                 "--fold", "03", "--run", "wganvo_L_beta", "--out", str(tmp_path / "eval"))  # fmt: skip
+    res = invoke(
+        root,
+        uri,
+        "evaluate",
+        "--model",
+        str(tmp_path / "leaky.pt"),
+        "--frames",
+        frames,
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--out",
+        str(tmp_path / "eval"),
+    )
     assert_one_line_error(res, "leaky.pt: trained on 01 frames", "would measure training data")
     assert not (tmp_path / "eval").exists()
 
@@ -213,8 +305,9 @@ def test_infer_on_a_folder_and_a_video(project, tmp_path):
     crop = ["--crop", str(CROP[0]), str(CROP[1])]
     frames = str(root / "raw/sequences/03/image_0")
     plot = ["--plot", str(tmp_path / "a.png")]
-    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", frames,
-                                   "--out", str(tmp_path / "a.txt"), *plot, *crop])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["infer", "--model", str(model), "--images", frames, "--out", str(tmp_path / "a.txt"), *plot, *crop]
+    )
     assert res.exit_code == 0, res.output
     assert "frames/s" in res.stdout
     folder_poses = read_poses(tmp_path / "a.txt")
@@ -228,8 +321,9 @@ def test_infer_on_a_folder_and_a_video(project, tmp_path):
     for path in sorted((root / "raw/sequences/03/image_0").glob("*.png")):
         writer.write(cv2.cvtColor(cv2.imread(str(path), cv2.IMREAD_GRAYSCALE), cv2.COLOR_GRAY2BGR))
     writer.release()
-    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--video", str(video),
-                                   "--out", str(tmp_path / "b.txt"), *crop])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["infer", "--model", str(model), "--video", str(video), "--out", str(tmp_path / "b.txt"), *crop]
+    )
     assert res.exit_code == 0, res.output
     np.testing.assert_allclose(read_poses(tmp_path / "b.txt"), folder_poses, atol=1e-6)
 
@@ -237,16 +331,39 @@ def test_infer_on_a_folder_and_a_video(project, tmp_path):
 def test_infer_bad_input(project, tmp_path):
     root, _ = project
     model = root / "models/finetune/03/wganvo_L_beta/s0/model.pt"
-    both = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(tmp_path),
-                                    "--video", str(tmp_path / "x.mp4"), "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    both = CliRunner().invoke(
+        app,
+        [
+            "infer",
+            "--model",
+            str(model),
+            "--images",
+            str(tmp_path),
+            "--video",
+            str(tmp_path / "x.mp4"),
+            "--out",
+            str(tmp_path / "t.txt"),
+        ],
+    )
     assert_one_line_error(both, "exactly one of --images")
-    big = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(root / "raw/sequences/03/image_0"),
-                                   "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    big = CliRunner().invoke(
+        app,
+        [
+            "infer",
+            "--model",
+            str(model),
+            "--images",
+            str(root / "raw/sequences/03/image_0"),
+            "--out",
+            str(tmp_path / "t.txt"),
+        ],
+    )
     assert_one_line_error(big, "crop 500x375", "smaller --crop")
     not_a_model = tmp_path / "junk.pt"
     not_a_model.write_bytes(b"junk")
-    junk = CliRunner().invoke(app, ["infer", "--model", str(not_a_model), "--images", str(tmp_path),
-                                    "--out", str(tmp_path / "t.txt")])  # fmt: skip
+    junk = CliRunner().invoke(
+        app, ["infer", "--model", str(not_a_model), "--images", str(tmp_path), "--out", str(tmp_path / "t.txt")]
+    )
     assert_one_line_error(junk, "junk.pt")
     assert not (tmp_path / "t.txt").exists()
 
@@ -258,8 +375,9 @@ def test_infer_on_real_kitti_frames_with_the_default_crop(project, shared_kitti,
     frames.mkdir()
     for src in sorted((shared_kitti / "sequences/00/image_0").glob("*.png"))[:5]:
         (frames / src.name).symlink_to(src)
-    res = CliRunner().invoke(app, ["infer", "--model", str(model), "--images", str(frames),
-                                   "--out", str(tmp_path / "k.txt")])  # fmt: skip
+    res = CliRunner().invoke(
+        app, ["infer", "--model", str(model), "--images", str(frames), "--out", str(tmp_path / "k.txt")]
+    )
     assert res.exit_code == 0, res.output
     assert read_poses(tmp_path / "k.txt").shape == (5, 4, 4)
     assert "1241x376, crop 500x375 at (370, 0)" in " ".join(res.stderr.split())

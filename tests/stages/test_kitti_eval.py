@@ -28,8 +28,20 @@ def test_json_shape_and_plots(dirs, tmp_path):
     out = tmp_path / "scores.json"
     plots = tmp_path / "plots"
     result = CliRunner().invoke(
-        app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--align", "sim3", "--json", str(out),
-              "--plots", str(plots)]
+        app,
+        [
+            "kitti-eval",
+            "--gt",
+            str(gt),
+            "--est",
+            str(est),
+            "--align",
+            "sim3",
+            "--json",
+            str(out),
+            "--plots",
+            str(plots),
+        ],
     )
     assert result.exit_code == 0, result.output
     doc = json.loads(out.read_text())
@@ -42,7 +54,10 @@ def test_json_shape_and_plots(dirs, tmp_path):
     assert list(doc["pooled"]) == ["t_rel", "r_rel", "segments"]
     assert doc["pooled"]["segments"] == sum(e["segments"] for e in doc["sequences"].values())
     assert sorted(p.name for p in plots.iterdir()) == [
-        "03_errors.png", "03_trajectory.png", "05_errors.png", "05_trajectory.png"
+        "03_errors.png",
+        "03_trajectory.png",
+        "05_errors.png",
+        "05_trajectory.png",
     ]
     assert "pooled" in result.output
 
@@ -50,17 +65,29 @@ def test_json_shape_and_plots(dirs, tmp_path):
 def test_seq_option_selects(dirs, tmp_path):
     gt, est = dirs
     out = tmp_path / "s.json"
-    result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "05",
-                                      "--json", str(out)])
+    result = CliRunner().invoke(
+        app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "05", "--json", str(out)]
+    )
     assert result.exit_code == 0, result.output
     assert list(json.loads(out.read_text())["sequences"]) == ["05"]
 
 
 def test_reproduces_published_figures(shared_kitti, tmp_path):
     out = tmp_path / "a.json"
-    result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(shared_kitti / "poses"), "--est",
-                                      str(shared_kitti / "trajectories" / "a"), "--align", "sim3",
-                                      "--json", str(out)])
+    result = CliRunner().invoke(
+        app,
+        [
+            "kitti-eval",
+            "--gt",
+            str(shared_kitti / "poses"),
+            "--est",
+            str(shared_kitti / "trajectories" / "a"),
+            "--align",
+            "sim3",
+            "--json",
+            str(out),
+        ],
+    )
     assert result.exit_code == 0, result.output
     seqs = json.loads(out.read_text())["sequences"]
     assert f"{seqs['09']['t_rel']:.10g}" == "2.884112511"
@@ -87,8 +114,7 @@ def test_bad_input_one_line_exit_2(dirs, tmp_path, corrupt, match):
     gt, est = dirs
     corrupt(est / "05.txt")
     out = tmp_path / "never.json"
-    proc = run_cli("kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "03", "--seq", "05",
-                   "--json", str(out))
+    proc = run_cli("kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "03", "--seq", "05", "--json", str(out))
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr

@@ -61,8 +61,9 @@ def env(project, tmp_path) -> dict[str, str]:
 
 
 def wganvo(*args: str, cwd: Path, env: dict[str, str], check: bool = True) -> subprocess.CompletedProcess:
-    proc = subprocess.run([sys.executable, "-m", "stages.cli", *args], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=300)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-m", "stages.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
+    )
     if check:
         assert proc.returncode == 0, proc.stderr[-3000:]
     return proc
@@ -70,17 +71,42 @@ def wganvo(*args: str, cwd: Path, env: dict[str, str], check: bool = True) -> su
 
 def finetune_args(run: str, out: Path, *extra: str) -> list[str]:
     return [
-        "finetune", "--fold", "03", "--run", run, "--frames", "data/frames", "--points", "data/points",
-        "--model", str(out / "model.pt"), "--run-info", str(out / "mlflow_run.json"),
-        "--checkpoints", str(out / "checkpoints"), *extra,
-    ]  # fmt: skip
+        "finetune",
+        "--fold",
+        "03",
+        "--run",
+        run,
+        "--frames",
+        "data/frames",
+        "--points",
+        "data/points",
+        "--model",
+        str(out / "model.pt"),
+        "--run-info",
+        str(out / "mlflow_run.json"),
+        "--checkpoints",
+        str(out / "checkpoints"),
+        *extra,
+    ]
 
 
 def test_pretrain_then_finetune(project, env):
     out = project / "models" / "pretrain" / "03"
-    proc = wganvo("pretrain", "--fold", "03", "--frames", "data/frames", "--model", str(out / "gan.pt"),
-                  "--checkpoints", str(out / "checkpoints"), "--samples", str(out / "samples.png"),
-                  cwd=project, env=env)  # fmt: skip
+    proc = wganvo(
+        "pretrain",
+        "--fold",
+        "03",
+        "--frames",
+        "data/frames",
+        "--model",
+        str(out / "gan.pt"),
+        "--checkpoints",
+        str(out / "checkpoints"),
+        "--samples",
+        str(out / "samples.png"),
+        cwd=project,
+        env=env,
+    )
     assert "pretrain 03: 4 iterations" in proc.stderr
     assert load_gan(out / "gan.pt")[3]["step"] == 4 and (out / "samples.png").stat().st_size > 0
     ft = project / "models" / "finetune" / "03" / "wganvo_L_p"
@@ -98,8 +124,13 @@ def test_sigkill_then_restart_reaches_the_same_weights(project, env, tmp_path):
     wganvo(*finetune_args(run, straight), cwd=project, env=env)
 
     killed = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "stages.cli", *finetune_args(run, killed)], cwd=project,
-                            env=env, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)  # fmt: skip
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "stages.cli", *finetune_args(run, killed)],
+        cwd=project,
+        env=env,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     deadline = time.monotonic() + 240
     while not (killed / "checkpoints" / "step_0000010.pt").exists():
         assert proc.poll() is None, "the run ended before it could be killed"
@@ -169,8 +200,11 @@ def test_train_processes_relaunch_under_torchrun_and_repeat_bit_for_bit(project,
     weights = []
     for name in ("first", "again"):
         out = tmp_path / name
-        proc = wganvo(*finetune_args("simultaneous_L_beta", out, "--iterations", "10", "--params", str(params)),
-                      cwd=project, env=env)  # fmt: skip
+        proc = wganvo(
+            *finetune_args("simultaneous_L_beta", out, "--iterations", "10", "--params", str(params)),
+            cwd=project,
+            env=env,
+        )
         assert "2 processes of 1 thread" in proc.stderr and "simultaneous_L_beta: 10 iterations" in proc.stderr
         model, meta = load_pose_model(out / "model.pt")
         assert meta["step"] == 10

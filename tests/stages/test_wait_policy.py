@@ -59,8 +59,9 @@ def environment_at_torch_import(cwd: Path, body: str, *args: str) -> dict[str, s
     env["MLFLOW_TRACKING_URI"] = f"sqlite:///{cwd / 'mlflow.db'}"
     env["SPY_OUT"] = str(cwd / "spy.json")
     code = f"KEYS = {KEYS!r}\n{SPY}\n{body}"
-    proc = subprocess.run([sys.executable, "-c", code, *args], cwd=cwd, env=env, capture_output=True, text=True,
-                          timeout=120)  # fmt: skip
+    proc = subprocess.run(
+        [sys.executable, "-c", code, *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=120
+    )
     assert (cwd / "spy.json").is_file(), f"torch never loaded (exit {proc.returncode}): {proc.stderr[-2000:]}"
     return json.loads((cwd / "spy.json").read_text())
 
@@ -91,12 +92,49 @@ def report_inputs(root: Path) -> None:
 
 COMMANDS = {
     "pretrain": ["pretrain", "--fold", "03", "--frames", "frames", "--model", "gan.pt", "--checkpoints", "ck"],
-    "finetune": ["finetune", "--fold", "03", "--run", "wganvo_L_beta", "--frames", "frames", "--model", "model.pt",
-                 "--run-info", "run.json", "--checkpoints", "ck"],  # fmt: skip
-    "evaluate": ["evaluate", "--model", "model.pt", "--frames", "03.arrow", "--out", "eval", "--fold", "03",
-                 "--run", "wganvo_L_beta"],  # fmt: skip
-    "cross_evaluate": ["evaluate", "--model", "model.pt", "--frames", "05.arrow", "--out", "eval", "--fold", "03",
-                       "--run", "wganvo_L_beta", "--cross", "05"],  # fmt: skip
+    "finetune": [
+        "finetune",
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--frames",
+        "frames",
+        "--model",
+        "model.pt",
+        "--run-info",
+        "run.json",
+        "--checkpoints",
+        "ck",
+    ],
+    "evaluate": [
+        "evaluate",
+        "--model",
+        "model.pt",
+        "--frames",
+        "03.arrow",
+        "--out",
+        "eval",
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+    ],
+    "cross_evaluate": [
+        "evaluate",
+        "--model",
+        "model.pt",
+        "--frames",
+        "05.arrow",
+        "--out",
+        "eval",
+        "--fold",
+        "03",
+        "--run",
+        "wganvo_L_beta",
+        "--cross",
+        "05",
+    ],
     "infer": ["infer", "--model", "model.pt", "--out", "trajectory.txt", "--images", "."],
     "report": ["report", "--eval", "eval", "--gt", "poses", "--models", "models", "--out", "reports"],
 }

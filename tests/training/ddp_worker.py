@@ -44,8 +44,10 @@ def main() -> None:
             raise KeyboardInterrupt  # both ranks stop after the same step
 
     try:
-        train(tiny_job(world, out / "interrupted", "only_vo_L_beta", finetune=with_steps(ft, only_vo_L_beta=40)),
-              progress=stop_at_20)  # fmt: skip
+        train(
+            tiny_job(world, out / "interrupted", "only_vo_L_beta", finetune=with_steps(ft, only_vo_L_beta=40)),
+            progress=stop_at_20,
+        )
     except KeyboardInterrupt:
         pass
     for name, result in results.items():

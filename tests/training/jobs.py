@@ -18,9 +18,13 @@ def tiny_configs(**overrides):
     pretrain = PretrainConfig(iterations=4, checkpoint_every=2, log_every=1, sample_every=2, samples=4)
     finetune = FinetuneConfig(
         iterations={"wganvo_L_beta": 12, "only_vo_L_beta": 12, "simultaneous_L_beta": 6, "wganvo_L_p": 12},
-        checkpoint_every=4, log_every=2,
-        sample_every=3, lr=3e-4, reverse_pairs=0.0, lr_decay=False,
-    )  # fmt: skip
+        checkpoint_every=4,
+        log_every=2,
+        sample_every=3,
+        lr=3e-4,
+        reverse_pairs=0.0,
+        lr_decay=False,
+    )
     tracking = TrackingConfig()
     out = {"model": model, "train": train, "pretrain": pretrain, "finetune": finetune, "tracking": tracking}
     out.update(overrides)
@@ -55,7 +59,16 @@ def tiny_job(
         curves=out / "curves",
     )
     return TrainJob(
-        fold=fold, run=run, data=TrainData(frames, pts if points else None, SEQUENCES), out=outputs,
-        model=cfg["model"], train=cfg["train"], pretrain=cfg["pretrain"], finetune=cfg["finetune"],
-        tracking=cfg["tracking"], pretrained=pretrained, resume=resume, fresh=fresh,
-    )  # fmt: skip
+        fold=fold,
+        run=run,
+        data=TrainData(frames, pts if points else None, SEQUENCES),
+        out=outputs,
+        model=cfg["model"],
+        train=cfg["train"],
+        pretrain=cfg["pretrain"],
+        finetune=cfg["finetune"],
+        tracking=cfg["tracking"],
+        pretrained=pretrained,
+        resume=resume,
+        fresh=fresh,
+    )

@@ -24,8 +24,9 @@ def _batch() -> Batch:
     label = torch.tensor(pose_to_label(np.stack([T, np.eye(4)])), dtype=torch.float32)
     x = torch.stack([torch.stack([torch.full((96, 128), -0.5), torch.full((96, 128), 0.5)])] * 2)
     points = torch.tensor([[[1.0, 0.5, 12.0], [-2.0, 0.0, 20.0]]] * 2)
-    return Batch(x=x, t=label[:, :3], q=label[:, 3:], K=K.expand(2, 3, 3), points=points,
-                 mask=torch.ones(2, 2, dtype=torch.bool))  # fmt: skip
+    return Batch(
+        x=x, t=label[:, :3], q=label[:, 3:], K=K.expand(2, 3, 3), points=points, mask=torch.ones(2, 2, dtype=torch.bool)
+    )
 
 
 def test_reversed_pair_has_swapped_frames_and_the_inverse_motion():

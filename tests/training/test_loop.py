@@ -35,8 +35,16 @@ def test_window_means_and_checkpoint_cadence(world, tmp_path):
     state = _state(world)
     logger = MemoryLogger()
     schedule = Schedule(total=7, log_every=3, checkpoint_every=5)
-    run_loop(lambda step: {"loss": torch.tensor(float(step))}, state, schedule, CTX, tmp_path, logger, "test",
-             sample_fn=lambda: np.zeros((4, 4), np.uint8))  # fmt: skip
+    run_loop(
+        lambda step: {"loss": torch.tensor(float(step))},
+        state,
+        schedule,
+        CTX,
+        tmp_path,
+        logger,
+        "test",
+        sample_fn=lambda: np.zeros((4, 4), np.uint8),
+    )
     assert [s for s, _ in logger.metrics] == [3, 6, 7]
     assert logger.series("loss") == [2.0, 5.0, 7.0]  # means over steps 1-3, 4-6, 7
     assert [s for s, _ in list_checkpoints(tmp_path)] == [5, 7]  # every 5 and the last step
@@ -50,8 +58,15 @@ def test_nan_names_its_step_and_no_later_checkpoint_is_written(world, tmp_path):
         return {"critic_loss": torch.tensor(math.nan if step == 7 else 1.0), "other": torch.tensor(0.0)}
 
     with pytest.raises(TrainingError) as e:
-        run_loop(step_fn, state, Schedule(total=20, log_every=10, checkpoint_every=5), CTX, tmp_path,
-                 MemoryLogger(), "pretrain")  # fmt: skip
+        run_loop(
+            step_fn,
+            state,
+            Schedule(total=20, log_every=10, checkpoint_every=5),
+            CTX,
+            tmp_path,
+            MemoryLogger(),
+            "pretrain",
+        )
     message = str(e.value)
     assert message.startswith("pretrain: critic_loss is nan at step 7; training stopped (the last good checkpoint is")
     assert message.endswith("step_0000005.pt)")

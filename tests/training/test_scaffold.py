@@ -65,8 +65,12 @@ def test_only_vo_learns_the_pose(world, tmp_path, store):
     assert len(losses) == 10
     assert losses[-1] < 0.8 * losses[0]
     info = json.loads((out / "mlflow_run.json").read_text())
-    assert info == {"run_id": result.run_id, "experiment_id": info["experiment_id"], "tracking_uri": store,
-                    "model_uri": info["model_uri"]}  # fmt: skip
+    assert info == {
+        "run_id": result.run_id,
+        "experiment_id": info["experiment_id"],
+        "tracking_uri": store,
+        "model_uri": info["model_uri"],
+    }
     # The pose model is an MLflow model: pairs in, poses out, through the project's own loader.
     import mlflow
 
@@ -89,8 +93,12 @@ def test_every_variant_runs(world, tmp_path, store, pretrained):
         _, meta = load_pose_model(out / "model.pt")
         assert meta["run"] == run
         tags = MlflowClient(store).get_run(result.run_id).data.tags
-        assert (tags["variant"], tags["loss"], tags["method"], tags["stage"]) == (*run.rsplit("_L_", 1)[:1],
-            "L_" + run.rsplit("_L_", 1)[1], run, "finetune")  # fmt: skip
+        assert (tags["variant"], tags["loss"], tags["method"], tags["stage"]) == (
+            *run.rsplit("_L_", 1)[:1],
+            "L_" + run.rsplit("_L_", 1)[1],
+            run,
+            "finetune",
+        )
     client = MlflowClient(store)
     assert client.get_metric_history(result.run_id, "generator_loss")  # adversarial in the same run
     assert client.get_metric_history(result.run_id, "pose_loss")
@@ -196,8 +204,7 @@ def test_l_p_without_points_is_refused(world, tmp_path, store):
 def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store, pretrained):
     cfg = tiny_configs()
     with pytest.raises(ConfigError, match=r"pretrained with a different model config: model.width \(0.125 -> 0.25\)"):
-        _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pretrained,
-                  model=replace(cfg["model"], width=0.25))  # fmt: skip
+        _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pretrained, model=replace(cfg["model"], width=0.25))
 
 
 def test_speed_switches_train_the_same_network(world, tmp_path, store):
@@ -206,8 +213,13 @@ def test_speed_switches_train_the_same_network(world, tmp_path, store):
     ~15 s to compile on the CPU, so it is not run here)."""
     base = tiny_configs()["train"]
     _, plain = _finetune(world, tmp_path, "simultaneous_L_beta", "plain")
-    _, fast = _finetune(world, tmp_path, "simultaneous_L_beta", "fast",
-                        train=replace(base, channels_last=True, prefetch=2, fused_adam=True))  # fmt: skip
+    _, fast = _finetune(
+        world,
+        tmp_path,
+        "simultaneous_L_beta",
+        "fast",
+        train=replace(base, channels_last=True, prefetch=2, fused_adam=True),
+    )
     assert fast.metrics["pose_loss"] == pytest.approx(plain.metrics["pose_loss"], rel=1e-4)
     if native_bf16(torch.device("cpu")):
         _, half = _finetune(world, tmp_path, "simultaneous_L_beta", "bf16", train=replace(base, bf16=True))

@@ -71,8 +71,15 @@ def make_world(
         rng = np.random.default_rng([seed, int(s)])
         poses, speed, yaw = drive(frames, rng)
         images = frames_of(speed, yaw, rng)
-        write_frames(frames_dir / f"{s}.arrow", sequence=s, images=images, K=K, native_size=(W, H),
-                     crop_box=(0, 0, W, H), poses=poses)  # fmt: skip
+        write_frames(
+            frames_dir / f"{s}.arrow",
+            sequence=s,
+            images=images,
+            K=K,
+            native_size=(W, H),
+            crop_box=(0, 0, W, H),
+            poses=poses,
+        )
         mirror_table(frames_dir / f"{s}.arrow", frames_dir / f"{s}m.arrow")
         pts = points_of(frames, rng)
         write_points(points_dir / f"{s}.arrow", sequence=s, points=pts)

@@ -97,7 +97,10 @@ def _archives_for(sequences: Sequence[str], cameras: Sequence[str]) -> list[str]
 
 
 def choose_members(
-    archive: str, members: Sequence[ZipMember], sequences: Sequence[str], cameras: Sequence[str],
+    archive: str,
+    members: Sequence[ZipMember],
+    sequences: Sequence[str],
+    cameras: Sequence[str],
     max_frames: int = 0,
 ) -> list[ZipMember]:
     """The members of `archive` that the chosen sequences and cameras need (with `max_frames` > 0,
@@ -286,8 +289,13 @@ def _fetch_archive(plan: ArchivePlan, kitti: KittiPlan, progress: ProgressFn | N
                 progress(n)
 
         for run in _runs(plan.members, cache, plan.name):
-            retry(functools.partial(_fetch_run, plan, run, cache, counted), plan.url, kitti.retries, kitti.backoff,
-                  position=lambda: done[0])
+            retry(
+                functools.partial(_fetch_run, plan, run, cache, counted),
+                plan.url,
+                kitti.retries,
+                kitti.backoff,
+                position=lambda: done[0],
+            )
         return
     # Whole-archive fallback: download (resumably), then read the archive from disk.
     whole = cache / plan.name
@@ -296,8 +304,13 @@ def _fetch_archive(plan: ArchivePlan, kitti: KittiPlan, progress: ProgressFn | N
     if not whole.is_file():
         whole.parent.mkdir(parents=True, exist_ok=True)
         part = _part(whole)
-        retry(lambda: download_file(plan.remote, whole, progress), plan.url, kitti.retries, kitti.backoff,
-              position=lambda: part.stat().st_size if part.exists() else 0)
+        retry(
+            lambda: download_file(plan.remote, whole, progress),
+            plan.url,
+            kitti.retries,
+            kitti.backoff,
+            position=lambda: part.stat().st_size if part.exists() else 0,
+        )
     size = whole.stat().st_size
     with open(whole, "rb") as f:
 
@@ -355,4 +368,3 @@ def fetch_kitti(plan: KittiPlan, out: str | os.PathLike[str], progress: Progress
                     placed.unlink()
         validate_tree(tmp, plan.sequences, plan.cameras, with_poses)
     return notes
-

@@ -84,7 +84,8 @@ def detect(
     if b - a < 2 or d - c < 2:
         return Features.empty()
     sift = cv2.SIFT_create(  # type: ignore[attr-defined]  # missing from OpenCV's stubs
-        nfeatures=opts.features, enable_precise_upscale=opts.precise_upscale)
+        nfeatures=opts.features, enable_precise_upscale=opts.precise_upscale
+    )
     keypoints, desc = sift.detectAndCompute(image[c:d, a:b], None)
     if desc is None or not keypoints:
         return Features.empty()

@@ -142,8 +142,9 @@ def verify_checksum(meta: Mapping[str, Any], path: Path, *arrays: np.ndarray | N
     """A one-line DataError when the table's content does not match the checksum it was written with."""
     expected = meta.get("checksum")
     if not isinstance(expected, str):
-        raise DataError(f"{path}: no content checksum in its metadata (edited, or not written by wganvo; "
-                        "run its stage again)")
+        raise DataError(
+            f"{path}: no content checksum in its metadata (edited, or not written by wganvo; run its stage again)"
+        )
     if content_digest(*arrays) != expected:
         raise DataError(f"{path}: its content does not match its checksum (the file is corrupt; run its stage again)")
 

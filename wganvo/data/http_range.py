@@ -29,7 +29,6 @@ TRANSIENT_STATUS = frozenset({408, 425, 429, 500, 502, 503, 504})
 USER_AGENT = "wganvo-download/0.1"
 
 
-
 class TransientError(Exception):
     """A network failure worth retrying (connection dropped, timeout, 5xx, 429)."""
 

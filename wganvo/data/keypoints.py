@@ -129,15 +129,17 @@ def features_batch(
     )
     binary = pa.Array.from_buffers(pa.binary(DESCRIPTOR_SIZE), len(descriptors), [None, pa.py_buffer(descriptors)])
     desc_col = pa.ListArray.from_arrays(offsets_arr, binary)
-    columns = [primitive_array(frames, pa.int32()), points_col, desc_col,
-               primitive_array(np.asarray(seconds, np.float64), pa.float64())]  # fmt: skip
+    columns = [
+        primitive_array(frames, pa.int32()),
+        points_col,
+        desc_col,
+        primitive_array(np.asarray(seconds, np.float64), pa.float64()),
+    ]
     batch = pa.record_batch(columns, names=["frame", "points", "descriptors", "seconds"])
     return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
 
 
-def open_features(
-    path: str | os.PathLike[str], sequence: str | None = None, camera: str | None = None
-) -> FeatureTable:
+def open_features(path: str | os.PathLike[str], sequence: str | None = None, camera: str | None = None) -> FeatureTable:
     """Open a features table (zero-copy); with `sequence` / `camera`, a DataError unless it holds those."""
     path = Path(path)
     batch, meta = open_ipc(path, "features")
@@ -145,8 +147,12 @@ def open_features(
     missing = [k for k in keys if k not in meta]
     if missing or meta["format"] != FORMAT:
         raise DataError(f"{path}: not a wganvo features table (metadata lacks {', '.join(missing) or 'its format'})")
-    expected = [("frame", pa.int32()), ("points", POINTS_TYPE), ("descriptors", DESCRIPTORS_TYPE),
-                ("seconds", pa.float64())]  # fmt: skip
+    expected = [
+        ("frame", pa.int32()),
+        ("points", POINTS_TYPE),
+        ("descriptors", DESCRIPTORS_TYPE),
+        ("seconds", pa.float64()),
+    ]
     got = [(f.name, f.type) for f in batch.schema]
     if got != expected:
         raise DataError(f"{path}: expected columns {expected}, got {got}")
@@ -164,8 +170,17 @@ def open_features(
     descriptors = descriptors.reshape(-1, DESCRIPTOR_SIZE)
     frames = primitive_view(frame, np.int32)
     verify_checksum(meta, path, frames, offsets, points, descriptors)
-    table = FeatureTable(path, str(meta["sequence"]), str(meta["camera"]), frames, offsets, points, descriptors,
-                         primitive_view(secs, np.float64), meta)  # fmt: skip
+    table = FeatureTable(
+        path,
+        str(meta["sequence"]),
+        str(meta["camera"]),
+        frames,
+        offsets,
+        points,
+        descriptors,
+        primitive_view(secs, np.float64),
+        meta,
+    )
     for key, want, have in (("sequence", sequence, table.sequence), ("camera", camera, table.camera)):
         if want is not None and want != have:
             raise DataError(f"{path}: holds {key} {have}, expected {want}")

@@ -80,9 +80,7 @@ def read_pose_file(path: str | os.PathLike[str], check_rotation: bool = True, li
             break
         n = len(tokens)
         if n not in (12, 13):
-            raise DataError(
-                f"{where(path, lineno)}: expected 12 numbers (or 13 with a leading frame index), got {n}"
-            )
+            raise DataError(f"{where(path, lineno)}: expected 12 numbers (or 13 with a leading frame index), got {n}")
         if width is None:
             width = n
         elif n != width:
@@ -155,8 +153,9 @@ def write_poses(
 class Calibration(Mapping[str, np.ndarray]):
     """calib.txt by key: 3x4 float64 matrices. An absent key is absent (a clear error), never zero."""
 
-    def __init__(self, matrices: Mapping[str, np.ndarray], path: Path | None = None,
-                 lines: Mapping[str, int] | None = None):  # fmt: skip
+    def __init__(
+        self, matrices: Mapping[str, np.ndarray], path: Path | None = None, lines: Mapping[str, int] | None = None
+    ):
         self._m = dict(matrices)
         self.path = path
         self.lines = dict(lines or {})  # key -> its 1-based line in the file
@@ -382,8 +381,10 @@ class KittiSequence:
     def partial_note(self) -> str | None:
         """One line saying what of the folder was cut to the frames present, or None if nothing was."""
         parts = []
-        for name, path, lines in (("times.txt", self.times_path, self.times_lines),
-                                  ("poses", self.poses_path, self.poses_lines)):  # fmt: skip
+        for name, path, lines in (
+            ("times.txt", self.times_path, self.times_lines),
+            ("poses", self.poses_path, self.poses_lines),
+        ):
             if path is not None and lines > len(self):
                 parts.append(f"{path.name if name == 'poses' else name} {lines} -> {len(self)} lines")
         cams = list(self.images)

@@ -109,8 +109,12 @@ def required_calib_keys(cameras: Sequence[str]) -> dict[str, str]:
 
 
 def validate_sequence(
-    root: str | os.PathLike[str], sequence: str, cameras: Sequence[str], require_poses: bool,
-    progress: ProgressFn | None = None, max_frames: int = 0,
+    root: str | os.PathLike[str],
+    sequence: str,
+    cameras: Sequence[str],
+    require_poses: bool,
+    progress: ProgressFn | None = None,
+    max_frames: int = 0,
 ) -> KittiSequence:
     """Check one sequence folder completely (see the module docstring); one `DataError` line if not."""
     seq = read_sequence(root, sequence, cameras, require_poses=require_poses, max_frames=max_frames)

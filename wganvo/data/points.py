@@ -69,9 +69,12 @@ class PointTable:
 
 
 def _points_batch(
-    sequence: str, points: Sequence[np.ndarray], frames: np.ndarray | None, mirrored: bool,
+    sequence: str,
+    points: Sequence[np.ndarray],
+    frames: np.ndarray | None,
+    mirrored: bool,
     extra: Mapping[str, Any] | None,
-) -> pa.RecordBatch:  # fmt: skip
+) -> pa.RecordBatch:
     n = len(points)
     frames = np.arange(n, dtype=np.int32) if frames is None else np.asarray(frames, dtype=np.int32)
     if frames.shape != (n,):
@@ -83,8 +86,13 @@ def _points_batch(
     values = np.concatenate(arrays, axis=0) if n else np.zeros((0, 3), np.float32)
     flat = primitive_array(np.ascontiguousarray(values).reshape(-1), pa.float32())
     column = pa.ListArray.from_arrays(primitive_array(offsets, pa.int32()), pa.FixedSizeListArray.from_arrays(flat, 3))
-    meta = {"format": FORMAT, "sequence": str(sequence), "mirrored": bool(mirrored), **(dict(extra or {})),
-            "checksum": content_digest(frames, offsets, values)}  # fmt: skip
+    meta = {
+        "format": FORMAT,
+        "sequence": str(sequence),
+        "mirrored": bool(mirrored),
+        **(dict(extra or {})),
+        "checksum": content_digest(frames, offsets, values),
+    }
     batch = pa.record_batch([primitive_array(frames, pa.int32()), column], names=["frame", "points"])
     return batch.replace_schema_metadata({k: json.dumps(v) for k, v in meta.items()})
 
@@ -125,8 +133,10 @@ def write_point_pair(
     for p in points:
         digest.update(np.ascontiguousarray(p, dtype=np.float32).tobytes() + b";")
     token = {**dict(extra or {}), "pair": digest.hexdigest()[:16]}
-    batches = [_points_batch(sequence, points, frames, False, token),
-               _points_batch(sequence, points_mirrored, frames, True, token)]  # fmt: skip
+    batches = [
+        _points_batch(sequence, points, frames, False, token),
+        _points_batch(sequence, points_mirrored, frames, True, token),
+    ]
     with atomic_paths([path_mirrored, path]) as (tmp_mirrored, tmp):  # the original last: the commit point
         _write_batch(tmp, batches[0])
         _write_batch(tmp_mirrored, batches[1])

@@ -75,9 +75,7 @@ class RawBuild:
     summary: str  # what was built, where
 
 
-def plan_raw(
-    cfg: DataConfig, out: Path, cache: Path, notice: Callable[[str], None] | None = None
-) -> RawBuild:
+def plan_raw(cfg: DataConfig, out: Path, cache: Path, notice: Callable[[str], None] | None = None) -> RawBuild:
     """The build of `out` from `cfg.source` (the kitti source reads the archive indexes here, saying so
     through `notice`; `cache` is its download cache)."""
     seqs = ", ".join(cfg.sequences)
@@ -96,18 +94,31 @@ def plan_raw(
         cams = output_cameras(cfg)
         if notice is not None:
             notice(f"reading the archive indexes at {cfg.kitti.base_url}")
-        plan = plan_kitti(cfg.kitti.base_url, cfg.sequences, cams, cache, cfg.kitti.retries, cfg.kitti.timeout,
-                          max_frames=cfg.max_frames)  # fmt: skip
+        plan = plan_kitti(
+            cfg.kitti.base_url,
+            cfg.sequences,
+            cams,
+            cache,
+            cfg.kitti.retries,
+            cfg.kitti.timeout,
+            max_frames=cfg.max_frames,
+        )
         return RawBuild(
-            "download", plan.fetch_bytes, "byte", lambda progress: fetch_kitti(plan, out, progress),
+            "download",
+            plan.fetch_bytes,
+            "byte",
+            lambda progress: fetch_kitti(plan, out, progress),
             f"KITTI sequences {seqs} ({', '.join(cams)}) -> {out} (download cache: {cache})",
-        )  # fmt: skip
+        )
     from wganvo.data.local import count_files, link_local
 
     total = count_files(cfg.local.root, cfg.sequences, cfg.cameras, cfg.max_frames)
     return RawBuild(
-        "check", total, "frame",
-        lambda progress: link_local(cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), progress,
-                                    cfg.max_frames),
+        "check",
+        total,
+        "frame",
+        lambda progress: link_local(
+            cfg.local.root, out, cfg.sequences, cfg.cameras, with_ground_truth(cfg), progress, cfg.max_frames
+        ),
         f"linked KITTI sequences {seqs} of {cfg.local.root} -> {out} (no copies)",
-    )  # fmt: skip
+    )

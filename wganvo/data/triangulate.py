@@ -99,8 +99,12 @@ def features_points(
     uv_l, desc_l, uv_r = left.points, left.descriptors, right.points
     # A left keypoint whose point can project into the box (within max_dy / 2 of it).
     near = max_dy / 2 + 0.5
-    inside = ((uv_l[:, 0] >= x0 - near) & (uv_l[:, 0] < x0 + bw - 1 + near)
-              & (uv_l[:, 1] >= y0 - near) & (uv_l[:, 1] < y0 + bh - 1 + near))  # fmt: skip
+    inside = (
+        (uv_l[:, 0] >= x0 - near)
+        & (uv_l[:, 0] < x0 + bw - 1 + near)
+        & (uv_l[:, 1] >= y0 - near)
+        & (uv_l[:, 1] < y0 + bh - 1 + near)
+    )
     cand = np.flatnonzero(inside)
     pairs = match_band(left.subset(cand), right, dataclasses.replace(TRIANGULATION, ratio=ratio), max_dy)
     il, ir = cand[pairs[:, 0]], pairs[:, 1]
@@ -216,6 +220,7 @@ def triangulate_sequence(
         "native_size": list(native),
     }
     mirrored = [mirror_points(p) for p in results]
-    write_point_pair(out, out_mirrored, sequence=sequence, points=results, points_mirrored=mirrored,
-                     frames=table.frames, extra=extra)  # fmt: skip
+    write_point_pair(
+        out, out_mirrored, sequence=sequence, points=results, points_mirrored=mirrored, frames=table.frames, extra=extra
+    )
     return open_points(out), open_points(out_mirrored)

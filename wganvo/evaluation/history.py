@@ -51,9 +51,7 @@ def pretrain_run_id(gan_path: Path) -> str | None:
     return str(run_id) if run_id else None
 
 
-def pipeline_curves(
-    uri: str, models: Path, folds: Sequence[str], runs: Sequence[str], seed: int
-) -> dict[str, dict]:
+def pipeline_curves(uri: str, models: Path, folds: Sequence[str], runs: Sequence[str], seed: int) -> dict[str, dict]:
     """{fold: {run: curves}} of the pipeline's `models/` folder (wganvo.layout) for training seed
     `seed`: the pretrain run of the fold's gan.pt and each finetune run of its mlflow_run.json."""
     out = {}

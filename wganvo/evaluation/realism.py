@@ -68,8 +68,9 @@ class FrameSet:
 def kitti_frames(root: str | Path, sequence: str, frames: int | None = None, name: str = "") -> FrameSet:
     """The left frames of a KITTI-layout sequence (the first `frames`, default all present), the right
     frames present for a prefix of them, and their ground truth (listed by `kitti.read_sequence`)."""
-    seq = kitti.read_sequence(root, sequence, cameras=("image_0", "image_1"), require_poses=True,
-                              max_frames=frames or 0)  # fmt: skip
+    seq = kitti.read_sequence(
+        root, sequence, cameras=("image_0", "image_1"), require_poses=True, max_frames=frames or 0
+    )
     if len(seq) < 2:
         raise DataError(f"{seq.path / 'image_0'}: need at least 2 frames, found {len(seq)}")
     poses = seq.poses()

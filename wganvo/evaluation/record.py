@@ -72,7 +72,14 @@ def log_stage_times(handle: tracking.TrackedRun) -> None:
 
 
 def start_evaluation_run(
-    run_info: Path, uri: str, experiment_id: str, *, fold: str, run: str, params_hash: str, cross: str | None = None,
+    run_info: Path,
+    uri: str,
+    experiment_id: str,
+    *,
+    fold: str,
+    run: str,
+    params_hash: str,
+    cross: str | None = None,
     seed: int | None = None,
 ) -> tracking.TrackedRun:
     """A new evaluation run, a child of the finetune run `run_info` (mlflow_run.json) names.
@@ -82,8 +89,15 @@ def start_evaluation_run(
     """
     info = tracking.read_run_info(run_info)
     spec = parse_run(run, "--run")
-    tags = tracking.run_tags(stage="evaluate", fold=fold, variant=spec.variant, loss=spec.loss, method=run,
-                             params_hash=params_hash, seed=seed)  # fmt: skip
+    tags = tracking.run_tags(
+        stage="evaluate",
+        fold=fold,
+        variant=spec.variant,
+        loss=spec.loss,
+        method=run,
+        params_hash=params_hash,
+        seed=seed,
+    )
     tags["training_run_id"] = info["run_id"]
     if info.get("model_uri"):
         tags["model_uri"] = info["model_uri"]
@@ -109,8 +123,9 @@ def start_baseline_runs(
     sequence of the cross-evaluation folder they score (runs `03/classical_mono/cross-00`)."""
     out = {}
     for method in methods:
-        tags = tracking.run_tags(stage="baselines", fold=fold, variant="baseline", loss="none", method=method,
-                                 params_hash=params_hash)  # fmt: skip
+        tags = tracking.run_tags(
+            stage="baselines", fold=fold, variant="baseline", loss="none", method=method, params_hash=params_hash
+        )
         tags.update(_cross_tags(cross))
         tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in _STALE_KEYS if k in tags})
         name = tracking.run_name(fold, method, None if cross is None else f"cross-{cross}")
@@ -160,9 +175,13 @@ def start_report_run(
 ) -> tracking.TrackedRun:
     """The report's own run, opened when the report stage starts."""
     tags = tracking.run_tags(
-        stage="report", fold="all", variant="report", loss="none", method="report",
+        stage="report",
+        fold="all",
+        variant="report",
+        loss="none",
+        method="report",
         params_hash=config_hash({"folds": list(folds), "runs": list(runs), "source": source}),
-    )  # fmt: skip
+    )
     tracking.finish_stale_runs(uri, experiment_id, {k: tags[k] for k in ("stage", "dvc_exp")})
     handle = tracking.start_run(uri, experiment_id, "report", tags)
     handle.log_params({"folds": list(folds), "runs": list(runs), "data.source": source})

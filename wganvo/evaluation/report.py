@@ -138,9 +138,13 @@ def seed_summary(claim: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
         for c in block["comparisons"]:
             d = c["difference"]
             comparisons.setdefault(f"{c['a']}_vs_{c['b']}", {})[metric] = {
-                "mean": d["mean"], "low": d["low"], "high": d["high"], "n": c["n_pairs"],
-                "p": c["wilcoxon"]["p"], "p_improvement": c["p_improvement"],
-            }  # fmt: skip
+                "mean": d["mean"],
+                "low": d["low"],
+                "high": d["high"],
+                "n": c["n_pairs"],
+                "p": c["wilcoxon"]["p"],
+                "p_improvement": c["p_improvement"],
+            }
     return {"seeds": seeds, "comparisons": comparisons}
 
 
@@ -181,15 +185,29 @@ def comparison_rows(claim: Mapping[str, Mapping[str, Any]], metric: str) -> tupl
     """Per pair A - B (same fold, same seed): pairs, mean difference, interval, Wilcoxon p, P(A better)."""
     block = claim[metric]
     level = f"{block['level']:.0%}"
-    header = ["A - B", "(fold, seed) pairs", f"mean {metric} difference", f"{level} interval", "Wilcoxon p",
-              "P(A better)"]  # fmt: skip
+    header = [
+        "A - B",
+        "(fold, seed) pairs",
+        f"mean {metric} difference",
+        f"{level} interval",
+        "Wilcoxon p",
+        "P(A better)",
+    ]
     rows = []
     for c in block["comparisons"]:
         w = c["wilcoxon"]
         p = _p(w["p"]) + (f" ({w['method']})" if w["p"] is not None else f" ({w['reason'] or 'no test'})")
         better = "–" if c["p_improvement"] is None else f"{c['p_improvement']:.2f}"
-        rows.append([f"{c['a']} - {c['b']}", str(c["n_pairs"]), _f(c["difference"]["mean"]),
-                     _interval(c["difference"]), p, better])  # fmt: skip
+        rows.append(
+            [
+                f"{c['a']} - {c['b']}",
+                str(c["n_pairs"]),
+                _f(c["difference"]["mean"]),
+                _interval(c["difference"]),
+                p,
+                better,
+            ]
+        )
     return header, rows
 
 
@@ -202,9 +220,11 @@ def _seed_intro(inputs: ReportInputs) -> str:
         "probability that A has the lower error. Negative differences favour A."
     )
     if len(seeds) < 2:
-        text += (" **One seed: no interval over seeds exists; the per-method numbers are single runs, not a ranking, "
-                 "and the paired comparisons pool one pair per held-out sequence, so they say nothing of the spread "
-                 "between seeds (run more: `dvc exp run -S 'seeds=[0,1,2,3,4]'`).**")  # fmt: skip
+        text += (
+            " **One seed: no interval over seeds exists; the per-method numbers are single runs, not a ranking, "
+            "and the paired comparisons pool one pair per held-out sequence, so they say nothing of the spread "
+            "between seeds (run more: `dvc exp run -S 'seeds=[0,1,2,3,4]'`).**"
+        )
     if len(seeds) > 1:
         text += f" The tables above and the trajectories are of seed {inputs.seed}."
     return text
@@ -308,12 +328,17 @@ def make_figures(inputs: ReportInputs, folder: Path) -> dict[str, Path]:
         obs = observations(inputs.seed_results, "t_rel")
         order = [m for m in METHOD_ORDER if any(o.method == m for o in obs)]
         figures["seeds_t_rel"] = seed_intervals_figure(
-            folder / "seeds_t_rel.png", obs, group_estimates(obs, BOOTSTRAP_SEED), order, SEED_METRICS["t_rel"],
+            folder / "seeds_t_rel.png",
+            obs,
+            group_estimates(obs, BOOTSTRAP_SEED),
+            order,
+            SEED_METRICS["t_rel"],
             "t_rel per seed: points, mean and bootstrap 95 % interval",
-        )  # fmt: skip
+        )
         methods = {o.method for o in obs}
-        comparisons = [paired_comparison(obs, a, b, BOOTSTRAP_SEED) for a, b in DEFAULT_PAIRS
-                       if a in methods and b in methods]  # fmt: skip
+        comparisons = [
+            paired_comparison(obs, a, b, BOOTSTRAP_SEED) for a, b in DEFAULT_PAIRS if a in methods and b in methods
+        ]
         if comparisons:
             figures["paired_t_rel"] = paired_differences_figure(
                 folder / "paired_t_rel.png", comparisons, SEED_METRICS["t_rel"], "paired differences A - B"
@@ -378,8 +403,7 @@ def _intro(inputs: ReportInputs, report: Report) -> str:
         f"Data: {source}. Held-out sequences (one fold each, leave-one-sequence-out): {folds}. "
         f"Methods: {', '.join(methods)}. KITTI odometry metric: t_rel in %, r_rel in deg/100m, averaged "
         "over all 100-800 m segments of a sequence; unaligned for methods with metric scale, Sim(3)-aligned "
-        "for monocular classical VO. Best value of each row and metric in bold."
-        + _cross_text(inputs)
+        "for monocular classical VO. Best value of each row and metric in bold." + _cross_text(inputs)
     ) + _short_text(inputs.results)
 
 
@@ -477,12 +501,17 @@ def render_html(inputs: ReportInputs, report: Report) -> str:
     else:
         body.append(f"<p>{e(_learning_text([]))}</p>")
     if report.claim:
-        body += ["<h3>Seeds: means, intervals and paired comparisons</h3>",
-                 f"<p>{_md_inline_to_html(_seed_intro(inputs))}</p>"]  # fmt: skip
+        body += [
+            "<h3>Seeds: means, intervals and paired comparisons</h3>",
+            f"<p>{_md_inline_to_html(_seed_intro(inputs))}</p>",
+        ]
         body += [plain_table(*seed_rows(report.claim, metric))[1] for metric in report.claim]
-        body += [plain_table(*comparison_rows(report.claim, metric))[1] for metric in report.claim
-                 if report.claim[metric]["comparisons"]]  # fmt: skip
-        body += [f"<p class=\"caption\">{e(note)}</p>" for note in seed_notes(report.claim)]
+        body += [
+            plain_table(*comparison_rows(report.claim, metric))[1]
+            for metric in report.claim
+            if report.claim[metric]["comparisons"]
+        ]
+        body += [f'<p class="caption">{e(note)}</p>' for note in seed_notes(report.claim)]
     body.append("<h2>Figures</h2>")
     for name, path in report.figures.items():
         half = ' class="half"' if name.startswith(("trajectories_", "samples_")) else ""

@@ -48,8 +48,14 @@ def seed_intervals_figure(
     plt = pyplot()
     folds = list(dict.fromkeys(o.fold for o in observations))
     methods = list(order) if order is not None else list(dict.fromkeys(o.method for o in observations))
-    fig, axes = plt.subplots(1, max(len(folds), 1), figsize=(1.2 + 1.25 * max(len(methods), 2) * max(len(folds), 1),
-                             4.4), dpi=110, squeeze=False, sharey=True)  # fmt: skip
+    fig, axes = plt.subplots(
+        1,
+        max(len(folds), 1),
+        figsize=(1.2 + 1.25 * max(len(methods), 2) * max(len(folds), 1), 4.4),
+        dpi=110,
+        squeeze=False,
+        sharey=True,
+    )
     for ax, fold in zip(axes[0], folds, strict=False):
         for x, method in enumerate(methods):
             group = sorted((o for o in observations if o.fold == fold and o.method == method), key=lambda o: o.seed)
@@ -61,20 +67,45 @@ def seed_intervals_figure(
             ax.scatter(xs, values, s=22, color=colour, alpha=0.75, zorder=3, edgecolor="none")
             for xi, o in zip(xs, group, strict=True):
                 if np.isfinite(o.value):
-                    ax.annotate(str(o.seed), (xi, o.value), xytext=(-3, 0), textcoords="offset points",
-                                fontsize=6, ha="right", va="center", color="0.35")  # fmt: skip
+                    ax.annotate(
+                        str(o.seed),
+                        (xi, o.value),
+                        xytext=(-3, 0),
+                        textcoords="offset points",
+                        fontsize=6,
+                        ha="right",
+                        va="center",
+                        color="0.35",
+                    )
             est = estimates.get((fold, method))
             if est is None or est.mean is None:
                 continue
             xm = x + INTERVAL_OFFSET
             if est.low is None:
                 ax.scatter([xm], [est.mean], s=46, facecolor="white", edgecolor=colour, lw=1.5, zorder=4)
-                ax.annotate("no interval\n(1 seed)", (xm, est.mean), xytext=(4, 0), textcoords="offset points",
-                            fontsize=6.5, va="center", color="0.25")  # fmt: skip
+                ax.annotate(
+                    "no interval\n(1 seed)",
+                    (xm, est.mean),
+                    xytext=(4, 0),
+                    textcoords="offset points",
+                    fontsize=6.5,
+                    va="center",
+                    color="0.25",
+                )
             else:
                 assert est.high is not None  # an interval has both ends
-                ax.errorbar([xm], [est.mean], yerr=[[est.mean - est.low], [est.high - est.mean]], fmt="D", ms=5,
-                            color=colour, ecolor=colour, elinewidth=2.0, capsize=4, zorder=4)  # fmt: skip
+                ax.errorbar(
+                    [xm],
+                    [est.mean],
+                    yerr=[[est.mean - est.low], [est.high - est.mean]],
+                    fmt="D",
+                    ms=5,
+                    color=colour,
+                    ecolor=colour,
+                    elinewidth=2.0,
+                    capsize=4,
+                    zorder=4,
+                )
         ax.set_xticks(range(len(methods)), methods, rotation=25, ha="right", fontsize=8)
         ax.set_xlim(-0.6, len(methods) + 0.1)  # room for "no interval" beside the last column
         ax.set_title(f"sequence {fold}", fontsize=10)
@@ -109,22 +140,42 @@ def paired_differences_figure(
             sel = np.array([key[0] == fold for key in keys], bool)
             if sel.any():
                 ys = y + 0.18 + np.linspace(-0.06, 0.06, int(sel.sum()))
-                ax.scatter(d[sel], ys, s=18, color=f"C{k}", alpha=0.8, edgecolor="none",
-                           label=f"sequence {fold}" if r == 0 else None)  # fmt: skip
+                ax.scatter(
+                    d[sel],
+                    ys,
+                    s=18,
+                    color=f"C{k}",
+                    alpha=0.8,
+                    edgecolor="none",
+                    label=f"sequence {fold}" if r == 0 else None,
+                )
         est = c.difference
         if est.mean is not None:
             if est.low is None:
                 ax.scatter([est.mean], [y - 0.1], s=46, facecolor="white", edgecolor="black", lw=1.5, zorder=4)
             else:
                 assert est.high is not None  # an interval has both ends
-                ax.errorbar([est.mean], [y - 0.1], xerr=[[est.mean - est.low], [est.high - est.mean]], fmt="D",
-                            ms=5, color="black", elinewidth=2.0, capsize=4, zorder=4)  # fmt: skip
+                ax.errorbar(
+                    [est.mean],
+                    [y - 0.1],
+                    xerr=[[est.mean - est.low], [est.high - est.mean]],
+                    fmt="D",
+                    ms=5,
+                    color="black",
+                    elinewidth=2.0,
+                    capsize=4,
+                    zorder=4,
+                )
         better = "A lower" if c.lower_is_better else "A higher"
         pi = f"P({better}): none" if c.p_improvement is None else f"P({better}) = {c.p_improvement:.2f}"
         interval = "no interval" if est.low is None else f"[{est.low:.2f}, {est.high:.2f}]"
-        ax.annotate(f"n = {c.n_pairs}, {interval}\n{_fmt_p(c.wilcoxon.p)} ({c.wilcoxon.method}), {pi}",
-                    (1.01, y), xycoords=("axes fraction", "data"), fontsize=7,
-                    va="center")  # fmt: skip
+        ax.annotate(
+            f"n = {c.n_pairs}, {interval}\n{_fmt_p(c.wilcoxon.p)} ({c.wilcoxon.method}), {pi}",
+            (1.01, y),
+            xycoords=("axes fraction", "data"),
+            fontsize=7,
+            va="center",
+        )
     ax.axvline(0.0, color="0.3", lw=1.0, ls="--")
     ax.set_yticks(range(rows), [f"{c.a}\n- {c.b}" for c in reversed(comparisons)] or [""], fontsize=7.5)
     ax.set_ylim(-0.6, rows - 0.4)

@@ -186,8 +186,10 @@ def mean_interval(
     reach = 1.0 - 2.0 ** (1 - n)
     note = None
     if reach < level:
-        note = (f"{n} values: a bootstrap interval stays inside their range, which holds the mean with "
-                f"probability at most {reach:.1%}, not {level:.0%}")  # fmt: skip
+        note = (
+            f"{n} values: a bootstrap interval stays inside their range, which holds the mean with "
+            f"probability at most {reach:.1%}, not {level:.0%}"
+        )
     return Estimate(mean, float(low), float(high), n, level, excluded, None, interval, note)
 
 
@@ -298,11 +300,21 @@ def paired_comparison(
     keys, xa, xb, unpaired = paired_values(observations, a, b)
     diff = mean_interval(xa - xb, seed, n_boot, level, expand)
     if len(keys) == 1:
-        diff = Estimate(diff.mean, None, None, 1, level, 0, "1 pair: no interval from fewer than 2 (fold, seed) pairs",
-                        "none")  # fmt: skip
-    return Comparison(a, b, len(keys), diff, wilcoxon_signed_rank(xa - xb, _tolerance(xa, xb) / TIE_TOLERANCE),
-                      probability_of_improvement(xa, xb, lower_is_better), unpaired, lower_is_better,
-                      tuple(keys), tuple(float(v) for v in xa - xb))  # fmt: skip
+        diff = Estimate(
+            diff.mean, None, None, 1, level, 0, "1 pair: no interval from fewer than 2 (fold, seed) pairs", "none"
+        )
+    return Comparison(
+        a,
+        b,
+        len(keys),
+        diff,
+        wilcoxon_signed_rank(xa - xb, _tolerance(xa, xb) / TIE_TOLERANCE),
+        probability_of_improvement(xa, xb, lower_is_better),
+        unpaired,
+        lower_is_better,
+        tuple(keys),
+        tuple(float(v) for v in xa - xb),
+    )
 
 
 def group_estimates(
@@ -335,8 +347,9 @@ def claim_summary(
     groups = []
     for (fold, method), est in group_estimates(observations, seed, n_boot, level, expand).items():
         values = [o.value for o in observations if (o.fold, o.method) == (fold, method)]
-        groups.append({"fold": fold, "method": method, "seeds": seeds[(fold, method)], "values": values,
-                       **est.to_dict()})  # fmt: skip
+        groups.append(
+            {"fold": fold, "method": method, "seeds": seeds[(fold, method)], "values": values, **est.to_dict()}
+        )
     methods = {o.method for o in observations}
     comparisons = [
         paired_comparison(observations, a, b, seed, n_boot, level, lower_is_better, expand).to_dict()

@@ -66,11 +66,14 @@ CROSS_TABLE = TableSpec(
     "on their held-out sequence: unaligned, classical mono after Sim(3). Constant motion moves by the "
     "fold's mean training motion.",
     (
-        ("wganvo_L_beta", "WGANVO"), ("only_vo_L_beta", "Only-VO"), ("simultaneous_L_beta", "Simult."),
-        ("wganvo_L_p", "WGANVO L_p"), ("classical_mono", "Classical mono (Sim(3))"),
+        ("wganvo_L_beta", "WGANVO"),
+        ("only_vo_L_beta", "Only-VO"),
+        ("simultaneous_L_beta", "Simult."),
+        ("wganvo_L_p", "WGANVO L_p"),
+        ("classical_mono", "Classical mono (Sim(3))"),
         ("classical_stereo", "Classical stereo"),
     ),
-)  # fmt: skip
+)
 
 
 @dataclass(frozen=True)

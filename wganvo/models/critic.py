@@ -73,10 +73,14 @@ class Critic(nn.Module):
         hidden = scaled(POSE_HIDDEN, cfg.width)
         self.value_head = nn.Linear(self.features, 1)
         self.pose_head = nn.Sequential(
-            nn.Linear(self.features, hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
-            nn.Linear(hidden, hidden), nn.ReLU(inplace=True), nn.Dropout(cfg.dropout),
+            nn.Linear(self.features, hidden),
+            nn.ReLU(inplace=True),
+            nn.Dropout(cfg.dropout),
+            nn.Linear(hidden, hidden),
+            nn.ReLU(inplace=True),
+            nn.Dropout(cfg.dropout),
             nn.Linear(hidden, 7),
-        )  # fmt: skip
+        )
         init_weights(self, cfg.init_std)
         # The rotation starts near the identity instead of a random direction (the w output's
         # bias is 1): a random initial rotation makes the first reprojections (eq. 7) fly apart.

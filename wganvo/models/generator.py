@@ -36,11 +36,17 @@ class Generator(nn.Module):
         self.project = nn.Linear(cfg.z_dim, c0 * BASE_SIZE[0] * BASE_SIZE[1])
         self.project_norm = nn.BatchNorm2d(c0)
         self.blocks = nn.Sequential(
-            _upsample(c0, c1), nn.BatchNorm2d(c1), nn.ReLU(inplace=True),  # 12 x 16
-            _upsample(c1, c2), nn.BatchNorm2d(c2), nn.ReLU(inplace=True),  # 24 x 32
-            _upsample(c2, c3), nn.BatchNorm2d(c3), nn.ReLU(inplace=True),  # 48 x 64
+            _upsample(c0, c1),
+            nn.BatchNorm2d(c1),
+            nn.ReLU(inplace=True),  # 12 x 16
+            _upsample(c1, c2),
+            nn.BatchNorm2d(c2),
+            nn.ReLU(inplace=True),  # 24 x 32
+            _upsample(c2, c3),
+            nn.BatchNorm2d(c3),
+            nn.ReLU(inplace=True),  # 48 x 64
             _upsample(c3, 2),  # 96 x 128, frames i and j
-        )  # fmt: skip
+        )
         init_weights(self, cfg.init_std)
 
     def forward(self, z: torch.Tensor) -> torch.Tensor:

@@ -37,8 +37,16 @@ from wganvo.models.export import check_layout, safe_load, tensor_digest, verify_
 
 FORMAT = "wganvo-checkpoint"
 VERSION = 1
-LAYOUT = {"step": "int", "models": "states", "optimizers": "dict", "rng": "dict", "sampler": "dict",
-          "config": "dict", "identity": "dict", "checksum": "str"}  # fmt: skip
+LAYOUT = {
+    "step": "int",
+    "models": "states",
+    "optimizers": "dict",
+    "rng": "dict",
+    "sampler": "dict",
+    "config": "dict",
+    "identity": "dict",
+    "checksum": "str",
+}
 _NAME_RE = re.compile(r"^step_(\d+)\.pt$")
 
 

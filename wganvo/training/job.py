@@ -158,14 +158,26 @@ class TrainJob:
         spec = self.spec
         if spec is None:
             return {
-                "stage": PRETRAIN, "fold": self.fold, "run": PRETRAIN, "data": data,
-                "model": to_dict(self.model), "train": to_dict(self.train), "pretrain": to_dict(self.pretrain),
-            }  # fmt: skip
+                "stage": PRETRAIN,
+                "fold": self.fold,
+                "run": PRETRAIN,
+                "data": data,
+                "model": to_dict(self.model),
+                "train": to_dict(self.train),
+                "pretrain": to_dict(self.pretrain),
+            }
         config = {
-            "stage": "finetune", "fold": self.fold, "run": spec.name, "variant": spec.variant, "loss": spec.loss,
-            "data": data, "model": to_dict(self.model), "train": to_dict(self.train),
-            "finetune": to_dict(self.finetune), "schedule": {"iterations": self.finetune.iterations[spec.name]},
-        }  # fmt: skip
+            "stage": "finetune",
+            "fold": self.fold,
+            "run": spec.name,
+            "variant": spec.variant,
+            "loss": spec.loss,
+            "data": data,
+            "model": to_dict(self.model),
+            "train": to_dict(self.train),
+            "finetune": to_dict(self.finetune),
+            "schedule": {"iterations": self.finetune.iterations[spec.name]},
+        }
         if spec.adversarial:
             config["pretrain"] = {k: to_dict(self.pretrain)[k] for k in ("n_critic", "gp_lambda", "lr", "betas")}
         return config

@@ -175,8 +175,13 @@ class Pretrain(RunKind):
 
     def schedule(self) -> Schedule:
         p = self.job.pretrain
-        return Schedule(p.iterations, max(1, p.log_every), max(1, p.checkpoint_every), p.sample_every,
-                        self.job.train.keep_checkpoints)  # fmt: skip
+        return Schedule(
+            p.iterations,
+            max(1, p.log_every),
+            max(1, p.checkpoint_every),
+            p.sample_every,
+            self.job.train.keep_checkpoints,
+        )
 
     def iteration(self, step: int, m: StepModules, feed: Feed) -> Metrics:
         p = self.job.pretrain
@@ -262,13 +267,23 @@ class Simultaneous(PoseRegression):
 
     def schedule(self) -> Schedule:
         f = self.job.finetune
-        return Schedule(self.total, max(1, f.log_every), max(1, f.checkpoint_every), f.sample_every,
-                        self.job.train.keep_checkpoints)  # fmt: skip
+        return Schedule(
+            self.total, max(1, f.log_every), max(1, f.checkpoint_every), f.sample_every, self.job.train.keep_checkpoints
+        )
 
     def iteration(self, step: int, m: StepModules, feed: Feed) -> Metrics:
         p = self.job.pretrain
-        return simultaneous_iteration(step, m, feed, self.objective, self.lr(step), self.job.finetune.reverse_pairs,
-                                      p.n_critic, p.gp_lambda, self.share)  # fmt: skip
+        return simultaneous_iteration(
+            step,
+            m,
+            feed,
+            self.objective,
+            self.lr(step),
+            self.job.finetune.reverse_pairs,
+            p.n_critic,
+            p.gp_lambda,
+            self.share,
+        )
 
 
 def run_kind_for(job: TrainJob) -> type[RunKind]:

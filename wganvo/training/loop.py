@@ -162,8 +162,7 @@ def _check(
         row, col = (int(i) for i in bad.nonzero()[0])
         step = pending[row][0]
         raise TrainingError(
-            f"{stage}: {keys[col]} is {values[row, col].item()} at step {step}; training stopped "
-            f"({last_good()})"
+            f"{stage}: {keys[col]} is {values[row, col].item()} at step {step}; training stopped ({last_good()})"
         )
     sums = torch.where(present, values, torch.zeros_like(values)).sum(0)
     counts = present.sum(0)

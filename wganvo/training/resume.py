@@ -41,12 +41,23 @@ Notice = Callable[[str], None]
 # (`schedule.iterations`): its lr warm-up and decay depend on it.
 SCHEDULE_KEYS = frozenset(
     {
-        "train.device", "train.prefetch", "train.threads", "train.processes", "train.keep_checkpoints", "train.compile",
-        "pretrain.iterations", "pretrain.checkpoint_every", "pretrain.log_every",
-        "pretrain.sample_every", "pretrain.samples",
-        "finetune.iterations", "finetune.checkpoint_every", "finetune.log_every", "finetune.sample_every",
+        "train.device",
+        "train.prefetch",
+        "train.threads",
+        "train.processes",
+        "train.keep_checkpoints",
+        "train.compile",
+        "pretrain.iterations",
+        "pretrain.checkpoint_every",
+        "pretrain.log_every",
+        "pretrain.sample_every",
+        "pretrain.samples",
+        "finetune.iterations",
+        "finetune.checkpoint_every",
+        "finetune.log_every",
+        "finetune.sample_every",
     }
-)  # fmt: skip
+)
 
 
 def resume_keys(config: Mapping[str, Any]) -> dict[str, Any]:

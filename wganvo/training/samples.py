@@ -26,9 +26,7 @@ def pairs_to_grid(pairs: np.ndarray, columns: int = 4, gap: int = 2, pair_gap: i
     columns = max(1, min(columns, n))
     rows = -(-n // columns)
     cell_w = 2 * w + gap
-    grid = np.full(
-        (rows * h + (rows + 1) * pair_gap, columns * cell_w + (columns + 1) * pair_gap), 24, np.uint8
-    )
+    grid = np.full((rows * h + (rows + 1) * pair_gap, columns * cell_w + (columns + 1) * pair_gap), 24, np.uint8)
     for k in range(n):
         r, c = divmod(k, columns)
         y = pair_gap + r * (h + pair_gap)

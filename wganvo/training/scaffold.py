@@ -91,21 +91,32 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
                 run.log_image(real_grid(dataset, job.pretrain.samples, job.train.seed), "samples/real.png")
         t0 = time.perf_counter()
         with run.system_metrics() if ctx.is_main else contextlib.nullcontext():
-            run_loop(lambda step: kind.iteration(step, m, feed), state, schedule, ctx, job.out.checkpoints,
-                     logger, job.stage if spec is None else f"finetune {spec.name}", progress, sample)  # fmt: skip
+            run_loop(
+                lambda step: kind.iteration(step, m, feed),
+                state,
+                schedule,
+                ctx,
+                job.out.checkpoints,
+                logger,
+                job.stage if spec is None else f"finetune {spec.name}",
+                progress,
+                sample,
+            )
         seconds = time.perf_counter() - t0
         if ctx.is_main:
             kind.export(_meta(job, state.step, params_hash, state.extra.get("mlflow_run_id"), dataset, tables))
             run.log_artifact(job.out.model, "model")
             wall, cpu = process_times()  # the whole stage process, start-up included
-            run.log_metrics({"train_seconds": seconds, "stage.wall_seconds": wall, "stage.cpu_seconds": cpu},
-                            state.step)  # fmt: skip
+            run.log_metrics(
+                {"train_seconds": seconds, "stage.wall_seconds": wall, "stage.cpu_seconds": cpu}, state.step
+            )
             if job.out.curves is not None:
                 write_curves(job.out.curves, logger.entries)
             model_uri = None
             if spec is not None:  # the pose model, loadable with mlflow.pyfunc.load_model (models/pyfunc.py)
-                model_uri = run.log_pyfunc_model("pose_model", pyfunc.__name__, job.out.model, pyfunc.signature(),
-                                                 pyfunc.requirements())  # fmt: skip
+                model_uri = run.log_pyfunc_model(
+                    "pose_model", pyfunc.__name__, job.out.model, pyfunc.signature(), pyfunc.requirements()
+                )
             if job.out.run_info is not None:
                 tracking.write_run_info(job.out.run_info, run, model_uri)
     except BaseException as e:
@@ -155,16 +166,28 @@ def step_modules(kind: RunKind, ctx: DistContext, train: TrainConfig, z_dim: int
 
 
 def _open_run(
-    job: TrainJob, config: Mapping[str, Any], params_hash: str, kind: RunKind, resume_id: str | None,
+    job: TrainJob,
+    config: Mapping[str, Any],
+    params_hash: str,
+    kind: RunKind,
+    resume_id: str | None,
     ctx: DistContext,
-):  # fmt: skip
+):
     """The run's MLflow run (rank 0), created or continued; a logger that drops everything elsewhere."""
     if not ctx.is_main:
         return NullLogger()
     spec = job.spec
     variant_name, loss = ("wganvo", "none") if spec is None else (spec.variant, spec.loss)  # pretrain feeds wganvo
-    tags = tracking.run_tags(stage=job.stage, fold=job.fold, variant=variant_name, loss=loss, method=job.run,
-                             params_hash=params_hash, root=tracking.project_root(), seed=job.train.seed)  # fmt: skip
+    tags = tracking.run_tags(
+        stage=job.stage,
+        fold=job.fold,
+        variant=variant_name,
+        loss=loss,
+        method=job.run,
+        params_hash=params_hash,
+        root=tracking.project_root(),
+        seed=job.train.seed,
+    )
     pretrain_run = kind.pretrained.get("mlflow_run_id")
     if pretrain_run:
         tags["pretrain_run_id"] = str(pretrain_run)
@@ -186,8 +209,13 @@ def _meta(
     meta: dict[str, Any] = {"stage": job.stage, "fold": job.fold, "run": job.run, "seed": job.train.seed}
     if job.spec is not None:
         meta.update(variant=job.spec.variant, loss=job.spec.loss)
-    meta.update(step=step, config_hash=params_hash, mlflow_run_id=run_id, train_tables=dataset.names,
-                tables=[short(t) for t in tables])  # fmt: skip
+    meta.update(
+        step=step,
+        config_hash=params_hash,
+        mlflow_run_id=run_id,
+        train_tables=dataset.names,
+        tables=[short(t) for t in tables],
+    )
     # Every frame it saw, by content: evaluate refuses a table sharing any of them, whatever its metadata says.
     seen = np.unique(np.concatenate([frame_digests(t.images) for t in dataset.tables] or [np.zeros(0, np.uint64)]))
     meta["frame_digests"] = pack_digests(seen)

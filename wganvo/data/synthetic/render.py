@@ -149,13 +149,18 @@ def _draw_ground(scene: Scene, ray: np.ndarray, centre: np.ndarray, first: int, 
         ],
         axis=1,
     )
-    to_grid = np.array([[1 / g.grid.step, 0, -g.grid.x0 / g.grid.step], [0, 1 / g.grid.step, -g.grid.z0 / g.grid.step],
-                        [0, 0, 1]])  # fmt: skip
+    to_grid = np.array(
+        [[1 / g.grid.step, 0, -g.grid.x0 / g.grid.step], [0, 1 / g.grid.step, -g.grid.z0 / g.grid.step], [0, 0, 1]]
+    )
     rows = HEIGHT - first
     Hf = H @ np.array([[1.0, 0, 0], [0, 1, first], [0, 0, 1]])  # ground-row pixel -> world (x, z)
     # One channel at a time: cv2 warps two float channels several times slower than one each.
-    s, d = (cv2.warpPerspective(table, to_grid @ Hf, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT,
-                                borderValue=far) for table, far in ((g.grid.s, 0.0), (g.grid.d, 1e4)))  # fmt: skip
+    s, d = (
+        cv2.warpPerspective(
+            table, to_grid @ Hf, (WIDTH, rows), flags=_WARP, borderMode=cv2.BORDER_CONSTANT, borderValue=far
+        )
+        for table, far in ((g.grid.s, 0.0), (g.grid.d, 1e4))
+    )
     on_strip = cv2.inRange(d, g.profile.lo, g.profile.hi)
     su = _wrap(s * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), STRIP_PERIOD / STRIP_TEXEL)  # level-0 texels
     sv = np.maximum((d - np.float32(g.profile.lo)) * np.float32(1 / STRIP_TEXEL) - np.float32(0.5), 0)
@@ -257,8 +262,19 @@ def _draw_quads(scene: Scene, q: Quads, R_c_w, t_c_w, centre, img, inv_depth, mo
     small = area <= SMALL_BOX
     large = ~small
     w_max = (1.0 / nearest).astype(np.float32)
-    _draw_large(scene, q, idx[large], box[large], G.astype(np.float32)[large], warp[large], lines[large],
-                levels[large], w_max[large], img, inv_depth)  # fmt: skip
+    _draw_large(
+        scene,
+        q,
+        idx[large],
+        box[large],
+        G.astype(np.float32)[large],
+        warp[large],
+        lines[large],
+        levels[large],
+        w_max[large],
+        img,
+        inv_depth,
+    )
     if small.any():
         _draw_small(scene, q, idx[small], box[small], Gb[small], warp[small], levels[small], img, inv_depth)
 

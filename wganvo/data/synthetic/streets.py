@@ -74,8 +74,13 @@ def _urban(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTe
                 for st in np.arange(s + rng.uniform(1, 5), s + length - 1, rng.uniform(5, 9)):  # front gardens
                     if rng.random() < 0.5 * vegetation:
                         size = rng.uniform(3.0, 7.0)
-                        lay.tree(st, side * (edge + rng.uniform(1.0, 3.0) + size / 2), crowns[int(rng.integers(3))],
-                                 bark, size)  # fmt: skip
+                        lay.tree(
+                            st,
+                            side * (edge + rng.uniform(1.0, 3.0) + size / 2),
+                            crowns[int(rng.integers(3))],
+                            bark,
+                            size,
+                        )
                 if rng.random() < 0.6:  # a building further back
                     db = side * (edge + rng.uniform(8.0, 25.0))
                     k = int(rng.integers(len(facade_tex)))
@@ -132,8 +137,20 @@ def _car_textures(lay: Layout) -> CarTextures:
 
 def _park(lay: Layout, cars: CarTextures, parked) -> None:
     for sc, d, k, paint in parked:
-        lay.box(sc, d, (2.1, 0.88), 0.0, 1.45, cars.sides[k], 420, (0, 145), shade=paint, top=cars.top,
-                end=cars.ends[k], end_w=176)  # fmt: skip
+        lay.box(
+            sc,
+            d,
+            (2.1, 0.88),
+            0.0,
+            1.45,
+            cars.sides[k],
+            420,
+            (0, 145),
+            shade=paint,
+            top=cars.top,
+            end=cars.ends[k],
+            end_w=176,
+        )
 
 
 def _highway(lay: Layout, s_lo: float, s_hi: float, vegetation: float, cars: CarTextures) -> None:

@@ -160,13 +160,17 @@ def run_baselines(
     # A frame's time: detecting its features (left; and right for stereo) and estimating its pair.
     return {
         "constant_motion": BaselineResult(
-            "constant_motion", constant_motion_trajectory(training_motion, n), np.zeros(0),
+            "constant_motion",
+            constant_motion_trajectory(training_motion, n),
+            np.zeros(0),
             {"pairs": n - 1, "frames": n},
-        ),  # fmt: skip
+        ),
         "classical_mono": BaselineResult(
-            "classical_mono", accumulate(mono_result.motions), t_left[1:] + t_match + t_mono,
+            "classical_mono",
+            accumulate(mono_result.motions),
+            t_left[1:] + t_match + t_mono,
             {**mono_result.counts(), "frames": n},
-        ),  # fmt: skip
+        ),
         "classical_stereo": BaselineResult(
             "classical_stereo",
             accumulate(stereo_result.motions),
