@@ -34,7 +34,8 @@ OVERRIDES = {
     "data": {"sequences": ["00", "03"], "synthetic": {"frames": 110, "workers": 1}},
     "folds": ["03"],
     "preprocess": {"workers": 1},
-    "triangulate": {"features": 200, "max_points": 32, "workers": 1},
+    "features": {"features": 200, "workers": 1},
+    "triangulate": {"max_points": 32, "workers": 1},
     "train": {"batch": 8, "device": "cpu"},
     "pretrain": {"iterations": 2, "checkpoint_every": 2, "log_every": 1, "sample_every": 2},
     "finetune": {
@@ -45,7 +46,6 @@ OVERRIDES = {
         "sample_every": 2,
     },
     "evaluate": {"timing_frames": 2, "warmup": 1, "throughput_batch": 8},
-    "baselines": {"features": 150},
     "cross": {"root": "cross_raw", "sequences": ["00"], "max_frames": 30},
 }
 SKIP_FILES = ("schema.py", "dataclasses.py", "<string>")  # the loader and dataclass internals
@@ -140,6 +140,8 @@ def project(tmp_path_factory):
     root = tmp_path_factory.mktemp("params_project")
     (root / ".dvc").mkdir()
     params = _merge(to_dict(Params()), OVERRIDES)
+    for section, key in config.PER_STAGE_KEYS:  # set by the stage's command line (train.seed: --seed)
+        params[section].pop(key)
     (root / "params.yaml").write_text(json.dumps(params))  # JSON is YAML 1.2
     return root, params
 
