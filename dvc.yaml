@@ -238,6 +238,7 @@ stages:
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/layout.py
       - wganvo/models
       - wganvo/progress.py
       - wganvo/runs.py
@@ -298,6 +299,7 @@ stages:
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
+      - wganvo/layout.py
       - wganvo/models
       - wganvo/progress.py
       - wganvo/runs.py
