@@ -238,7 +238,6 @@ stages:
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
-      - wganvo/layout.py
       - wganvo/models
       - wganvo/progress.py
       - wganvo/runs.py
@@ -299,7 +298,6 @@ stages:
       - wganvo/errors.py
       - wganvo/fsutil.py
       - wganvo/geometry
-      - wganvo/layout.py
       - wganvo/models
       - wganvo/progress.py
       - wganvo/runs.py

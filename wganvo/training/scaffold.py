@@ -26,13 +26,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from wganvo import layout, tracking
+from wganvo import tracking
 from wganvo.config import TrainConfig, config_hash, flatten
-from wganvo.data.frames import open_frames
 from wganvo.data.identity import frame_digests, pack_digests, short, table_identity
 from wganvo.data.pairs import BatchSampler, PairDataset
 from wganvo.device import check_switches, make_deterministic, maybe_compile
-from wganvo.errors import ConfigError, DataError
+from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
@@ -64,7 +63,6 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     spec = job.spec
     ctx = _join(job.train)
     dataset = job.dataset(with_points=spec is not None and spec.needs_points)
-    _check_held_out(job, dataset)
     _check_batch(job.train, len(dataset), job.fold, ctx)
     torch.manual_seed(job.train.seed)
     kind = kind_cls(job, ctx)
@@ -128,24 +126,6 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
         feed.close()
     _end(run, "FINISHED")
     return RunResult(state.step, start, seconds, logger.last, state.extra.get("mlflow_run_id"), state.modules)
-
-
-def _check_held_out(job: TrainJob, dataset: PairDataset) -> None:
-    """Refuse to train on a frame of the held-out sequence, by content: a training table whose frames
-    (or their mirror images) are frames of data/frames/<fold>.arrow is a copy, part or relabelled
-    version of it, whatever its name and metadata say. (Evaluate checks the same again, from the
-    model's frame digests.)"""
-    held = layout.frames_table(job.data.frames_dir, job.fold)
-    if not held.is_file():
-        return
-    held_digests = frame_digests(open_frames(held).images)
-    for table in dataset.tables:
-        shared = np.intersect1d(frame_digests(table.images), held_digests)
-        if shared.size:
-            raise DataError(
-                f"{table.path}: {shared.size} of its frames are frames of the held-out sequence {job.fold} "
-                f"({held}): fold {job.fold} never trains on the sequence it scores"
-            )
 
 
 def _join(train: TrainConfig) -> DistContext:
