@@ -133,6 +133,12 @@ cross:                       # also score every trained model on another KITTI-l
   sequences: []              # e.g. ['00']: real KITTI 00 for models trained on the synthetic world
   max_frames: 0              # only their first N frames (0: all)
 
+real:                        # real KITTI-layout sequences in training beside data.source's (real 00 is 'r00')
+  root: ''                   # e.g. ../shared/kitti ('' = off; relative: to the project)
+  sequences: []              # labelled: frames and poses join every fold's training set
+  unlabelled: []             # frames only the adversarial training sees (no poses read)
+  share: 0.0                 # of each batch's pairs drawn from real sequences (0: uniform over all pairs)
+
 report:
   title: WGANVO reproduction
 

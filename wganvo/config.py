@@ -317,6 +317,26 @@ class CrossConfig:
 
 
 @dataclass(frozen=True)
+class RealConfig:
+    """Real KITTI-layout sequences trained beside the data source's (wganvo.data.domains: real 00 is 'r00').
+    Off while `root` is empty."""
+
+    root: str = ""  # a KITTI odometry folder (relative: to the project root), e.g. ../shared/kitti
+    sequences: tuple[SequenceId, ...] = ()  # its sequences whose frames and poses join every fold's training set
+    unlabelled: tuple[SequenceId, ...] = ()  # its sequences only the adversarial training sees (no poses read)
+    share: Probability = 0.0  # of every training batch's pairs drawn from real sequences (0: uniform over all pairs)
+
+    def __post_init__(self) -> None:
+        unique(self.sequences, "real.sequences")
+        unique(self.unlabelled, "real.unlabelled")
+        both = sorted(set(self.sequences) & set(self.unlabelled))
+        if both:
+            raise ConfigError(f"real.unlabelled: {', '.join(both)} also in real.sequences (labelled or not, not both)")
+        if (self.sequences or self.unlabelled) and not self.root:
+            raise ConfigError("real.root: empty; set it to the KITTI folder holding real.sequences and real.unlabelled")
+
+
+@dataclass(frozen=True)
 class ReportConfig:
     title: str = "WGANVO reproduction"
 
@@ -352,6 +372,7 @@ class Params:
     evaluate: EvaluateConfig = field(default_factory=EvaluateConfig)
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     cross: CrossConfig = field(default_factory=CrossConfig)
+    real: RealConfig = field(default_factory=RealConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
