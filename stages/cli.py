@@ -37,6 +37,7 @@ COMMANDS = {
     "profile": "stages.profile",
     "infer": "stages.infer",
     "timings": "stages.timings",
+    "repro": "stages.repro",
 }
 
 for _name, _module in COMMANDS.items():

@@ -10,8 +10,9 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
    changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
    the report);
 5. `dvc exp run -S key=value` lands in the same MLflow store;
-6. a second training seed runs only its own stages (and the report), and the MLflow runs table
-   groups the evaluations by fold and method with t_rel averaged over the seeds.
+6. a second training seed runs only its own stages (and the report), through `wganvo repro --jobs 2`
+   (stages side by side), and the MLflow runs table groups the evaluations by fold and method with
+   t_rel averaged over the seeds.
 """
 
 from __future__ import annotations
@@ -329,8 +330,12 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
     seed1 |= {f"{stage}@{f}-{r}-1" for stage in ("finetune", "evaluate") for f in FOLDS for r in RUNS}
     status = dvc(project, "status").stdout
     assert _changed(status) == seed1 | {"report"}, status  # the report: its `seeds` param
-    ran = ran_stages(dvc(project, "repro", timeout=900).stdout)
-    assert sorted(ran) == sorted(seed1 | {"report"}), ran
+    # `wganvo repro`: the same stages as `dvc repro` would run, two at a time, one repro for `wganvo timings`
+    result = sh(project, str(BIN / "wganvo"), "repro", "--jobs", "2", timeout=900)
+    ran = [line.split()[1] for line in (result.stdout + result.stderr).splitlines() if line.startswith("ran ")]
+    assert sorted(ran) == sorted(seed1 | {"report"}), result.stdout + result.stderr
+    timings = sh(project, str(BIN / "wganvo"), "timings", "--each").stdout
+    assert f"last dvc repro: {len(seed1) + 1} stages" in timings, timings
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
     summary = json.loads((project / "reports/summary.json").read_text())
     for fold in FOLDS:

@@ -3,7 +3,8 @@
 Each stage command appends one record to `<project>/.dvc/tmp/wganvo-timings.jsonl` when it ends
 (`record_stage`): the DVC stage, its start and end (Unix seconds), its CPU time (its own and its
 worker processes'), and the DVC process that ran it (pid and start time), found by walking up from
-the command's parent. `last_repro` groups the records of the newest DVC process; `breakdown` turns
+the command's parent. `last_repro` groups the records of the newest DVC process (or of the newest `wganvo repro`, whose
+stages each run under a `dvc` of their own); `breakdown` turns
 them into a table: per stage wall, CPU and CPU/wall (2.0 = both cores busy), and DVC's own time:
 from its start to the first stage, and every gap between one stage's end and the next one's start
 (hashing outputs, updating dvc.lock).
@@ -14,6 +15,7 @@ that were killed mid-write are skipped.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import resource
@@ -24,6 +26,8 @@ from pathlib import Path
 from typing import Any
 
 LOG = Path(".dvc") / "tmp" / "wganvo-timings.jsonl"
+# Set by `wganvo repro` for the stages it runs side by side ("<pid>:<start>"): their records make one repro.
+REPRO_ENV = "WGANVO_REPRO"
 
 
 def _proc_start(pid: int) -> float | None:
@@ -85,6 +89,10 @@ def record_stage(command: str, ok: bool, root: Path | None = None) -> dict[str, 
         "dvc_pid": dvc[0] if dvc else None,
         "dvc_start": dvc[1] if dvc else None,
     }
+    if os.environ.get(REPRO_ENV):  # one of `wganvo repro`'s stages: its own dvc process, one repro
+        pid, _, start = os.environ[REPRO_ENV].partition(":")
+        with contextlib.suppress(ValueError):
+            entry["dvc_pid"], entry["dvc_start"] = int(pid), float(start)
     log = root / LOG
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as f:  # one short line, appended: records of concurrent stages do not interleave
@@ -127,7 +135,7 @@ class Breakdown:
             cpu_text = f"{cpu:8.1f}" if cpu == cpu else f"{'':8s}"
             lines.append(f"{name:34s} {wall:8.1f} {cpu_text} {ratio} {100 * wall / self.total:5.1f}%")
         lines.append(f"{'total (dvc repro)':34s} {self.total:8.1f}")
-        lines.append(f"{'of which DVC itself':34s} {self.dvc:8.1f}")
+        lines.append(f"{'of which DVC itself':34s} {self.dvc:8.1f}  (no stage running)")
         return "\n".join(lines)
 
 
