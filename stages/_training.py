@@ -75,7 +75,10 @@ def train_run(
     `training.job.Outputs`), a progress bar on rank 0."""
     from wganvo import runtime
     from wganvo.config import load_params, replace
+    from wganvo.fsutil import check_outputs
 
+    files, folders = ("model", "samples", "run_info"), ("checkpoints", "curves")
+    check_outputs([outputs.get(k) for k in files], [outputs.get(k) for k in folders])  # before torch loads
     p = load_params(params)
     train_cfg = in_processes(p.train, "pretrain" if run == "pretrain" else "finetune", description)
     p = replace(p, train=replace(train_cfg, threads=runtime.prepare(train_cfg.portable, train_cfg.threads)))

@@ -35,7 +35,9 @@ def main(
     from wganvo.data.features import DetectOptions
     from wganvo.evaluation import record
     from wganvo.evaluation.baselines.fold import progress_units, run_fold_baselines, write_fold_outputs
+    from wganvo.fsutil import check_output
 
+    check_output(out, folder=True)  # before the baselines run over the sequence
     p = load_params(params)
     cfg = p.baselines
     scored = fold if sequence is None else sequence

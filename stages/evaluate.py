@@ -36,6 +36,9 @@ def main(
 
     from wganvo import runtime
     from wganvo.config import config_hash, flatten, load_params, replace, to_dict
+    from wganvo.fsutil import check_output
+
+    check_output(out, folder=True)  # before the model runs over the sequence
 
     p = load_params(params)
     threads = runtime.prepare(p.train.portable, p.train.threads)  # before torch: the kernels of training

@@ -37,7 +37,9 @@ def main(
         raise fail(f"--crop-tolerance: {crop_tolerance}, expected >= 0")
     if device not in ("auto", "cpu", "cuda"):
         raise fail(f"--device: {device!r}, expected auto, cpu or cuda")
+    from wganvo.fsutil import check_outputs
 
+    check_outputs([out, plot])
     from wganvo import runtime
 
     runtime.prepare()  # before torch loads

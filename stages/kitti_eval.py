@@ -36,8 +36,9 @@ def main(
     from rich.table import Table
 
     from wganvo.evaluation.kitti_eval import evaluate_directories
-    from wganvo.fsutil import atomic_open
+    from wganvo.fsutil import atomic_open, check_outputs
 
+    check_outputs([json_out], [plots])  # both before either is written
     result = evaluate_directories(gt, est, seq, align.value)
 
     table = Table(title=f"KITTI odometry metric (align: {result.align})")

@@ -31,7 +31,9 @@ def main(
     from wganvo.evaluation.collect import collect, collect_cross, collect_seeds
     from wganvo.evaluation.history import pipeline_curves, sample_grids
     from wganvo.evaluation.report import ReportInputs, build_report
+    from wganvo.fsutil import check_output
 
+    check_output(out, folder=True)
     p = load_params(params)
     handle = None
     if track:

@@ -14,7 +14,7 @@ import math
 import os
 import shutil
 import tempfile
-from collections.abc import Iterator, Mapping
+from collections.abc import Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import IO, Any
 
@@ -126,6 +126,44 @@ def blocked_output(path: Path, error: OSError) -> OutputError | None:
     return OutputError(f"{path}: cannot write this output ({why}); nothing was written")
 
 
+def check_output(path: str | os.PathLike[str], folder: bool = False) -> None:
+    """Refuse, before any work, an output that cannot be created at `path`: a folder where the file goes
+    (or a file where the folder goes), a file above it, a folder above it this process may not write in,
+    a read-only file system. One line naming the output and what is in its way; nothing is created.
+
+    The writers refuse the same when they get there; a stage calls this first, so that an hour of
+    training or rendering is not spent on an output that cannot be written."""
+    path = Path(path)
+    if not path.is_symlink():
+        if folder and path.exists() and not path.is_dir():
+            raise DataError(f"{path}: is a file, but this output is a folder (move the file away or name another path)")
+        if not folder and path.is_dir():
+            raise DataError(_FOLDER_NOT_FILE.format(path=path))
+    above = path.parent
+    while not above.exists() and not above.is_symlink() and above != above.parent:
+        above = above.parent
+    if not above.is_dir():
+        why = f"{above} is a file, not a folder" if above.exists() else f"{above} is a dangling link"
+    elif not os.access(above, os.W_OK | os.X_OK, effective_ids=os.access in os.supports_effective_ids):
+        read_only = bool(os.statvfs(above).f_flag & os.ST_RDONLY)
+        why = f"{above} is on a read-only file system" if read_only else f"no permission to write in {above}"
+    else:
+        return
+    raise OutputError(f"{path}: cannot write this output ({why}); nothing was written")
+
+
+def check_outputs(
+    files: Sequence[str | os.PathLike[str] | None] = (), folders: Sequence[str | os.PathLike[str] | None] = ()
+) -> None:
+    """`check_output` for each of `files` and `folders` (None entries are skipped: an output not asked for)."""
+    for path in files:
+        if path is not None:
+            check_output(path)
+    for path in folders:
+        if path is not None:
+            check_output(path, folder=True)
+
+
 @contextlib.contextmanager
 def _creating(path: Path) -> Iterator[None]:
     try:
@@ -185,9 +223,9 @@ def atomic_paths(paths: list[str | os.PathLike[str]]) -> Iterator[list[Path]]:
     file" for a reader), never an old one beside a new one.
     """
     targets = [Path(p) for p in paths]
+    for path in targets:  # every one before any is made: a wrong second path leaves no folder for the first
+        check_output(path)
     for path in targets:
-        if path.is_dir() and not path.is_symlink():
-            raise DataError(_FOLDER_NOT_FILE.format(path=path))
         remove_stale_temporaries(path)
     temps: list[Path] = []
     try:

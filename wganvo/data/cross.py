@@ -16,6 +16,7 @@ from wganvo.data.frames import FrameTable
 from wganvo.data.local import link_local
 from wganvo.data.preprocess import preprocess_sequence
 from wganvo.errors import ConfigError
+from wganvo.fsutil import check_outputs
 from wganvo.progress import ProgressFn
 
 CAMERAS = ("image_0", "image_1")  # the grey pair: the networks see the left, the stereo baseline both
@@ -42,6 +43,7 @@ def prepare_cross_sequence(
     about partial sequences."""
     if sequence not in cross.sequences:
         raise ConfigError(f"--sequence {sequence} is not one of cross.sequences ({', '.join(cross.sequences)})")
+    check_outputs([out], [raw])  # both before the links are made: neither is half there when the other is wrong
     root = cross_root(cross, project)
     with_poses = [sequence] if sequence in KITTI_SEQUENCES or (root / "poses" / f"{sequence}.txt").is_file() else []
     notes = link_local(root, raw, [sequence], CAMERAS, with_poses, progress, cross.max_frames)

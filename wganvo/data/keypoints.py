@@ -34,7 +34,7 @@ from wganvo.data.frames import content_digest, open_ipc, primitive_array, primit
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
 from wganvo.errors import DataError
-from wganvo.fsutil import atomic_path, atomic_paths
+from wganvo.fsutil import atomic_path, atomic_paths, check_output
 from wganvo.progress import ProgressFn
 from wganvo.runtime import resolve_workers
 
@@ -203,6 +203,7 @@ def detect_sequence(
     fewer: frames 0..M-1); one table per camera under `out`. Frames run on a thread pool with
     OpenCV's own pool at one thread, as in triangulation. Progress: one unit per image."""
     validate(cfg, "features")
+    check_output(out, folder=True)
     seq = read_sequence(raw, sequence, cameras=CAMERAS)
     opts = DetectOptions(features=cfg.features, precise_upscale=cfg.precise_upscale)
     counts = {"image_0": len(seq), "image_1": seq.stereo_frames}

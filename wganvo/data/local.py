@@ -53,7 +53,7 @@ from wganvo.data.kitti import (
     write_prefix,
 )
 from wganvo.errors import ConfigError, DataError, WganvoError
-from wganvo.fsutil import atomic_dir, read_bytes
+from wganvo.fsutil import atomic_dir, check_output, read_bytes
 from wganvo.progress import ProgressFn
 
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
@@ -220,6 +220,7 @@ def link_local(
         raise ConfigError("data.local.root: empty; set it to a KITTI odometry folder holding sequences/ and poses/")
     root = Path(root).absolute()
     out = Path(out)
+    check_output(out, folder=True)
     if not root.is_dir():
         raise DataError(f"{root}: no such folder (data.local.root)")
     _check_apart(root, out)

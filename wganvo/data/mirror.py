@@ -18,6 +18,7 @@ import numpy as np
 
 from wganvo.data.frames import FrameTable, open_frames, write_frames
 from wganvo.errors import DataError
+from wganvo.fsutil import check_output
 from wganvo.geometry.mirror import mirror_intrinsics, mirror_trajectory
 
 
@@ -35,6 +36,7 @@ def mirror_table(
 
     A table without poses (no ground truth) gives a mirrored table without poses.
     """
+    check_output(out)
     table = source if isinstance(source, FrameTable) else open_frames(source)
     if table.mirrored:
         raise DataError(f"{table.path}: already a mirrored table (mirroring it again gives the original)")

@@ -27,6 +27,7 @@ from wganvo.data.frames import FrameTable, open_frames, write_frames
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
 from wganvo.errors import DataError
+from wganvo.fsutil import check_output
 from wganvo.geometry.projection import crop_intrinsics, scale_intrinsics
 from wganvo.progress import ProgressFn
 from wganvo.runtime import resolve_workers
@@ -120,6 +121,7 @@ def preprocess_sequence(
     table then has no T_w_c column.
     """
     validate(cfg, "preprocess")
+    check_output(out)
     seq = read_sequence(raw, sequence, cameras=("image_0",))
     poses = seq.poses()
     K_native = seq.calib().intrinsics("P0")

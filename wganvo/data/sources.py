@@ -18,6 +18,7 @@ from pathlib import Path
 
 from wganvo.config import KITTI_SEQUENCES, DataConfig
 from wganvo.data.kitti import CAMERAS
+from wganvo.fsutil import check_output
 from wganvo.progress import ProgressFn
 
 COLOR_CAMERAS = ("image_2", "image_3")
@@ -78,6 +79,7 @@ class RawBuild:
 def plan_raw(cfg: DataConfig, out: Path, cache: Path, notice: Callable[[str], None] | None = None) -> RawBuild:
     """The build of `out` from `cfg.source` (the kitti source reads the archive indexes here, saying so
     through `notice`; `cache` is its download cache)."""
+    check_output(out, folder=True)  # before a download or a render of hours
     seqs = ", ".join(cfg.sequences)
     if cfg.source == "synthetic":
         n = synthetic_frames(cfg)

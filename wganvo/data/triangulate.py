@@ -37,6 +37,7 @@ from wganvo.data.keypoints import features_path, open_features
 from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
 from wganvo.errors import DataError
+from wganvo.fsutil import check_outputs
 from wganvo.geometry.mirror import mirror_points
 from wganvo.progress import ProgressFn
 from wganvo.runtime import resolve_workers
@@ -163,6 +164,7 @@ def triangulate_sequence(
     128x96 frames see. Frame k is subsampled with the seed (cfg.seed, k). Reads calib.txt of `raw`.
     """
     validate(cfg, "triangulate")
+    check_outputs([out, out_mirrored])
     seq = read_sequence(raw, sequence, cameras=("image_0", "image_1"))
     table = open_frames(frames_path)
     if table.sequence != sequence or table.mirrored:

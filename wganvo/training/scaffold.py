@@ -1,6 +1,6 @@
 """The one run scaffold: every pretrain and finetune run is `train(job)`.
 
-    check the job, join the process group (torchrun), open the fold's training pairs
+    check the job and its outputs, join the process group (torchrun), open the fold's training pairs
     seed train.seed; build the modules and optimisers of the job's kind of run (kinds.py)
     resume from the newest compatible checkpoint (resume.py), or start fresh and seed
         train.seed + 1 + rank for the training randomness (noise, interpolation weights,
@@ -32,7 +32,7 @@ from wganvo.data.identity import frame_digests, pack_digests, short, table_ident
 from wganvo.data.pairs import BatchSampler, PairDataset
 from wganvo.device import check_switches, make_deterministic, maybe_compile
 from wganvo.errors import ConfigError
-from wganvo.fsutil import atomic_dir, write_csv
+from wganvo.fsutil import atomic_dir, check_outputs, write_csv
 from wganvo.models import pyfunc
 from wganvo.progress import ProgressFn
 from wganvo.timings import process_times
@@ -59,6 +59,8 @@ class RunResult:
 def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | None = None) -> RunResult:
     """Run `job` to its last step (resuming where it stopped) and export its model."""
     notice = notice or (lambda _: None)
+    out = job.out  # every output checked before the first step, not when the run ends
+    check_outputs([out.model, out.samples, out.run_info], [out.checkpoints, out.curves])
     kind_cls = run_kind_for(job)  # refuses a job without the inputs its run needs
     spec = job.spec
     ctx = _join(job.train)
