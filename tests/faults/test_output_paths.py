@@ -1,16 +1,22 @@
 """Every kind of output path (issue 20, class 3): for every output option of every stage, a folder
 where a file goes, a regular file where a folder goes, an output under a regular file (one and two
-levels down) and an unwritable folder give one line and a non-zero exit, and nothing is written.
+levels down) and an unwritable folder give one line naming the output (or what is in its way) and a
+non-zero exit, and nothing is written: neither that output nor the stage's others, and the user's
+files in the way are untouched.
 
 The cases are generated from the stages' own options: every option naming an output is listed in
-OUTPUTS (file or folder) and either has a recipe that runs its stage on the tiny project or a reason
-it is not run here; an output option added to a stage and not listed fails the test."""
+OUTPUTS (file or folder) and has a recipe that runs its stage, as the real command, on the tiny
+project; an output option added to a stage and not listed fails the test. The unwritable-folder
+cases run the command as a process of an unprivileged user (see _run_unprivileged)."""
 
 from __future__ import annotations
 
 import inspect
 import os
 import shutil
+import subprocess
+import sys
+import tempfile
 import typing
 from pathlib import Path
 
@@ -20,7 +26,8 @@ from typer.testing import CliRunner
 from stages.cli import COMMANDS, app
 from tests.faults._project import CROP, errors_of
 
-# Option names that are outputs (every other Path option is an input).
+# Option names that are outputs, beside every option whose help starts with "output" (every other option is
+# an input).
 OUTPUT_NAMES = {
     "--out",
     "--out-mirrored",
@@ -47,8 +54,11 @@ def _output_options() -> dict[tuple[str, str], None]:
             for meta in getattr(hints[name], "__metadata__", ()):
                 # Annotated[..., typer.Option("--out")]: typer keeps the first name as the default.
                 decls = [*(getattr(meta, "param_decls", None) or ()), getattr(meta, "default", None)]
+                said = str(getattr(meta, "help", None) or "").startswith("output")
                 for decl in decls:
-                    if decl in OUTPUT_NAMES and not (decl == "--model" and command in INPUT_MODEL):
+                    if not isinstance(decl, str) or not decl.startswith("--"):
+                        continue
+                    if said or (decl in OUTPUT_NAMES and not (decl == "--model" and command in INPUT_MODEL)):
                         found[(command, decl)] = None
     return found
 
@@ -72,6 +82,7 @@ OUTPUTS = {
     ("evaluate", "--out"): "folder",
     ("baselines", "--out"): "folder",
     ("report", "--out"): "folder",
+    ("cross-data", "--raw"): "folder",
     ("cross-data", "--out"): "file",
     ("kitti-eval", "--json"): "file",
     ("kitti-eval", "--plots"): "folder",
@@ -79,153 +90,239 @@ OUTPUTS = {
     ("infer", "--plot"): "file",
 }
 
-# Not run here (each is a training or a long stage on this fixture), with the writer that covers them:
-# their outputs go through the same fsutil writers the run ones do (see test_writers_refuse_every_wrong_kind).
-NOT_RUN = {
-    "download": "renders a dataset (fsutil.atomic_dir, covered below)",
-    "pretrain": "trains a GAN (fsutil.atomic_paths / atomic_path, covered below)",
-    "finetune": "trains a model (fsutil.atomic_path / atomic_dir, covered below)",
-    "baselines": "runs SIFT over the sequence (fsutil.atomic_path)",
-    "report": "needs a finished evaluation tree (fsutil.atomic_dir / atomic_open)",
-    "cross-data": "needs the cross profile's data (fsutil.atomic_path)",
+# The name an output gets in a case (its suffix is what the stage expects).
+NAMES = {
+    "--model": "model.pt",
+    "--samples": "samples.png",
+    "--run-info": "mlflow_run.json",
+    "--json": "scores.json",
+    "--plot": "plot.png",
+    "--out-mirrored": "03m.arrow",
 }
 
 
-def _args(root: Path, command: str, option: str, target: Path) -> list[str]:
-    params = ["--params", str(root / "params.yaml")]
-    tmp = target.parent if target.parent.exists() else root
+def _name(command: str, option: str) -> str:
+    if option == "--out" and OUTPUTS[(command, option)] == "file":
+        return "trajectory.txt" if command == "infer" else "03.arrow"
+    return NAMES.get(option, option.strip("-"))
+
+
+# The stages' inputs beyond the tiny project: a params file whose training is a step of a narrow model
+# (MLflow store and cross-evaluation folder in the same folder), and an evaluation tree for the report.
+PARAMS = """\
+folds: ['03']
+seeds: [0]
+runs: [wganvo_L_beta]
+data: {{sequences: ['00', '03']}}
+preprocess: {{crop: [{crop[0]}, {crop[1]}]}}
+evaluate: {{batch: 8, timing_frames: 2, warmup: 1, throughput_batch: 4}}
+train: {{device: cpu, batch: 4}}
+model: {{width: 0.125}}
+pretrain: {{iterations: 1, checkpoint_every: 1, log_every: 1, sample_every: 1, samples: 4}}
+finetune: {{iterations: {{wganvo_L_beta: 1, only_vo_L_beta: 1}}, checkpoint_every: 1, log_every: 1, warmup: 0}}
+features: {{workers: 1}}
+tracking: {{uri: 'sqlite:///{db}'}}
+cross: {{root: '{raw}', sequences: ['03']}}
+"""
+
+
+@pytest.fixture(scope="module")
+def inputs(tiny_project):
+    """A folder every user can read: the tiny project (p/), the params, the evaluation tree and the cases (the
+    unwritable-folder cases run as another user, and pytest's own temporary folders are the owner's only)."""
+    root = Path(tempfile.mkdtemp(prefix="wganvo-output-paths-"))
+    try:
+        root.chmod(0o755)
+        shutil.copytree(tiny_project, root / "p", symlinks=True)
+        (root / "cases").mkdir()
+        params = PARAMS.format(crop=CROP, db=root / "mlflow.db", raw=root / "p/raw")
+        (root / "params.yaml").write_text(params)
+        # the report's: no cross sequences (it would look for their evaluations)
+        (root / "report.yaml").write_text("".join(k for k in params.splitlines(True) if not k.startswith("cross:")))
+        ev = root / "eval"
+        evaluate = _recipe(root, "evaluate", {"--out": ev / "03/wganvo_L_beta/s0"})
+        baselines = _recipe(root, "baselines", {"--out": ev / "03/baselines"})
+        for args in (evaluate, baselines):
+            res = CliRunner().invoke(app, args)
+            assert res.exit_code == 0, res.output
+        yield root
+    finally:
+        shutil.rmtree(root)
+
+
+def _recipe(inputs: Path, command: str, out: dict[str, Path]) -> list[str]:
+    """The command line of `command` on the tiny project writing its outputs to `out` (option -> path)."""
+    root = inputs / "p"
+    params = ["--params", str(inputs / "params.yaml")]
+    raw, frames, table = str(root / "raw"), str(root / "frames"), str(root / "frames/03.arrow")
+    outs = [str(a) for option, path in out.items() for a in (option, path)]
+    training = ["--fold", "03", "--frames", frames, "--iterations", "1", "--device", "cpu", *outs, *params]
+    model = ["--model", str(root / "model.pt")]
+    if command == "download":
+        return ["download", "--source", "synthetic", "--sequence", "03", "--frames", "4", *outs, *params]
     if command == "preprocess":
-        return ["preprocess", "--raw", str(root / "raw"), "--sequence", "03", "--out", str(target), *params]
+        return ["preprocess", "--raw", raw, "--sequence", "03", *outs, *params]
     if command == "mirror":
-        return ["mirror", "--frames", str(root / "frames/03.arrow"), "--out", str(target)]
+        return ["mirror", "--frames", table, *outs, *params]
     if command == "features":
-        return [
-            "features",
-            "--raw",
-            str(root / "raw"),
-            "--sequence",
-            "03",
-            "--out",
-            str(target),
-            "--workers",
-            "1",
-            *params,
-        ]
+        return ["features", "--raw", raw, "--sequence", "03", *outs, "--workers", "1", *params]
     if command == "triangulate":
-        other = "--out-mirrored" if option == "--out" else "--out"
-        spare = root / "spare" / f"{os.getpid()}.arrow"
-        frames = str(root / "frames/03.arrow")
-        return [
-            "triangulate",
-            "--raw",
-            str(root / "raw"),
-            "--sequence",
-            "03",
-            "--frames",
-            frames,
-            "--features",
-            str(root / "features/03"),
-            option,
-            str(target),
-            other,
-            str(spare),
-            "--workers",
-            "1",
-            *params,
-        ]
+        features = ["--features", str(root / "features/03"), "--workers", "1"]
+        return ["triangulate", "--raw", raw, "--sequence", "03", "--frames", table, *features, *outs, *params]
+    if command == "pretrain":
+        return ["pretrain", *training]
+    if command == "finetune":
+        return ["finetune", "--run", "only_vo_L_beta", *training]
     if command == "evaluate":
-        return [
-            "evaluate",
-            "--model",
-            str(root / "model.pt"),
-            "--frames",
-            str(root / "frames/03.arrow"),
-            "--fold",
-            "03",
-            "--run",
-            "wganvo_L_beta",
-            "--out",
-            str(target),
-            *params,
-        ]
+        return ["evaluate", *model, "--frames", table, "--fold", "03", "--run", "wganvo_L_beta", *outs, *params]
+    if command == "baselines":
+        features = ["--features", str(root / "features/03")]
+        return ["baselines", "--raw", raw, "--frames", frames, "--fold", "03", *features, *outs, "--no-track", *params]
+    if command == "report":
+        ev = ["--eval", str(inputs / "eval"), "--gt", str(root / "raw/poses")]
+        return ["report", *ev, *outs, "--no-track", "--params", str(inputs / "report.yaml")]
+    if command == "cross-data":
+        return ["cross-data", "--sequence", "03", *outs, *params]
     if command == "kitti-eval":
-        est = root / "est"
+        est = inputs / "est"
         est.mkdir(exist_ok=True)
         shutil.copy(root / "raw/poses/03.txt", est / "03.txt")
-        return ["kitti-eval", "--gt", str(root / "raw/poses"), "--est", str(est), option, str(target)]
+        return ["kitti-eval", "--gt", str(root / "raw/poses"), "--est", str(est), *outs]
     if command == "infer":
-        out = ["--out", str(target)] if option == "--out" else ["--out", str(tmp / "spare.txt"), "--plot", str(target)]
-        return [
-            "infer",
-            "--model",
-            str(root / "model.pt"),
-            "--images",
-            str(root / "raw/sequences/03/image_0"),
-            "--crop",
-            str(CROP[0]),
-            str(CROP[1]),
-            *out,
-        ]
+        images = ["--images", str(root / "raw/sequences/03/image_0"), "--crop", str(CROP[0]), str(CROP[1])]
+        return ["infer", *model, *images, *outs]
     raise AssertionError(command)
 
+
+def _args(inputs: Path, command: str, option: str, target: Path, spare: Path) -> list[str]:
+    """The case's command line: `option` is `target`, the stage's other outputs are fresh paths under `spare`
+    (kitti-eval and infer: their one required output; the optional ones are left out)."""
+    out = {o: spare / _name(c, o) for (c, o) in OUTPUTS if c == command and (c, o) not in OPTIONAL}
+    out[option] = target
+    return _recipe(inputs, command, out)
+
+
+OPTIONAL = {("kitti-eval", "--json"), ("kitti-eval", "--plots"), ("infer", "--plot")}
 
 KINDS = {
     "file": ["folder_in_place", "under_file", "under_file_deep", "unwritable"],
     "folder": ["file_in_place", "under_file", "under_file_deep", "unwritable"],
 }
-CASES = [(c, o, k) for (c, o), kind in OUTPUTS.items() if c not in NOT_RUN for k in KINDS[kind]]
+CASES = [(c, o, k) for (c, o), kind in OUTPUTS.items() for k in KINDS[kind]]
 
 
 def test_every_output_option_is_listed():
     assert set(_output_options()) == set(OUTPUTS)
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("command", sorted({c for c, _ in OUTPUTS}))
+def test_every_recipe_runs_with_good_paths(inputs, tmp_path, monkeypatch, command):
+    """The control of the cases below: with every output at a fresh path the recipe succeeds, so a case
+    fails because of its one wrong path, not because of the recipe."""
+    monkeypatch.chdir(tmp_path)
+    option = next(o for c, o in OUTPUTS if c == command)
+    target = tmp_path / "out" / _name(command, option)
+    res = CliRunner().invoke(app, _args(inputs, command, option, target, tmp_path / "spare"))
+    assert res.exit_code == 0, res.output
+    assert target.exists()
+
+
 def _snapshot(folder: Path) -> dict[str, bytes | None]:
     return {str(p.relative_to(folder)): (p.read_bytes() if p.is_file() else None) for p in sorted(folder.rglob("*"))}
 
 
+# An unwritable folder is run as a process of an unprivileged user: root ignores permission bits. As
+# root, the command runs as uid 65534 (nobody), owning the case's folder (its locked folder 0555, as a
+# user's own chmod would leave it), with one capability, CAP_DAC_READ_SEARCH, so that it can start an
+# interpreter installed under /root; the inputs are readable by everyone anyway (access(2), typer's
+# `readable` check, ignores capabilities). Every write is checked against its uid. The probe is the
+# control: the user must not be able to create a file in the folder, or the case proves nothing.
+NOT_ENFORCED = 99
+_DRIVER = f"""\
+import os, sys
+try:
+    open(sys.argv[1], "x").close()
+except PermissionError:
+    pass
+else:
+    os.unlink(sys.argv[1])
+    sys.exit({NOT_ENFORCED})
+from stages.cli import app
+sys.argv = ["wganvo", *sys.argv[2:]]
+app()
+"""
+
+
+def _run_unprivileged(args: list[str], probe: Path, home: Path, work: Path) -> subprocess.CompletedProcess:
+    """Run the command as the test's user, or as root as uid 65534 owning `work` and `home`."""
+    repo = Path(__file__).resolve().parents[2]
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(repo), os.environ.get("PYTHONPATH", "")])}
+    env |= {"HOME": str(home), "MPLCONFIGDIR": str(home / "mpl"), "MLFLOW_TRACKING_URI": f"sqlite:///{home}/mlflow.db"}
+    env.pop("DVC_ROOT", None)
+    user: list[str] = []
+    if os.geteuid() == 0:
+        setpriv = shutil.which("setpriv")
+        if setpriv is None:
+            pytest.skip("running as root and setpriv (util-linux) is missing: no unprivileged user to run as")
+        for path in [home, work, *work.rglob("*")]:
+            os.chown(path, 65534, 65534, follow_symlinks=False)
+        caps = ["--inh-caps=-all,+dac_read_search", "--ambient-caps=+dac_read_search"]
+        user = [setpriv, "--reuid=65534", "--regid=65534", "--clear-groups", *caps]
+    cmd = [*user, sys.executable, "-c", _DRIVER, str(probe), *args]
+    return subprocess.run(cmd, env=env, cwd=home, capture_output=True, text=True, timeout=300)
+
+
 @pytest.mark.parametrize(("command", "option", "kind"), CASES)
-def test_a_wrong_kind_of_output_path_is_one_line(tiny_project, tmp_path, command, option, kind):
-    suffix = {"--json": ".json", "--plot": ".png", "--out": ".arrow"}.get(option, "")
-    if command == "infer" and option == "--out":
-        suffix = ".txt"
-    work = tmp_path / "w"
+def test_a_wrong_kind_of_output_path_is_one_line(inputs, monkeypatch, command, option, kind):
+    case = Path(tempfile.mkdtemp(dir=inputs / "cases"))
+    case.chmod(0o755)
+    monkeypatch.chdir(case)  # no timing log or MLflow store in the checkout
+    work = case / "w"
     work.mkdir()
-    name = f"out{suffix}"
+    name = _name(command, option)
     if kind == "folder_in_place":
-        target = work / name
+        target = named = work / name
         target.mkdir()
         (target / "keep.txt").write_text("mine")
     elif kind == "file_in_place":
-        target = work / name
+        target = named = work / name
         target.write_text("mine")
-    elif kind == "under_file":
-        (work / "blocker").write_text("mine")
-        target = work / "blocker" / name
-    elif kind == "under_file_deep":
-        (work / "blocker").write_text("mine")
-        target = work / "blocker" / "a" / "b" / name
+    elif kind in ("under_file", "under_file_deep"):
+        named = work / "blocker"
+        named.write_text("mine")
+        target = named / name if kind == "under_file" else named / "a" / "b" / name
     else:
-        if os.geteuid() == 0:
-            pytest.skip("running as root: a chmod-unwritable folder is writable (tested as a normal user only)")
-        locked = work / "locked"
-        locked.mkdir()
-        locked.chmod(0o555)
-        target = locked / name
+        named = work / "locked"
+        named.mkdir()
+        (named / "keep.txt").write_text("mine")
+        target = named / name
+    args = _args(inputs, command, option, target, work / "spare")
     before = _snapshot(work)
-    res = CliRunner().invoke(app, _args(tiny_project, command, option, target))
     try:
-        assert res.exit_code != 0, res.output
-        assert res.exception is None or isinstance(res.exception, SystemExit), repr(res.exception)
-        errors = errors_of(res.stderr)
-        assert len(errors) == 1, res.stderr
-        assert _snapshot(work) == before, "something was written"
+        if kind == "unwritable":
+            named.chmod(0o555)
+            home = case / "home"
+            home.mkdir()
+            res = _run_unprivileged(args, named / ".probe", home, work)
+            code, stderr, output = res.returncode, res.stderr, res.stdout + res.stderr
+            assert code != NOT_ENFORCED, f"{named}: writable by the unprivileged user, the case proves nothing"
+        else:
+            run = CliRunner().invoke(app, args)
+            code, stderr, output = run.exit_code, run.stderr, run.output
+            assert run.exception is None or isinstance(run.exception, SystemExit), repr(run.exception)
     finally:
         if kind == "unwritable":
-            (work / "locked").chmod(0o755)
+            named.chmod(0o755)
+    assert code not in (0, None), output
+    assert "Traceback" not in stderr, stderr
+    errors = errors_of(stderr)
+    assert len(errors) == 1, stderr
+    assert str(named) in errors[0], f"the line names neither the output nor what is in its way: {errors[0]}"
+    assert _snapshot(work) == before, "something was written"
 
 
-# The fsutil writers every stage's outputs go through, for the stages not run above.
+# The fsutil writers every stage's outputs go through, on their own.
 def _writers():
     import numpy as np
 
