@@ -344,6 +344,9 @@ def _writers():
         "write_png": ("file", lambda p: fsutil.write_png(p, np.zeros((4, 4), np.uint8))),
         "atomic_paths": ("file", paths),
         "atomic_dir": ("folder", folder),
+        "check_output": ("file", fsutil.check_output),
+        "check_output(folder)": ("folder", lambda p: fsutil.check_output(p, folder=True)),
+        "check_outputs": ("file", lambda p: fsutil.check_outputs([p.parent / "first.txt", p], [p.parent / "d"])),
     }
 
 
