@@ -195,14 +195,12 @@ def _recipe(inputs: Path, command: str, out: dict[str, Path]) -> list[str]:
 
 
 def _args(inputs: Path, command: str, option: str, target: Path, spare: Path) -> list[str]:
-    """The case's command line: `option` is `target`, the stage's other outputs are fresh paths under `spare`
-    (kitti-eval and infer: their one required output; the optional ones are left out)."""
-    out = {o: spare / _name(c, o) for (c, o) in OUTPUTS if c == command and (c, o) not in OPTIONAL}
+    """The case's command line: `option` is `target`, the stage's other outputs (the optional ones too) are
+    fresh paths under `spare`, and must not appear either."""
+    out = {o: spare / _name(c, o) for (c, o) in OUTPUTS if c == command}
     out[option] = target
     return _recipe(inputs, command, out)
 
-
-OPTIONAL = {("kitti-eval", "--json"), ("kitti-eval", "--plots"), ("infer", "--plot")}
 
 KINDS = {
     "file": ["folder_in_place", "under_file", "under_file_deep", "unwritable"],
