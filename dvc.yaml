@@ -230,6 +230,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
@@ -253,6 +254,7 @@ stages:
       - train
       - pretrain
       - tracking
+      - real
     outs:
       - models/pretrain/${item.fold}/s${item.seed}/gan.pt
       - models/pretrain/${item.fold}/s${item.seed}/samples.png
@@ -290,6 +292,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
@@ -328,6 +331,7 @@ stages:
       - finetune.log_every
       - finetune.sample_every
       - tracking
+      - real
     outs:
       - models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
       - models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json

@@ -1,9 +1,9 @@
 """Batches for the training loops: pair-dataset gathers turned into tensors on the device.
 
-`Feed` draws index batches from a `pairs.BatchSampler`, gathers them from the memory-mapped
-`PairDataset` and moves them to the device (uint8 images cross the bus, the float conversion
-happens on the device; pinned memory and non_blocking copies on CUDA). With `prefetch` > 0 a
-background thread gathers that many batches ahead, overlapping the gather with the step. The
+`Feed` draws index batches from a `pairs.BatchSampler` (or the `mixing.ShareSampler` of a real share),
+gathers them from the memory-mapped `PairDataset` and moves them to the device (uint8 images cross
+the bus, the float conversion happens on the device; pinned memory and non_blocking copies on CUDA). With
+`prefetch` > 0 a background thread gathers that many batches ahead, overlapping the gather with the step. The
 sampler is advanced in the caller's thread, and `state_dict()` is the sampler's state as of the
 batches handed out, so a checkpoint resumes with the very next batch even while some are
 prefetched.
@@ -23,6 +23,7 @@ import torch
 from wganvo.data.pairs import BatchSampler, PairBatch, PairDataset
 from wganvo.device import to_device
 from wganvo.models.critic import images_to_input
+from wganvo.training.mixing import ShareSampler
 
 
 @dataclass
@@ -59,7 +60,7 @@ class Feed:
     def __init__(
         self,
         dataset: PairDataset,
-        sampler: BatchSampler,
+        sampler: BatchSampler | ShareSampler,
         device: torch.device,
         channels_last: bool = False,
         prefetch: int = 0,

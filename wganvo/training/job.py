@@ -18,6 +18,7 @@ from wganvo.config import (
     ModelConfig,
     Params,
     PretrainConfig,
+    RealConfig,
     TrackingConfig,
     TrainConfig,
     load_params,
@@ -66,12 +67,13 @@ class TrainJob:
     pretrain: PretrainConfig
     finetune: FinetuneConfig
     tracking: TrackingConfig
+    real: RealConfig = RealConfig()  # its share: of every batch's pairs drawn from real tables (training/mixing.py)
     pretrained: Path | None = None  # wganvo runs: the fold's gan.pt
     resume: Path | None = None  # continue from this checkpoint (refused if its config differs)
     fresh: bool = False  # ignore and remove existing checkpoints
 
     def __post_init__(self) -> None:
-        for name in ("model", "train", "pretrain", "finetune", "tracking"):
+        for name in ("model", "train", "pretrain", "finetune", "tracking", "real"):
             validate(getattr(self, name), name)
 
     @classmethod
@@ -109,6 +111,7 @@ class TrainJob:
             pretrain=pretrain,
             finetune=finetune,
             tracking=p.tracking,
+            real=p.real,
             pretrained=pretrained,
             resume=resume,
             fresh=fresh,

@@ -1,6 +1,7 @@
 """The one run scaffold: every pretrain and finetune run is `train(job)`.
 
     check the job, join the process group (torchrun), open the fold's training pairs
+    draw its batches: uniformly, or with real.share of every batch from real tables (mixing.py)
     seed train.seed; build the modules and optimisers of the job's kind of run (kinds.py)
     resume from the newest compatible checkpoint (resume.py), or start fresh and seed
         train.seed + 1 + rank for the training randomness (noise, interpolation weights,
@@ -29,7 +30,7 @@ import torch
 from wganvo import tracking
 from wganvo.config import TrainConfig, config_hash, flatten
 from wganvo.data.identity import frame_digests, pack_digests, short, table_identity
-from wganvo.data.pairs import BatchSampler, PairDataset
+from wganvo.data.pairs import PairDataset
 from wganvo.device import check_switches, make_deterministic, maybe_compile
 from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, write_csv
@@ -41,6 +42,7 @@ from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
 from wganvo.training.kinds import RunKind, run_kind_for
 from wganvo.training.loop import NullLogger, TrainState, run_loop
+from wganvo.training.mixing import ShareSampler, training_sampler
 from wganvo.training.resume import Notice, resume, resume_keys
 from wganvo.training.samples import generated_grid, real_grid
 from wganvo.training.steps import StepModules
@@ -64,12 +66,18 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     ctx = _join(job.train)
     dataset = job.dataset(with_points=spec is not None and spec.needs_points)
     _check_batch(job.train, len(dataset), job.fold, ctx)
+    sampler, uniform = training_sampler(
+        dataset, job.train.batch, job.real.share, job.train.seed, ctx.rank, ctx.world_size
+    )
+    if uniform:
+        notice(uniform)
     torch.manual_seed(job.train.seed)
     kind = kind_cls(job, ctx)
-    sampler = BatchSampler(len(dataset), job.train.batch, job.train.seed, ctx.rank, ctx.world_size)
     feed = Feed(dataset, sampler, ctx.device, job.train.channels_last, job.train.prefetch)
     tables = [table_identity(t) for t in dataset.tables] + [table_identity(t) for t in dataset.point_tables or []]
     config = {**job.config(dataset, tables), **kind.config()}
+    if isinstance(sampler, ShareSampler):  # recorded only where it changes the batches (share 0: as before)
+        config["data"] = {**config["data"], "real_share": sampler.share, "real_per_batch": sampler.k}
     state = TrainState(kind.modules, kind.optimizers, feed, config, resume_keys(config))
     start = resume(state, job.out.checkpoints, job.resume, job.fresh, ctx, notice)
     if not start:
