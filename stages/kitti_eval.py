@@ -16,6 +16,7 @@ class Align(StrEnum):
     se3 = "se3"
     sim3 = "sim3"
     scale = "scale"
+    frame_scale = "frame_scale"  # every frame's translation at the ground truth's length (TartanVO's scoring)
 
 
 @stage
@@ -25,7 +26,14 @@ def main(
     seq: Annotated[
         list[str] | None, typer.Option("--seq", help="sequence id to score (repeatable); default: all in --est")
     ] = None,
-    align: Annotated[Align, typer.Option("--align", help="alignment before scoring")] = Align.none,
+    align: Annotated[
+        Align,
+        typer.Option(
+            "--align",
+            help="alignment before scoring: none, se3, sim3 (Umeyama), scale (one factor), frame_scale (every "
+            "frame's translation at the ground truth's length, as TartanVO scores)",
+        ),
+    ] = Align.none,
     json_out: Annotated[Path | None, typer.Option("--json", help="write the scores as JSON here")] = None,
     plots: Annotated[Path | None, typer.Option("--plots", help="write per-sequence PNG plots here")] = None,
 ) -> None:

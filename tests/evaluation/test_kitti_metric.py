@@ -6,6 +6,7 @@ import pytest
 from tests.poses import random_poses
 from wganvo.data.kitti import read_pose_file, read_poses
 from wganvo.errors import DataError
+from wganvo.evaluation.alignment import align_trajectory
 from wganvo.evaluation.kitti_metric import (
     pool_scores,
     score_trajectory,
@@ -180,3 +181,40 @@ def test_bad_estimates():
 def test_short_trajectory_has_no_segments():
     score = score_trajectory(drive(50, step=1.0), drive(50, step=1.0))
     assert score.segments == 0 and np.isnan(score.t_rel)
+
+
+def _scrambled_scales(gt, rng, rotation_error=0.0):
+    """gt's relative motions with every translation scaled by its own factor (a slow drift from 0.2 to
+    1.8 times a random 0.7 to 1.3: directions right, lengths wrong) and, optionally, `rotation_error`
+    rad of extra yaw a frame."""
+    rel = np.linalg.inv(gt[:-1]) @ gt[1:]
+    drift = 1.0 + 0.8 * np.sin(np.arange(len(rel)) / 60.0)
+    rel[:, :3, 3] *= (drift * rng.uniform(0.7, 1.3, size=len(rel)))[:, None]
+    rel[:, :3, :3] = rel[:, :3, :3] @ yaw(rotation_error)
+    return accumulate(rel)
+
+
+def test_frame_scale_forgives_each_frames_length_and_nothing_else(rng):
+    steps = 0.4 + 0.4 * np.abs(np.sin(np.arange(799) / 40))  # a varying speed: no single factor fits
+    rel = np.stack([make_pose(yaw(0.004), np.array([0.05, 0.0, s])) for s in steps])
+    gt = accumulate(rel)
+    X = random_poses(rng, 1)[0]
+    est = X @ _scrambled_scales(gt, rng)  # another world frame too: re-anchoring removes it
+    # The lengths are the only error: gone at per-frame ground-truth scale, not unaligned nor after Sim(3).
+    assert score_trajectory(gt, est, align="frame_scale").t_rel == pytest.approx(0, abs=1e-6)
+    assert score_trajectory(gt, est).t_rel > 15
+    assert score_trajectory(gt, est, align="sim3").t_rel > 15
+    # A rotation error stays: in r_rel (as unaligned: rotations are the method's own) and in t_rel.
+    turned = _scrambled_scales(gt, rng, rotation_error=2e-4)
+    score = score_trajectory(gt, turned, align="frame_scale")
+    assert score.t_rel > 1 and score.r_rel == pytest.approx(score_trajectory(gt, turned).r_rel)
+    assert score.r_rel == pytest.approx(np.degrees(2e-4) * 100 / steps.mean(), rel=0.1)  # deg/100m of 2e-4 rad/frame
+
+
+def test_frame_scale_rescales_gt_over_estimated_and_keeps_a_standstill():
+    gt = drive(5, step=1.0)
+    rel = np.linalg.inv(gt[:-1]) @ gt[1:]
+    rel[:, :3, 3] *= np.array([[2.0], [0.0], [0.5], [1.0]])  # twice, none, half, right
+    out = align_trajectory(accumulate(rel), gt, "frame_scale")
+    steps = np.linalg.norm(np.diff(out[:, :3, 3], axis=0), axis=1)
+    np.testing.assert_allclose(steps, [1.0, 0.0, 1.0, 1.0], atol=1e-12)  # no direction to rescale: stays still

@@ -248,3 +248,42 @@ def test_several_seeds_give_intervals_and_paired_comparisons(tmp_path):
     assert "Seeds: means, intervals and paired comparisons" in html and "One seed" not in html
     assert "† 3 values: a bootstrap interval stays inside their range" in html  # the caveat of 3 seeds
     assert report.figures["seeds_t_rel"].is_file() and report.figures["paired_t_rel"].is_file()
+
+
+def _table_row(md: str, title: str, end: str, label: str) -> list[str]:
+    table = md[md.index(title) : md.index(end)]
+    row = next(line for line in table.splitlines() if line.startswith(f"| {label} "))
+    return [c.strip().strip("*") for c in row.strip("|").split("|")]
+
+
+def test_the_frame_scale_table_stands_beside_the_others(built):
+    root, report = built
+    md = (root / "reports" / "report.md").read_text()
+    assert "TartanVO's scoring" in md[: md.index("### Types of training")]  # the intro names it
+    cells = _table_row(md, "### At ground-truth scale", "### Every metric", "03")
+    # Sequence | WGANVO | Only-VO | Simult. | L_p | mono | stereo (t, r each) | constant motion (ref.)
+    assert len(cells) == 1 + 2 * 7
+    # every method's error is a per-frame length error (mono's 50 %): gone at ground-truth scale
+    assert all(float(cells[k]) == pytest.approx(0, abs=0.01) for k in range(1, 13, 2))
+    assert float(cells[13]) > 1  # constant motion: a straight line at the true speed through a turn
+    metrics = json.loads((root / "eval/03/baselines/metrics.json").read_text())["classical_mono"]
+    assert metrics["frame_scale"]["t_rel"] < 0.01 < 30 < metrics["unaligned"]["t_rel"]
+    every = _table_row(md, "### Every metric", "### Learning check", "Sequence")
+    wganvo = _table_row(md, "### Every metric", "### Learning check", "03 | wganvo_L_beta")
+    frame = every.index("t_rel frame scale (%)")
+    assert wganvo[frame] == "0.00" and float(wganvo[every.index("t_rel unaligned (%)")]) > 2
+
+
+def test_evaluations_without_the_frame_scale_block_have_no_such_table(tmp_path):
+    root = make_eval_tree(tmp_path, folds=("03",))
+    for path in (root / "eval").rglob("metrics.json"):
+        data = json.loads(path.read_text())
+        blocks = data.values() if "baselines" in path.parts else [data]
+        for block in blocks:
+            block.pop("frame_scale")
+        write_json(path, data)
+    results = collect(root / "eval", ("03",), RUNS, 0)
+    build_report(ReportInputs(results, root / "poses", "Old metrics"), root / "reports")
+    md = (root / "reports" / "report.md").read_text()
+    assert "### At ground-truth scale" not in md and "TartanVO" not in md
+    assert _table_row(md, "### Every metric", "### Learning check", "03 | wganvo_L_beta")[7] == "–"

@@ -143,3 +143,26 @@ def test_a_trajectory_of_another_length_needs_frame_indices(dirs, tmp_path):
     write_poses(est / "05.txt", poses, frames=range(250))
     result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(gt), "--est", str(est), "--seq", "05"])
     assert result.exit_code == 0, result.output
+
+
+def test_frame_scale_scores_an_estimate_of_right_directions_and_wrong_lengths(tmp_path):
+    import numpy as np
+
+    from wganvo.geometry.se3 import accumulate, relative_poses
+
+    gt_dir, est_dir = tmp_path / "gt", tmp_path / "est"
+    gt = drive(400, step=1.0, turn=0.002)
+    rel = relative_poses(gt)
+    rel[:, :3, 3] *= np.linspace(0.3, 2.0, len(rel))[:, None]  # a speed error drifting from -70 % to +100 %
+    write_poses(gt_dir / "03.txt", gt)
+    write_poses(est_dir / "03.txt", accumulate(rel))
+    scores = {}
+    for align in ("none", "frame_scale"):
+        out = tmp_path / f"{align}.json"
+        args = ["kitti-eval", "--gt", str(gt_dir), "--est", str(est_dir), "--align", align, "--json", str(out)]
+        result = CliRunner().invoke(app, args)
+        assert result.exit_code == 0, result.output
+        doc = json.loads(out.read_text())
+        assert doc["align"] == align
+        scores[align] = doc["sequences"]["03"]["t_rel"]
+    assert scores["frame_scale"] == pytest.approx(0, abs=1e-6) and scores["none"] > 20

@@ -49,7 +49,7 @@ class MethodResult:
         return str(self.info.get("reported", "none"))
 
     def aligned(self, alignment: str) -> tuple[float, float]:
-        """(t_rel, r_rel) of `unaligned` or `sim3`."""
+        """(t_rel, r_rel) of `unaligned`, `sim3` or `frame_scale` (nan where the metrics have no such block)."""
         block = self.metrics.get(alignment) or {}
         return _number(block.get("t_rel")), _number(block.get("r_rel"))
 

@@ -225,7 +225,7 @@ def score_trajectory(
     """Score (M, 4, 4) estimated poses against (N, 4, 4) ground truth.
 
     `est_frames` (M,) are the frame indices of the estimate (strictly increasing, < N); by default
-    0..M-1. `align` is one of none, se3, sim3, scale (see alignment.py). `name` is used in errors.
+    0..M-1. `align` is one of none, se3, sim3, scale, frame_scale (see alignment.py). `name` is used in errors.
     """
     if align not in ALIGNMENTS:
         raise ValueError(f"align must be one of {', '.join(ALIGNMENTS)}, got {align!r}")

@@ -45,7 +45,16 @@ from wganvo.evaluation.collect import FoldResults, cross_summary, observations, 
 from wganvo.evaluation.report_figures import fold_trajectories, timing_boxplot, training_curves
 from wganvo.evaluation.seed_figures import paired_differences_figure, seed_intervals_figure
 from wganvo.evaluation.stats import DEFAULT_PAIRS, claim_summary, group_estimates, paired_comparison
-from wganvo.evaluation.tables import CROSS_TABLE, PAPER_TABLES, Table, build_table, plain_table, to_html, to_markdown
+from wganvo.evaluation.tables import (
+    CROSS_TABLE,
+    FRAME_SCALE_TABLE,
+    PAPER_TABLES,
+    Table,
+    build_table,
+    plain_table,
+    to_html,
+    to_markdown,
+)
 from wganvo.fsutil import atomic_dir, atomic_open, atomic_path, write_json
 from wganvo.layout import CLAIM
 
@@ -257,6 +266,7 @@ def metrics_rows(results: Mapping[str, FoldResults]) -> tuple[list[str], list[li
         "r_rel unaligned (deg/100m)",
         "t_rel Sim(3) (%)",
         "r_rel Sim(3) (deg/100m)",
+        "t_rel frame scale (%)",
         "ATE (m)",
         "ATE Sim(3) (m)",
         "failures",
@@ -271,6 +281,7 @@ def metrics_rows(results: Mapping[str, FoldResults]) -> tuple[list[str], list[li
             m = res.methods[name]
             t_u, r_u = m.aligned("unaligned")
             t_s, r_s = m.aligned("sim3")
+            t_f, _ = m.aligned("frame_scale")  # its r_rel is the unaligned one: rotations stay as estimated
             timing = m.metrics.get("timing") or {}
             counts = m.metrics.get("counts") or {}
             rows.append(
@@ -282,6 +293,7 @@ def metrics_rows(results: Mapping[str, FoldResults]) -> tuple[list[str], list[li
                     _f(r_u),
                     _f(t_s),
                     _f(r_s),
+                    _f(t_f),
                     _f(_num((m.metrics.get("unaligned") or {}).get("ate"))),
                     _f(_num((m.metrics.get("sim3") or {}).get("ate"))),
                     str(counts["failures"]) if "failures" in counts else "",
@@ -403,8 +415,17 @@ def _intro(inputs: ReportInputs, report: Report) -> str:
         f"Data: {source}. Held-out sequences (one fold each, leave-one-sequence-out): {folds}. "
         f"Methods: {', '.join(methods)}. KITTI odometry metric: t_rel in %, r_rel in deg/100m, averaged "
         "over all 100-800 m segments of a sequence; unaligned for methods with metric scale, Sim(3)-aligned "
-        "for monocular classical VO. Best value of each row and metric in bold." + _cross_text(inputs)
+        "for monocular classical VO."
+        + _frame_scale_text(report)
+        + " Best value of each row and metric in bold."
+        + _cross_text(inputs)
     ) + _short_text(inputs.results)
+
+
+def _frame_scale_text(report: Report) -> str:
+    if not any(t.key == FRAME_SCALE_TABLE.key for t in report.tables):
+        return ""
+    return " One more table scores every method at the ground truth's scale, frame by frame (TartanVO's scoring)."
 
 
 def _cross_text(inputs: ReportInputs) -> str:
@@ -528,10 +549,19 @@ def render_html(inputs: ReportInputs, report: Report) -> str:
     )
 
 
+def _has_block(results: Mapping[str, FoldResults], block: str | None) -> bool:
+    """True when every method's metrics hold `block` (evaluations of before it was scored do not)."""
+    return block is not None and all(block in m.metrics for r in results.values() for m in r.methods.values())
+
+
 def build_report(inputs: ReportInputs, out: Path) -> Report:
     """Tables, figures, report.md, report.html and summary.json under `out`."""
     out = Path(out)
     tables = [t for spec in PAPER_TABLES if (t := build_table(spec, inputs.results, inputs.show_paper)) is not None]
+    if _has_block(inputs.results, FRAME_SCALE_TABLE.alignment) and (
+        table := build_table(FRAME_SCALE_TABLE, inputs.results, show_paper=False)
+    ):
+        tables.append(table)
     if inputs.cross:
         rows = {f"{fold} -> {seq}": res for (fold, seq), res in inputs.cross.items()}
         if (table := build_table(CROSS_TABLE, rows, show_paper=False)) is not None:

@@ -1,9 +1,11 @@
 """Scoring one estimated trajectory the same way for every method, and the metrics JSON it writes.
 
-Every method (the WGANVO runs and the baselines) is scored twice with the project's KITTI
-metric: unaligned (`none`, for methods that claim metric scale) and after Sim(3) Umeyama alignment
-(`sim3`, as the paper scores monocular ORB-SLAM2). Which of the two is the method's headline
-figure is its `reported` alignment: `none` for everything but the monocular baseline.
+Every method (the WGANVO runs and the baselines) is scored three times with the project's KITTI
+metric: unaligned (`none`, for methods that claim metric scale), after Sim(3) Umeyama alignment
+(`sim3`, as the paper scores monocular ORB-SLAM2) and with every frame's translation rescaled to the
+ground truth's length (`frame_scale`, as TartanVO and other sim-to-real methods score; alignment.py).
+Which of the first two is the method's headline figure is its `reported` alignment: `none` for
+everything but the monocular baseline; `frame_scale` is never a headline, it stands beside them.
 
 The metrics of one method (`null` where a value is undefined, e.g. t_rel of a trajectory
 shorter than 100 m) are written as two files (`split_numbers`): metrics.json, the DVC metric,
@@ -11,7 +13,8 @@ holds the numbers and info.json the identifiers:
 
     metrics.json  {"frames": 150, "t_rel": 9.1, "r_rel": 3.2,   # % and deg/100m, reported alignment
                    "unaligned": {"t_rel", "r_rel", "ate", "rpe_t", "rpe_r", "segments"},
-                   "sim3": {...same keys...}, ...numeric extras (timing, failure counts)}
+                   "sim3": {...same keys...}, "frame_scale": {...same keys...},
+                   ...numeric extras (timing, failure counts)}
     info.json     {"sequence": "03", "method": "wganvo_L_beta", "reported": "none", ...}
 """
 
@@ -31,12 +34,13 @@ ALIGNED_KEYS = {"none": "unaligned", "sim3": "sim3"}
 
 @dataclass(frozen=True)
 class MethodScore:
-    """Both scores of one method on one sequence."""
+    """The three scores of one method on one sequence."""
 
     method: str
     reported: str  # "none" or "sim3"
     unaligned: TrajectoryScore
     sim3: TrajectoryScore
+    frame_scale: TrajectoryScore  # every frame's translation at the ground truth's length (TartanVO)
 
     @property
     def headline(self) -> TrajectoryScore:
@@ -44,7 +48,7 @@ class MethodScore:
 
 
 def score_method(gt: np.ndarray, est: np.ndarray, method: str, reported: str = "none") -> MethodScore:
-    """Score (N, 4, 4) est against (N, 4, 4) gt, unaligned and after Sim(3) alignment."""
+    """Score (N, 4, 4) est against (N, 4, 4) gt: unaligned, after Sim(3) alignment and at per-frame gt scale."""
     if reported not in ALIGNED_KEYS:
         raise ValueError(f"reported alignment must be one of {', '.join(ALIGNED_KEYS)}, got {reported!r}")
     gt = np.asarray(gt, np.float64)
@@ -56,6 +60,7 @@ def score_method(gt: np.ndarray, est: np.ndarray, method: str, reported: str = "
         reported=reported,
         unaligned=score_trajectory(gt, est, align="none", name=method),
         sim3=score_trajectory(gt, est, align="sim3", name=method),
+        frame_scale=score_trajectory(gt, est, align="frame_scale", name=method),
     )
 
 
@@ -71,6 +76,7 @@ def metrics_dict(score: MethodScore, sequence: str, extra: dict[str, Any] | None
         "r_rel": head.r_rel,
         "unaligned": score.unaligned.summary(),
         "sim3": score.sim3.summary(),
+        "frame_scale": score.frame_scale.summary(),
     }
     if extra:
         out.update(extra)

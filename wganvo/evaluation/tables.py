@@ -4,7 +4,9 @@ The paper's Tables 1-3 (types of training, against ORB-SLAM2, losses): one row p
 sequence and a mean row; per method a t_rel (%) and an r_rel (deg/100m) column; the smallest
 error of each row and metric in bold (among the table's methods; the constant-motion reference
 column is never bold). On real KITTI data each cell also shows the paper's published figure in
-parentheses, `ours (paper)`.
+parentheses, `ours (paper)`. Beside them, `FRAME_SCALE_TABLE` scores every method with each frame's
+translation at the ground truth's length (`frame_scale`, as TartanVO scores sim-to-real VO), the
+figures published sim-to-real methods stand beside.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wganvo.evaluation.collect import FoldResults
+from wganvo.evaluation.collect import FoldResults, MethodResult
 from wganvo.evaluation.paper_results import paper_score
 
 
@@ -27,6 +29,7 @@ class TableSpec:
     caption: str
     columns: tuple[tuple[str, str], ...]  # (method, label), compared (bold = best)
     reference: tuple[tuple[str, str], ...] = (("constant_motion", "Constant motion (ref.)"),)
+    alignment: str | None = None  # None: each method's reported alignment; else that metrics block ('frame_scale')
 
 
 PAPER_TABLES: tuple[TableSpec, ...] = (
@@ -76,6 +79,25 @@ CROSS_TABLE = TableSpec(
 )
 
 
+FRAME_SCALE_TABLE = TableSpec(
+    "frame_scale",
+    "At ground-truth scale, frame by frame (TartanVO's scoring)",
+    "Every method with each frame's relative translation rescaled to the ground truth's length before "
+    "integrating (`kitti-eval --align frame_scale`), as TartanVO and other sim-to-real methods are scored: "
+    "only the directions and rotations are the method's own, so r_rel equals the unaligned one. Constant "
+    "motion at the true speed is a straight line along its mean direction.",
+    (
+        ("wganvo_L_beta", "WGANVO"),
+        ("only_vo_L_beta", "Only-VO"),
+        ("simultaneous_L_beta", "Simult."),
+        ("wganvo_L_p", "WGANVO L_p"),
+        ("classical_mono", "Classical mono"),
+        ("classical_stereo", "Classical stereo"),
+    ),
+    alignment="frame_scale",
+)
+
+
 @dataclass(frozen=True)
 class Cell:
     text: str
@@ -106,6 +128,10 @@ def _best(values: Sequence[float]) -> set[int]:
     return {k for k, v in enumerate(values) if math.isfinite(v) and np.isclose(v, low, rtol=0, atol=5e-3)}
 
 
+def _scores(method: MethodResult, alignment: str | None) -> tuple[float, float]:
+    return (method.t_rel, method.r_rel) if alignment is None else method.aligned(alignment)
+
+
 def _paper_pair(sequence: str, method: str) -> tuple[float | None, float | None]:
     score = paper_score(sequence, method)
     return (None, None) if score is None else score
@@ -134,7 +160,7 @@ def build_table(spec: TableSpec, results: Mapping[str, FoldResults], show_paper:
     per_fold: list[list[tuple[float, float]]] = []
     per_fold_paper: list[list[tuple[float | None, float | None]]] = []
     for fold, res in results.items():
-        values = [(res.methods[m].t_rel, res.methods[m].r_rel) for m, _ in columns]
+        values = [_scores(res.methods[m], spec.alignment) for m, _ in columns]
         papers = [_paper_pair(fold, m) for m, _ in columns]
         per_fold.append(values)
         per_fold_paper.append(papers)
