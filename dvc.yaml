@@ -15,11 +15,13 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/download.py
       - wganvo/data/http_range.py
       - wganvo/data/images.py
       - wganvo/data/kitti.py
       - wganvo/data/local.py
+      - wganvo/data/real.py
       - wganvo/data/sources.py
       - wganvo/data/synthetic
       - wganvo/data/zipremote.py
@@ -43,6 +45,9 @@ stages:
       - data.synthetic
       - data.kitti
       - data.local
+      - real.root
+      - real.sequences
+      - real.unlabelled
     outs:
       - data/raw:
           cache: false
@@ -62,6 +67,7 @@ stages:
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/domains.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
         - wganvo/data/kitti.py
@@ -99,6 +105,7 @@ stages:
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/domains.py
         - wganvo/data/frames.py
         - wganvo/data/mirror.py
         - wganvo/errors.py
@@ -132,6 +139,7 @@ stages:
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/domains.py
         - wganvo/data/features.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -174,6 +182,7 @@ stages:
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/domains.py
         - wganvo/data/features.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -205,6 +214,242 @@ stages:
         - data/points/${item}.arrow
         - data/points/${item}m.arrow
 
+  real_preprocess:
+    # The real folder's labelled sequences (real.root, real.sequences), as sequences rXX of their own
+    # (wganvo/data/domains.py: real 00 is r00), linked into data/raw by download: the same commands as the
+    # source's sequences. Off (no stages) while real.sequences is empty.
+    foreach: ${real.sequences}
+    do:
+      cmd: >-
+        wganvo preprocess --raw data/raw --sequence r${item} --out data/frames/r${item}.arrow
+      deps:
+        - data/raw/sequences/r${item}/image_0
+        - data/raw/sequences/r${item}/calib.txt
+        - data/raw/poses
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/preprocess.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/kitti.py
+        - wganvo/data/preprocess.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/runtime.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - preprocess.crop
+        - preprocess.size
+        - preprocess.crop_tolerance
+        - preprocess.workers
+      outs:
+        - data/frames/r${item}.arrow
+
+  real_mirror:
+    foreach: ${real.sequences}
+    do:
+      cmd: >-
+        wganvo mirror --frames data/frames/r${item}.arrow --out data/frames/r${item}m.arrow
+      deps:
+        - data/frames/r${item}.arrow
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/mirror.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/frames.py
+        - wganvo/data/mirror.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/runs.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - mirror.paper_translation
+      outs:
+        - data/frames/r${item}m.arrow
+
+  real_features:
+    foreach: ${real.sequences}
+    do:
+      cmd: >-
+        wganvo features --raw data/raw --sequence r${item} --out data/features/r${item}
+      deps:
+        - data/raw/sequences/r${item}/image_0
+        - data/raw/sequences/r${item}/image_1
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/features.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/features.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
+        - wganvo/data/kitti.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/runtime.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - features.features
+        - features.precise_upscale
+        - features.workers
+      outs:
+        - data/features/r${item}:
+            cache: false  # 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
+
+  real_triangulate:
+    # A mono sequence (no image_1 frames: real 02) gives points tables of empty frames, as any mono one.
+    foreach: ${real.sequences}
+    do:
+      cmd: >-
+        wganvo triangulate --raw data/raw --sequence r${item} --frames data/frames/r${item}.arrow
+        --features data/features/r${item}
+        --out data/points/r${item}.arrow --out-mirrored data/points/r${item}m.arrow
+      deps:
+        - data/raw/sequences/r${item}/calib.txt
+        - data/frames/r${item}.arrow
+        - data/features/r${item}
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/triangulate.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/features.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/keypoints.py
+        - wganvo/data/kitti.py
+        - wganvo/data/points.py
+        - wganvo/data/triangulate.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/runtime.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - triangulate.ratio
+        - triangulate.max_dy
+        - triangulate.min_depth
+        - triangulate.max_depth
+        - triangulate.max_points
+        - triangulate.seed
+        - triangulate.workers
+      outs:
+        - data/points/r${item}.arrow
+        - data/points/r${item}m.arrow
+
+  unlabelled_preprocess:
+    # real.unlabelled: frames only (no poses in data/raw, none read), for the adversarial training alone.
+    foreach: ${real.unlabelled}
+    do:
+      cmd: >-
+        wganvo preprocess --raw data/raw --sequence r${item} --out data/frames/r${item}.arrow
+      deps:
+        - data/raw/sequences/r${item}/image_0
+        - data/raw/sequences/r${item}/calib.txt
+        - data/raw/poses
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/preprocess.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/frames.py
+        - wganvo/data/images.py
+        - wganvo/data/kitti.py
+        - wganvo/data/preprocess.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/progress.py
+        - wganvo/runs.py
+        - wganvo/runtime.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - preprocess.crop
+        - preprocess.size
+        - preprocess.crop_tolerance
+        - preprocess.workers
+      outs:
+        - data/frames/r${item}.arrow
+
+  unlabelled_mirror:
+    foreach: ${real.unlabelled}
+    do:
+      cmd: >-
+        wganvo mirror --frames data/frames/r${item}.arrow --out data/frames/r${item}m.arrow
+      deps:
+        - data/frames/r${item}.arrow
+        - stages/__init__.py
+        - stages/_common.py
+        - stages/mirror.py
+        - wganvo/__init__.py
+        - wganvo/config.py
+        - wganvo/data/__init__.py
+        - wganvo/data/domains.py
+        - wganvo/data/frames.py
+        - wganvo/data/mirror.py
+        - wganvo/errors.py
+        - wganvo/fsutil.py
+        - wganvo/geometry/__init__.py
+        - wganvo/geometry/mirror.py
+        - wganvo/geometry/projection.py
+        - wganvo/geometry/quaternion.py
+        - wganvo/geometry/se3.py
+        - wganvo/runs.py
+        - wganvo/schema.py
+        - wganvo/timings.py
+      params:
+        - mirror.paper_translation
+      outs:
+        - data/frames/r${item}m.arrow
+
   pretrain:
     # WGAN-GP of each held-out fold (WGANVO's first phase) on every other sequence and its mirror,
     # once per training seed (`seeds`: the seed is the stage's command line, not a param, so adding a
@@ -230,6 +475,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
@@ -248,6 +494,8 @@ stages:
       - wganvo/training
     params:
       - data.sequences
+      - real.sequences
+      - real.unlabelled
       - pairs.strides
       - model
       - train
@@ -290,6 +538,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/pairs.py
@@ -308,6 +557,7 @@ stages:
       - wganvo/training
     params:
       - data.sequences
+      - real.sequences
       - pairs.strides
       - model
       - train
@@ -362,6 +612,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
@@ -441,6 +692,7 @@ stages:
         - wganvo/__init__.py
         - wganvo/config.py
         - wganvo/data/__init__.py
+        - wganvo/data/domains.py
         - wganvo/data/features.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
@@ -471,6 +723,7 @@ stages:
         - wganvo/tracking.py
       params:
         - data.sequences
+        - real.sequences
         - features
         - baselines
         - tracking
@@ -507,6 +760,7 @@ stages:
         - wganvo/config.py
         - wganvo/data/__init__.py
         - wganvo/data/cross.py
+        - wganvo/data/domains.py
         - wganvo/data/frames.py
         - wganvo/data/images.py
         - wganvo/data/kitti.py
@@ -554,6 +808,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/frames.py
       - wganvo/data/identity.py
       - wganvo/data/kitti.py
@@ -616,6 +871,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/features.py
       - wganvo/data/frames.py
       - wganvo/data/images.py
@@ -646,6 +902,7 @@ stages:
       - wganvo/tracking.py
     params:
       - data.sequences
+      - real.sequences
       - features
       - baselines
       - tracking
@@ -674,6 +931,7 @@ stages:
       - wganvo/__init__.py
       - wganvo/config.py
       - wganvo/data/__init__.py
+      - wganvo/data/domains.py
       - wganvo/data/features.py
       - wganvo/data/frames.py
       - wganvo/data/images.py

@@ -25,10 +25,10 @@ def fail(message: str, code: int = 2) -> typer.Exit:
 
 
 def check_ids(**options: str | list[str] | None) -> None:
-    """Validate command-line ids before they become paths: fold= / sequence= / cross= / seq= as sequence ids
-    ('03'; a repeatable option's every value), run= as a run name ('wganvo_L_beta'); one ConfigError line
-    naming the option otherwise."""
-    from wganvo.config import sequence_id
+    """Validate command-line ids before they become paths: fold= / sequence= as pipeline ids ('03', or a
+    real sequence's 'r00'), cross= / seq= as sequence ids ('03'; a repeatable option's every value), run= as a
+    run name ('wganvo_L_beta'); one ConfigError line naming the option otherwise."""
+    from wganvo.config import pipeline_id, sequence_id
     from wganvo.runs import parse_run
 
     for name, value in options.items():
@@ -37,6 +37,8 @@ def check_ids(**options: str | list[str] | None) -> None:
                 continue
             if name == "run":
                 parse_run(one, "--run")
+            elif name in ("fold", "sequence"):
+                pipeline_id(one, f"--{name}")
             else:
                 sequence_id(one, f"--{name}")
 

@@ -42,7 +42,7 @@ def main(
     steps = progress_units(raw, scored)
     handles = {}
     params_hash = config_hash(
-        {"sequences": list(p.data.sequences), "features": to_dict(p.features), "baselines": to_dict(cfg)}
+        {"sequences": list(p.labelled), "features": to_dict(p.features), "baselines": to_dict(cfg)}
     )
     if track:
         from wganvo.evaluation.baselines.sequence import METHODS
@@ -58,7 +58,7 @@ def main(
         label = f"baselines {fold}" + (f" on {sequence}" if sequence else "")
         with progress_bar(label, steps, "steps") as advance:
             found = features or DetectOptions(p.features.features, p.features.precise_upscale)
-            result = run_fold_baselines(raw, frames, p.data.sequences, fold, cfg, found, advance, scored=sequence)
+            result = run_fold_baselines(raw, frames, p.labelled, fold, cfg, found, advance, scored=sequence)
         paths = write_fold_outputs(out, result)
         metrics = result.metrics()
         for name, m in metrics.items():

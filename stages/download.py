@@ -82,7 +82,7 @@ def main(
 ) -> None:
     import dataclasses
 
-    from wganvo.config import DataConfig, load_section
+    from wganvo.config import DataConfig, RealConfig, load_section
     from wganvo.data.sources import plan_raw
     from wganvo.errors import ConfigError
 
@@ -110,7 +110,21 @@ def main(
     ):
         if value is not None and cfg.source != wanted:
             raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
-    build = plan_raw(cfg, out, cache, notice=echo)
+    real = (
+        load_section("real", params or Path("params.yaml"))
+        if params is not None or Path("params.yaml").is_file()
+        else RealConfig()
+    )
+    if real.root:
+        import os
+
+        from wganvo.data.real import plan_with_real
+
+        project = Path(os.environ.get("DVC_ROOT", Path.cwd()))  # DVC runs every stage in the project root
+        staging = out.parent / f".{out.name}.source"
+        build = plan_with_real(plan_raw(cfg, staging, cache, notice=echo), staging, out, real, project, cfg.max_frames)
+    else:
+        build = plan_raw(cfg, out, cache, notice=echo)
     bar = (
         _bytes_bar(build.label, build.total)
         if build.unit == "byte"

@@ -13,7 +13,14 @@ from ruamel.yaml import YAML
 ROOT = Path(__file__).resolve().parents[1]
 _REF = re.compile(r"\$\{\s*([^}\s]+)\s*\}")
 # The foreach lists of dvc.yaml and the id their item is (the layout's names).
-FOREACH_IDS = {"folds": "fold", "data.sequences": "seq", "cross.sequences": "seq", "seeds": "seed"}
+FOREACH_IDS = {
+    "folds": "fold",
+    "data.sequences": "seq",
+    "cross.sequences": "seq",
+    "real.sequences": "seq",  # the real folder's id ('00'); the pipeline's is 'r00' (wganvo/data/domains.py)
+    "real.unlabelled": "seq",
+    "seeds": "seed",
+}
 
 
 def load(path: Path = ROOT / "dvc.yaml") -> dict[str, Any]:

@@ -13,14 +13,19 @@ from wganvo import layout
 from wganvo.config import load_params, to_dict
 
 
-def _params(cross: bool) -> dict:
+def _params(cross: bool, real: bool = False) -> dict:
     params = to_dict(load_params(ROOT / "params.yaml"))
     if cross:
         params["cross"] = {**params["cross"], "root": "/kitti", "sequences": ["00", "01"]}
+    if real:  # the real folder's sequences beside the synthetic ones, real 00 held out
+        params["real"] = {**params["real"], "root": "/kitti", "sequences": ["00", "01"], "unlabelled": ["06"]}
+        params["folds"] = [*params["folds"], "r00"]
     return params
 
 
-INSTANCES = {i.name: i for cross in (False, True) for i in expand(_params(cross))}
+INSTANCES = {
+    i.name: i for cross, real in ((False, False), (True, False), (True, True)) for i in expand(_params(cross, real))
+}
 
 
 def _covers(out: str, path: str) -> bool:
@@ -48,6 +53,12 @@ def test_every_stage_and_kind_of_item_is_covered():
         "mirror",
         "features",
         "triangulate",
+        "real_preprocess",
+        "real_mirror",
+        "real_features",
+        "real_triangulate",
+        "unlabelled_preprocess",
+        "unlabelled_mirror",
         "pretrain",
         "finetune",
         "evaluate",
@@ -57,6 +68,9 @@ def test_every_stage_and_kind_of_item_is_covered():
         "cross_baselines",
         "report",
     }
+    assert INSTANCES["real_preprocess@00"].outputs == ["data/frames/r00.arrow"]
+    assert INSTANCES["unlabelled_mirror@06"].outputs == ["data/frames/r06m.arrow"]
+    assert INSTANCES["baselines@r00"].spec["deps"][:2] == ["data/raw/sequences/r00/calib.txt", "data/raw/poses/r00.txt"]
     assert INSTANCES["cross_evaluate@03-wganvo_L_beta-0-01"].ids == {
         "fold": "03",
         "run": "wganvo_L_beta",
@@ -108,3 +122,29 @@ def test_the_report_reads_what_evaluate_and_baselines_write(tmp_path):
     assert layout.evaluation_dir(Path("eval"), "03", "only_vo_L_beta", 4, "00").as_posix() == (
         "eval/03/only_vo_L_beta/s4/cross/00"
     )
+
+
+def test_real_off_adds_no_stage_and_on_names_real_sequences_apart():
+    """real.root '' (the default): the stage list is the synthetic world's alone. On: real 00's stages
+    write r00's tables, never 00's, and the training stages' params name the real keys they read."""
+    off = {i.name for i in expand(_params(cross=False))}
+    assert not any(i.startswith(("real_", "unlabelled_")) or "r00" in i for i in off)
+    on = {i.name: i for i in expand(_params(cross=False, real=True))}
+    assert set(on) - off == {
+        *(
+            f"{s}@{q}"
+            for s in ("real_preprocess", "real_mirror", "real_features", "real_triangulate")
+            for q in ("00", "01")
+        ),
+        "unlabelled_preprocess@06",
+        "unlabelled_mirror@06",
+        "pretrain@r00-0",
+        "baselines@r00",
+        *(f"{s}@r00-{r}-0" for s in ("finetune", "evaluate") for r in _params(cross=False)["runs"]),
+    }
+    written = {p for i in on.values() for p in i.outputs}
+    assert "data/frames/r00.arrow" in written and "data/points/r01m.arrow" in written
+    assert on["preprocess@00"].outputs == ["data/frames/00.arrow"]
+    assert {"real.sequences", "real.unlabelled"} <= set(on["pretrain@r00-0"].spec["params"])
+    assert "real.sequences" in on["finetune@03-wganvo_L_beta-0"].spec["params"]
+    assert "real.unlabelled" not in on["finetune@03-wganvo_L_beta-0"].spec["params"]

@@ -24,6 +24,7 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 from urllib.parse import urlsplit
 
+from wganvo.data.domains import REAL_PREFIX
 from wganvo.errors import ConfigError
 from wganvo.runs import LOSSES, VARIANTS, parse_run
 from wganvo.schema import (
@@ -34,6 +35,7 @@ from wganvo.schema import (
     LearningRate,
     NonNegative,
     Optional0,
+    PipelineId,
     Positive,
     Probability,
     Range,
@@ -43,6 +45,7 @@ from wganvo.schema import (
     config_hash,
     flatten,
     from_dict,
+    pipeline_id,
     read_yaml,
     replace,
     sequence_id,
@@ -59,6 +62,7 @@ __all__ = [
     "load_params",
     "load_section",
     "read_yaml",
+    "pipeline_id",
     "replace",
     "sequence_id",
     "to_dict",
@@ -335,6 +339,16 @@ class RealConfig:
         if (self.sequences or self.unlabelled) and not self.root:
             raise ConfigError("real.root: empty; set it to the KITTI folder holding real.sequences and real.unlabelled")
 
+    @property
+    def labelled_ids(self) -> tuple[str, ...]:
+        """The pipeline ids of the labelled real sequences ('00' -> 'r00')."""
+        return tuple(REAL_PREFIX + s for s in self.sequences)
+
+    @property
+    def unlabelled_ids(self) -> tuple[str, ...]:
+        """The pipeline ids of the unlabelled real sequences."""
+        return tuple(REAL_PREFIX + s for s in self.unlabelled)
+
 
 @dataclass(frozen=True)
 class ReportConfig:
@@ -354,7 +368,8 @@ RUNS: tuple[str, ...] = ("wganvo_L_beta", "only_vo_L_beta", "simultaneous_L_beta
 class Params:
     # Top-level, so that the training sections can be declared whole in dvc.yaml: changing the
     # list of folds or runs adds or removes stages, it retrains nothing that exists.
-    folds: Annotated[tuple[SequenceId, ...], NON_EMPTY] = ("03", "07")  # held-out sequences; paper: all 11
+    # held-out sequences, of data.sequences or a real one ('r00' of real.sequences); paper: all 11
+    folds: Annotated[tuple[PipelineId, ...], NON_EMPTY] = ("03", "07")
     runs: Annotated[tuple[str, ...], NON_EMPTY] = RUNS  # <variant>_<loss> (runs.py), each a finetune stage per fold
     # Training seeds: every pretrain and finetune run once per seed (its train.seed), each a stage of its own,
     # so adding a seed adds only that seed's work.
@@ -376,12 +391,23 @@ class Params:
     report: ReportConfig = field(default_factory=ReportConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 
+    @property
+    def labelled(self) -> tuple[str, ...]:
+        """Every sequence with poses in the pipeline: data.sequences, then the real ones ('r00')."""
+        return tuple(self.data.sequences) + self.real.labelled_ids
+
     def __post_init__(self) -> None:
         unique(self.folds, "folds")
         if not self.folds:
             raise ConfigError("folds: empty (list at least one held-out sequence, quoted: ['03'])")
         for fold in self.folds:
-            if fold not in self.data.sequences:
+            if fold.startswith(REAL_PREFIX) and fold not in self.real.labelled_ids:
+                have = ", ".join(self.real.labelled_ids) or "none: real.sequences is empty"
+                raise ConfigError(
+                    f"folds: {fold!r} is a real sequence, but {fold[len(REAL_PREFIX) :]!r} is not one of "
+                    f"real.sequences (real folds: {have})"
+                )
+            if not fold.startswith(REAL_PREFIX) and fold not in self.data.sequences:
                 raise ConfigError(f"folds: {fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
         unique(self.seeds, "seeds")
         if not self.seeds:

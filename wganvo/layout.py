@@ -9,6 +9,7 @@ them through this module.
     data/frames/XX.arrow, data/frames/XXm.arrow        preprocess, mirror
     data/points/XX.arrow, data/points/XXm.arrow        triangulate
     data/cross/raw/YY/, data/cross/frames/YY.arrow     cross_data
+    (the real folder's sequences as rXX: data/frames/rXX.arrow, ...: real_* and unlabelled_* stages)
     models/pretrain/XX/sN/{gan.pt, samples.png, checkpoints/, curves/}                  pretrain
     models/finetune/XX/<run>/sN/{model.pt, mlflow_run.json, checkpoints/, curves/}      finetune
     eval/XX/<run>/sN[/cross/YY]/{trajectory.txt, metrics.json, info.json, timings.json,
@@ -27,6 +28,8 @@ by hand on other folders finds the same names under them.
 from __future__ import annotations
 
 from pathlib import Path
+
+from wganvo.data.domains import real_id
 
 RAW = Path("data/raw")
 FRAMES = Path("data/frames")
@@ -123,6 +126,8 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
         return value
 
     seq = ids.get("seq")
+    if stage.startswith(("real_", "unlabelled_")):  # the real folder's stages: its id '00' is the pipeline's 'r00'
+        return stage_outputs(stage.split("_", 1)[1], **{**ids, "seq": real_id(need("seq"))})
     if stage == "download":
         return [RAW]
     if stage == "preprocess":

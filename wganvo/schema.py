@@ -35,6 +35,10 @@ from wganvo.errors import ConfigError
 SEQUENCE_ID = "sequence_id"
 SequenceId = Annotated[str, SEQUENCE_ID]
 _SEQUENCE_ID_RE = re.compile(r"[0-9]{2}")  # fullmatch, ASCII: "$" lets "00\n" through, \d lets "٠٠" through
+# Marks a pipeline sequence id: a source sequence ('03') or a real one (wganvo.data.domains: 'r00').
+PIPELINE_ID = "pipeline_id"
+PipelineId = Annotated[str, PIPELINE_ID]
+_PIPELINE_ID_RE = re.compile(r"r?[0-9]{2}")
 
 NON_EMPTY = "non_empty"  # marks a list that must hold at least one value
 
@@ -99,6 +103,7 @@ def _convert(value: Any, tp: Any, path: str, moved: Mapping[str, str]) -> Any:
     if origin is Annotated:
         base, *marks = typing.get_args(tp)
         out = _convert_sequence_id(value, path) if SEQUENCE_ID in marks else None
+        out = _convert_pipeline_id(value, path) if PIPELINE_ID in marks else out
         out = out if out is not None else _convert(value, base, path, moved)
         for mark in marks:
             if isinstance(mark, Range) and not mark.contains(out):
@@ -172,6 +177,21 @@ def sequence_id(value: Any, where: str) -> str:
     """`value` as a sequence id ('08'), or a one-line ConfigError naming `where` (a key or option):
     ids become file names (data/frames/08.arrow), so nothing else may pass."""
     return _convert_sequence_id(value, where)
+
+
+def pipeline_id(value: Any, where: str) -> str:
+    """`value` as a pipeline sequence id: a source sequence ('08') or a real one ('r00'); a one-line
+    ConfigError naming `where` otherwise."""
+    return _convert_pipeline_id(value, where)
+
+
+def _convert_pipeline_id(value: Any, path: str) -> str:
+    if isinstance(value, str) and _PIPELINE_ID_RE.fullmatch(value):
+        return value
+    try:
+        return _convert_sequence_id(value, path)
+    except ConfigError as e:
+        raise ConfigError(f"{e} (or a real sequence's id such as 'r00')") from None
 
 
 def _convert_sequence_id(value: Any, path: str) -> str:

@@ -325,7 +325,7 @@ def test_dvc_notices_changes_in_a_linked_local_folder(tmp_path, kitti):
     data = params["data"]
     data["source"], data["sequences"], data["local"]["root"] = "local", ["00", "12"], str(kitti)
     with open(repo / "params.yaml", "w") as f:
-        yaml.dump({"folds": ["00"], "data": data}, f)
+        yaml.dump({"folds": ["00"], "data": data, "real": params["real"]}, f)
     # The project's download stage, run from this interpreter (the repo holds no copy of the code).
     stage = dict(stage)
     stage["cmd"] = f"{sys.executable} -m stages.download --params params.yaml --out data/raw"

@@ -427,11 +427,13 @@ def read_sequence(
     cameras: Sequence[str] = ("image_0",),
     require_poses: bool = False,
     max_frames: int = 0,
+    read_poses: bool = True,
 ) -> KittiSequence:
     """List and check one sequence (see `KittiSequence`): the reference camera `cameras[0]` present
     with frames numbered from 000000.png, the others absent or a prefix of them (a longer camera is
     cut to the reference), calib.txt present, and at least as many timestamps and poses as frames.
-    `max_frames` > 0 keeps only the first `max_frames` frames of every camera."""
+    `max_frames` > 0 keeps only the first `max_frames` frames of every camera. `read_poses=False`: the
+    pose file is never opened, as if it were absent (an unlabelled sequence)."""
     root = Path(root)
     folder = sequence_dir(root, sequence)
     if not folder.is_dir():
@@ -459,7 +461,9 @@ def read_sequence(
     times = folder / "times.txt"
     expected_poses = poses_path(root, sequence)
     pose_file: Path | None = expected_poses
-    if not expected_poses.is_file():
+    if not read_poses:
+        pose_file = None
+    elif not expected_poses.is_file():
         if require_poses:
             raise DataError(f"{expected_poses}: no such pose file (sequence {sequence} needs ground truth)")
         pose_file = None

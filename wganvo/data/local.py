@@ -115,9 +115,13 @@ def validate_sequence(
     require_poses: bool,
     progress: ProgressFn | None = None,
     max_frames: int = 0,
+    read_poses: bool = True,
 ) -> KittiSequence:
-    """Check one sequence folder completely (see the module docstring); one `DataError` line if not."""
-    seq = read_sequence(root, sequence, cameras, require_poses=require_poses, max_frames=max_frames)
+    """Check one sequence folder completely (see the module docstring); one `DataError` line if not.
+    `read_poses=False`: its pose file is never opened (an unlabelled sequence)."""
+    seq = read_sequence(
+        root, sequence, cameras, require_poses=require_poses, max_frames=max_frames, read_poses=read_poses
+    )
     calib = read_calib(seq.calib_path)
     for key, cam in required_calib_keys([c for c in cameras if seq.frames(c)]).items():
         if key not in calib:

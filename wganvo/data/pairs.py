@@ -58,8 +58,10 @@ class PairDataset:
         points: Sequence[str | os.PathLike[str]] | None = None,
         strides: Sequence[int] = (1,),
         pad_points: int | None = None,
+        unlabelled: bool = False,
     ):
         frame_paths = [Path(p) for p in frames]
+        self.unlabelled = unlabelled  # tables without poses allowed (their labels NaN): adversarial training only
         point_paths = None if points is None else [Path(p) for p in points]
         strides = tuple(int(k) for k in strides)
         if not frame_paths:
@@ -88,8 +90,10 @@ class PairDataset:
                 table_ids.append(np.full(m, n, dtype=np.int32))
                 rows_i.append(i)
                 rows_j.append(i + k)
-                assert table.poses is not None  # _check refuses tables without poses
-                labels.append(pose_to_label(relative_poses(table.poses, k)) if m else np.zeros((0, 7)))
+                if table.poses is None:  # an unlabelled table (_check allows none otherwise): no label to learn
+                    labels.append(np.full((m, 7), np.nan))
+                else:
+                    labels.append(pose_to_label(relative_poses(table.poses, k)) if m else np.zeros((0, 7)))
         self.pair_table = np.concatenate(table_ids)  # (P,) which table
         self.pair_i = np.concatenate(rows_i)  # (P,) row of frame i in its table
         self.pair_j = np.concatenate(rows_j)  # (P,) row of frame j
@@ -101,7 +105,7 @@ class PairDataset:
     def _check(self) -> None:
         size = self.tables[0].image_size
         for table in self.tables:
-            if table.poses is None:
+            if table.poses is None and not self.unlabelled:
                 raise DataError(
                     f"{table.path}: no poses (sequence {table.sequence} has no ground truth); pairs need poses"
                 )
@@ -212,15 +216,21 @@ def training_split(
     mirrored: bool = True,
     strides: Sequence[int] = (1,),
     pad_points: int | None = None,
+    unlabelled: Sequence[str] = (),
 ) -> PairDataset:
-    """Pairs of the fold's `training_tables` (`frames_dir`/XX.arrow, points likewise in `points_dir`).
+    """Pairs of the fold's `training_tables` (`frames_dir`/XX.arrow, points likewise in `points_dir`),
+    then those of the `unlabelled` sequences (adversarial training only: their tables need no poses and
+    their labels are NaN; never with points).
 
     Neither the held-out sequence nor its mirror is ever opened.
     """
     names = training_tables(sequences, held_out, mirrored)
+    if unlabelled:
+        assert points_dir is None, "unlabelled sequences have no points"
+        names += [n for n in training_tables(unlabelled, held_out, mirrored) if n not in names]
     frames = [Path(frames_dir) / f"{n}.arrow" for n in names]
     points = None if points_dir is None else [Path(points_dir) / f"{n}.arrow" for n in names]
-    dataset = PairDataset(frames, points, strides=strides, pad_points=pad_points)
+    dataset = PairDataset(frames, points, strides=strides, pad_points=pad_points, unlabelled=bool(unlabelled))
     check_names(dataset.tables, names)  # by content: a renamed or copied table is refused
     return dataset
 

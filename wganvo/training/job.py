@@ -40,8 +40,9 @@ class TrainData:
 
     frames_dir: Path
     points_dir: Path | None
-    sequences: tuple[str, ...]  # every sequence of the dataset (data.sequences)
+    sequences: tuple[str, ...]  # every labelled sequence: data.sequences, then the real ones ('r00')
     strides: tuple[int, ...] = (1,)  # pairs.strides
+    unlabelled: tuple[str, ...] = ()  # sequences only the adversarial training sees (real.unlabelled, 'r02')
 
 
 @dataclass(frozen=True)
@@ -102,7 +103,9 @@ class TrainJob:
         return cls(
             fold=fold,
             run=run,
-            data=TrainData(frames, points, p.data.sequences, p.pairs.strides),
+            data=TrainData(
+                frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if run == PRETRAIN else ()
+            ),
             out=out,
             model=p.model,
             train=replace(p.train, device=device, seed=seed),
@@ -124,9 +127,13 @@ class TrainJob:
         return PRETRAIN if self.run == PRETRAIN else "finetune"
 
     def dataset(self, with_points: bool) -> PairDataset:
-        """The fold's training pairs: every sequence but the held-out one (and its mirror)."""
+        """The fold's training pairs: every labelled sequence but the held-out one (and its mirror), of
+        either domain; the pretraining's also those of the unlabelled sequences."""
         if self.fold not in self.data.sequences:
-            raise ConfigError(f"fold {self.fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
+            raise ConfigError(
+                f"fold {self.fold!r} is not one of the labelled sequences ({', '.join(self.data.sequences)}: "
+                "data.sequences and real.sequences)"
+            )
         dataset = training_split(
             self.data.frames_dir,
             self.data.points_dir if with_points else None,
@@ -134,6 +141,7 @@ class TrainJob:
             self.fold,
             mirrored=self.train.mirrored,
             strides=self.data.strides,
+            unlabelled=self.data.unlabelled if self.run == PRETRAIN else (),
         )
         w, h = dataset.tables[0].image_size
         if (h, w) != IMAGE_SIZE:

@@ -1,0 +1,134 @@
+"""The real folder of the `real` params section in the raw dataset, beside data.source's sequences.
+
+    real.root/sequences/XX/...   ->  data/raw/sequences/rXX/...   (links, as the local source makes them)
+    real.root/poses/XX.txt       ->  data/raw/poses/rXX.txt       (labelled sequences, real.sequences, only)
+
+A real sequence enters the pipeline under its own id (wganvo.data.domains: real 00 is 'r00'), so the
+per-sequence stages (preprocess, mirror, features, triangulate) treat it as any other sequence, and real
+00 and the source's 00 are two sequences in every table. The folder is validated as a local source is
+(partial and mono folders included) and never written. An unlabelled sequence's pose file is never
+opened: the folder may lack it, and the raw dataset holds none for it (its frames table has no poses).
+
+`check_real` runs the cheap checks (folder, sequences, pose files) before any work; `link_real` adds the
+links into a raw folder being built.
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+from wganvo.config import RealConfig
+from wganvo.data.domains import real_id
+from wganvo.data.kitti import poses_path, sequence_dir
+from wganvo.data.local import _link_or_cut, count_files, validate_sequence
+from wganvo.data.sources import RawBuild
+from wganvo.errors import ConfigError
+from wganvo.progress import ProgressFn
+
+CAMERAS = ("image_0", "image_1")  # the grey pair: the networks see the left, triangulation both
+
+
+def real_root(real: RealConfig, project: str | os.PathLike[str]) -> Path:
+    """real.root as an absolute path: a relative one is relative to `project`, the project root."""
+    root = Path(real.root)
+    return root if root.is_absolute() else Path(project).absolute() / root
+
+
+def check_real(real: RealConfig, project: str | os.PathLike[str]) -> Path | None:
+    """The real folder, checked before any work: it exists, holds every sequence of real.sequences and
+    real.unlabelled, and a pose file for each labelled one; one ConfigError line naming the key if not.
+    None when `real` is off."""
+    if not real.root:
+        return None
+    root = real_root(real, project)
+    if not (root / "sequences").is_dir():
+        what = "no such folder" if not root.is_dir() else "no sequences/ folder in it"
+        raise ConfigError(f"real.root: {root}: {what} (a KITTI-layout folder holding sequences/ and poses/)")
+    present = sorted(p.name for p in (root / "sequences").iterdir() if p.is_dir())
+    for key, seqs in (("real.sequences", real.sequences), ("real.unlabelled", real.unlabelled)):
+        for s in seqs:
+            if not sequence_dir(root, s).is_dir():
+                raise ConfigError(
+                    f"{key}: {s!r} is not a sequence of {root / 'sequences'} (it holds {', '.join(present) or 'none'})"
+                )
+    for s in real.sequences:
+        if not poses_path(root, s).is_file():
+            raise ConfigError(
+                f"real.sequences: {s!r} has no pose file {poses_path(root, s)} (a sequence without ground truth "
+                "belongs in real.unlabelled)"
+            )
+    return root
+
+
+def count_real(real: RealConfig, project: str | os.PathLike[str], max_frames: int = 0) -> int:
+    """Frames `link_real` checks (a progress total)."""
+    if not real.root:
+        return 0
+    return count_files(real_root(real, project), (*real.sequences, *real.unlabelled), CAMERAS, max_frames)
+
+
+def link_real(
+    real: RealConfig,
+    project: str | os.PathLike[str],
+    raw: str | os.PathLike[str],
+    progress: ProgressFn | None = None,
+    max_frames: int = 0,
+) -> list[str]:
+    """Validate the real sequences and link them into the raw folder `raw` (being built: the caller
+    makes it appear atomically) as rXX; returns one line per sequence that was cut or has fewer right frames."""
+    root = check_real(real, project)
+    if root is None:
+        return []
+    raw = Path(raw)
+    notes = []
+    for s in (*real.sequences, *real.unlabelled):
+        labelled = s in real.sequences
+        seq = validate_sequence(root, s, CAMERAS, labelled, progress, max_frames, read_poses=labelled)
+        pid = real_id(s)
+        folder = sequence_dir(raw, pid)
+        if folder.exists():
+            raise ConfigError(f"real.root: sequence {pid} is already in {raw} (a source sequence of that name?)")
+        for cam, files in seq.images.items():
+            (folder / cam).mkdir(parents=True)
+            for path in files:
+                os.symlink(path, folder / cam / path.name)
+        os.symlink(seq.calib_path, folder / "calib.txt")
+        if seq.times_path is not None:
+            _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
+        if labelled:
+            assert seq.poses_path is not None  # validate_sequence required it
+            (raw / "poses").mkdir(exist_ok=True)
+            _link_or_cut(seq.poses_path, poses_path(raw, pid), seq.poses_lines, len(seq))
+        note = seq.partial_note()
+        if note is not None:
+            notes.append(f"real {note} (as {pid})")
+    return notes
+
+
+def plan_with_real(
+    build: RawBuild, staging: Path, out: Path, real: RealConfig, project: str | os.PathLike[str], max_frames: int = 0
+) -> RawBuild:
+    """The raw build of `out`: data.source's `build` (planned to write `staging`, a sibling of `out`), then
+    its sequences and the real ones linked together into `out`, which appears whole or not at all (an
+    interrupted build leaves at most `staging`, replaced by the next). `real` is checked here, before any work."""
+    from wganvo.data.local import renamed_errors
+    from wganvo.fsutil import atomic_dir
+
+    check_real(real, project)
+
+    def run(progress: ProgressFn | None) -> list[str]:
+        with renamed_errors(staging, out):
+            notes = build.run(progress)
+        with atomic_dir(out) as tmp:
+            for child in staging.iterdir():
+                os.replace(child, tmp / child.name)
+            with renamed_errors(tmp, out):
+                notes += link_real(real, project, tmp, progress if build.unit == "frame" else None, max_frames)
+        staging.rmdir()
+        return notes
+
+    seqs = ", ".join(real_id(s) for s in (*real.sequences, *real.unlabelled))
+    extra = count_real(real, project, max_frames) if build.unit == "frame" else 0
+    summary = build.summary.replace(str(staging), str(out)) + f"; real sequences {seqs} of {real.root} linked"
+    return RawBuild(build.label, build.total + extra, build.unit, run, summary)
