@@ -50,7 +50,7 @@ def project(tmp_path_factory):
     root = tmp_path_factory.mktemp("corrupt")
     (root / "params.yaml").write_text(PARAMS)
     for seq in ("00", "01"):
-        write_sequence(root / "raw", seq, n=4, size=(240, 120))
+        write_sequence(root / "raw", seq, n=4, size=(240, 120), seed=int(seq))  # two sequences, two textures
         preprocess_sequence(root / "raw", seq, root / "frames" / f"{seq}.arrow", PreprocessConfig(crop=(200, 100)))
         mirror_table(root / "frames" / f"{seq}.arrow", root / "frames" / f"{seq}m.arrow")
     cfg = ModelConfig(width=0.125)

@@ -175,3 +175,57 @@ def test_a_model_without_its_checksum_or_provenance_is_refused(tiny_project, tmp
     assert res.exit_code == 2 and len(errors) == 1 and "stripped.pt" in errors[0], res.stderr
     assert (key or "checksum") in errors[0]
     assert not (tmp_path / "eval").exists()
+
+
+# ---- training: a fold never trains on frames of the sequence it holds out, whatever the tables say
+TRAINING_HOWS = ["copy", "prefix_half", "middle", "suffix", "flipped", "one_frame_inside"]
+
+
+@pytest.fixture(scope="module")
+def tiny_world(tmp_path_factory):
+    from tests.training.tiny_world import make_world
+
+    return make_world(tmp_path_factory.mktemp("world"))
+
+
+@pytest.mark.parametrize("mirrored", [False, True])
+@pytest.mark.parametrize("how", TRAINING_HOWS)
+def test_training_refuses_a_table_holding_held_out_frames(tiny_world, tmp_path, monkeypatch, how, mirrored):
+    """Table 01 (or its mirror 01m) of the training set is replaced by one derived from the held-out
+    sequence 03, its metadata naming 01: pretraining fold 03 stops before the first step, naming it."""
+    import shutil
+
+    from tests.training.jobs import tiny_job
+    from wganvo.training.scaffold import train
+
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    frames_dir, _ = tiny_world
+    frames = tmp_path / "frames"
+    shutil.copytree(frames_dir, frames)
+    src = open_frames(frames / "03.arrow")
+    images, poses = _derive(src, how)
+    name = "01m" if mirrored else "01"
+    (frames / f"{name}.arrow").unlink()
+    write_frames(
+        frames / f"{name}.arrow",
+        sequence="01",
+        images=images,
+        K=src.K,
+        native_size=src.native_size,
+        crop_box=src.crop_box,
+        poses=poses,
+        mirrored=mirrored,
+    )
+    with pytest.raises(DataError, match=rf"{name}\.arrow: \d+ of its frames are frames of the held-out sequence 03"):
+        train(tiny_job((frames, None), tmp_path / "out", points=False))
+    assert not (tmp_path / "out").exists()
+
+
+def test_training_on_other_sequences_passes_the_held_out_check(tiny_world, tmp_path, monkeypatch):
+    from tests.training.jobs import tiny_job
+    from wganvo.data.identity import check_held_out
+    from wganvo.training.job import PRETRAIN
+
+    job = tiny_job(tiny_world, tmp_path / "out", PRETRAIN, points=False)
+    dataset = job.dataset(with_points=False)  # the control case: nothing shared, no error
+    check_held_out(dataset.tables, job.data.frames_dir / "03.arrow", "03")

@@ -107,3 +107,25 @@ def unpack_digests(text: object, path: str | os.PathLike[str]) -> np.ndarray:
     except (ValueError, UnicodeEncodeError):
         raise DataError(f"{path}: its frame_digests are not what finetune writes (the file was edited?)") from None
     return np.frombuffer(raw, dtype="<u8").astype(np.uint64)
+
+
+def check_held_out(tables: Iterable[FrameTable], held_out: str | os.PathLike[str], fold: str) -> None:
+    """Refuse a training set holding a frame of the held-out table `held_out` (fold `fold`), by content:
+    a table whose frames (or their mirror images) are frames of it is a copy, part or relabelled version
+    of it, whatever its name and metadata say, of either domain. Uniform frames (a black image could be
+    anyone's) are not compared (`frame_digests`). A missing held-out table is not checked (evaluate
+    checks the model's frame digests against it again)."""
+    from pathlib import Path
+
+    from wganvo.data.frames import open_frames
+
+    if not Path(held_out).is_file():
+        return
+    held = frame_digests(open_frames(held_out).images)
+    for table in tables:
+        shared = np.intersect1d(frame_digests(table.images), held)
+        if shared.size:
+            raise DataError(
+                f"{table.path}: {shared.size} of its frames are frames of the held-out sequence {fold} "
+                f"({held_out}): fold {fold} never trains on the sequence it scores"
+            )

@@ -25,7 +25,7 @@ from wganvo.config import (
     to_dict,
     validate,
 )
-from wganvo.data.identity import fingerprint
+from wganvo.data.identity import check_held_out, fingerprint
 from wganvo.data.pairs import PairDataset, training_split
 from wganvo.errors import ConfigError, DataError
 from wganvo.models.critic import IMAGE_SIZE
@@ -143,6 +143,8 @@ class TrainJob:
             strides=self.data.strides,
             unlabelled=self.data.unlabelled if self.run == PRETRAIN else (),
         )
+        # by content, before the first step: no table of the pool (GAN's included) holds a held-out frame
+        check_held_out(dataset.tables, Path(self.data.frames_dir) / f"{self.fold}.arrow", self.fold)
         w, h = dataset.tables[0].image_size
         if (h, w) != IMAGE_SIZE:
             raise DataError(
