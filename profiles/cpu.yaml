@@ -3,6 +3,10 @@
 # variant, the synthetic world) runs on 2 cores (README: The default run). Apply with
 #   wganvo profile cpu          (after `wganvo profile paper`, to switch back)
 folds: ['03', '07']
+real:                        # no real frames in training (profiles/sim2real.yaml adds them)
+  root: ''
+  sequences: []
+  unlabelled: []
 model:
   width: 0.125
   dropout: 0.0

@@ -89,7 +89,21 @@ def test_bad_profiles_change_nothing(project):
     with pytest.raises(ConfigError, match="quoted sequence id"):
         read_profile(bad)
     assert params.read_text() == text
-    assert available_profiles(params) == ["cpu", "paper"]
+    assert available_profiles(params) == ["cpu", "paper", "sim2real"]
+
+
+def test_sim2real_then_cpu_round_trip(project):
+    """sim2real holds real 00 out and trains on real 01, 02, 06 beside the synthetic world; the cpu
+    profile switches it off again and leaves valid, quoted YAML (an empty [] replaced, then restored)."""
+    params = project / "params.yaml"
+    apply_profile(params, read_profile(profile_path("sim2real", params)))
+    p = load_params(params)
+    assert p.folds == ("r00",) and p.real.root == "../shared/kitti"
+    assert p.labelled == (*p.data.sequences, "r00", "r01", "r02", "r06")
+    assert "folds: ['r00']" in params.read_text() and "sequences: ['00', '01', '02', '06']" in params.read_text()
+    apply_profile(params, read_profile(profile_path("cpu", params)))
+    back = load_params(params)
+    assert back == load_params(ROOT / "params.yaml")
 
 
 def test_profile_command(project):

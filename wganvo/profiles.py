@@ -75,15 +75,19 @@ def _plain(value: Any) -> Any:
 
 
 def _styled(new: Any, old: Any) -> Any:
-    """A new list keeps the flow style ([a, b]) of the list it replaces (flow when there was none)."""
+    """A new list keeps the flow style ([a, b]) of the list it replaces (flow when there was none, or it
+    was empty: ruamel gives an empty [] no style); its strings are quoted ('r00', as ids always are)."""
+    from ruamel.yaml.comments import CommentedSeq
+    from ruamel.yaml.scalarstring import SingleQuotedScalarString
+
+    if isinstance(new, str) and isinstance(old, SingleQuotedScalarString):
+        return SingleQuotedScalarString(new)
     if not isinstance(new, list):
         return new
-    from ruamel.yaml.comments import CommentedSeq
-
-    seq = CommentedSeq(new)
+    seq = CommentedSeq([SingleQuotedScalarString(v) if isinstance(v, str) else v for v in new])
     flow = True
     if isinstance(old, CommentedSeq):
-        flow = bool(old.fa.flow_style())
+        flow = old.fa.flow_style() is not False
     if flow:
         seq.fa.set_flow_style()
     return seq
