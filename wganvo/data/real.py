@@ -9,8 +9,8 @@ per-sequence stages (preprocess, mirror, features, triangulate) treat it as any 
 (partial and mono folders included) and never written. An unlabelled sequence's pose file is never
 opened: the folder may lack it, and the raw dataset holds none for it (its frames table has no poses).
 
-`check_real` runs the cheap checks (folder, sequences, pose files) before any work; `link_real` adds the
-links into a raw folder being built.
+`check_real` runs the cheap checks (folder, sequences, pose files), `validate_real` the full ones, both
+when the build is planned, before any work; `link_real` adds the links into the raw folder being built.
 """
 
 from __future__ import annotations
@@ -20,8 +20,8 @@ from pathlib import Path
 
 from wganvo.config import RealConfig
 from wganvo.data.domains import real_id
-from wganvo.data.kitti import poses_path, sequence_dir
-from wganvo.data.local import _link_or_cut, count_files, validate_sequence
+from wganvo.data.kitti import KittiSequence, poses_path, sequence_dir
+from wganvo.data.local import _link_or_cut, validate_sequence
 from wganvo.data.sources import RawBuild
 from wganvo.errors import ConfigError
 from wganvo.progress import ProgressFn
@@ -61,31 +61,28 @@ def check_real(real: RealConfig, project: str | os.PathLike[str]) -> Path | None
     return root
 
 
-def count_real(real: RealConfig, project: str | os.PathLike[str], max_frames: int = 0) -> int:
-    """Frames `link_real` checks (a progress total)."""
-    if not real.root:
-        return 0
-    return count_files(real_root(real, project), (*real.sequences, *real.unlabelled), CAMERAS, max_frames)
-
-
-def link_real(
-    real: RealConfig,
-    project: str | os.PathLike[str],
-    raw: str | os.PathLike[str],
-    progress: ProgressFn | None = None,
-    max_frames: int = 0,
-) -> list[str]:
-    """Validate the real sequences and link them into the raw folder `raw` (being built: the caller
-    makes it appear atomically) as rXX; returns one line per sequence that was cut or has fewer right frames."""
+def validate_real(
+    real: RealConfig, project: str | os.PathLike[str], progress: ProgressFn | None = None, max_frames: int = 0
+) -> list[KittiSequence]:
+    """Check the real sequences completely (as a local source's): labelled ones with their poses, the
+    unlabelled ones' pose files never opened. Nothing when `real` is off."""
     root = check_real(real, project)
     if root is None:
         return []
+    return [
+        validate_sequence(root, s, CAMERAS, s in real.sequences, progress, max_frames, read_poses=s in real.sequences)
+        for s in (*real.sequences, *real.unlabelled)
+    ]
+
+
+def link_real(seqs: list[KittiSequence], raw: str | os.PathLike[str]) -> list[str]:
+    """Link the validated real sequences into the raw folder `raw` (being built: the caller makes it
+    appear atomically) as rXX, poses where they have them; returns one line per sequence that was cut or
+    has fewer right frames."""
     raw = Path(raw)
     notes = []
-    for s in (*real.sequences, *real.unlabelled):
-        labelled = s in real.sequences
-        seq = validate_sequence(root, s, CAMERAS, labelled, progress, max_frames, read_poses=labelled)
-        pid = real_id(s)
+    for seq in seqs:
+        pid = real_id(seq.id)
         folder = sequence_dir(raw, pid)
         if folder.exists():
             raise ConfigError(f"real.root: sequence {pid} is already in {raw} (a source sequence of that name?)")
@@ -96,8 +93,7 @@ def link_real(
         os.symlink(seq.calib_path, folder / "calib.txt")
         if seq.times_path is not None:
             _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
-        if labelled:
-            assert seq.poses_path is not None  # validate_sequence required it
+        if seq.poses_path is not None:  # labelled (validate_real opened no other pose file)
             (raw / "poses").mkdir(exist_ok=True)
             _link_or_cut(seq.poses_path, poses_path(raw, pid), seq.poses_lines, len(seq))
         note = seq.partial_note()
@@ -111,11 +107,12 @@ def plan_with_real(
 ) -> RawBuild:
     """The raw build of `out`: data.source's `build` (planned to write `staging`, a sibling of `out`), then
     its sequences and the real ones linked together into `out`, which appears whole or not at all (an
-    interrupted build leaves at most `staging`, replaced by the next). `real` is checked here, before any work."""
+    interrupted build leaves at most `staging`, replaced by the next). The real sequences are validated
+    here, before any work (a link to a file changed in between is still a link to that file)."""
     from wganvo.data.local import renamed_errors
     from wganvo.fsutil import atomic_dir
 
-    check_real(real, project)
+    seqs = validate_real(real, project, max_frames=max_frames)  # before any work: seconds, not a render
 
     def run(progress: ProgressFn | None) -> list[str]:
         with renamed_errors(staging, out):
@@ -124,11 +121,10 @@ def plan_with_real(
             for child in staging.iterdir():
                 os.replace(child, tmp / child.name)
             with renamed_errors(tmp, out):
-                notes += link_real(real, project, tmp, progress if build.unit == "frame" else None, max_frames)
+                notes += link_real(seqs, tmp)
         staging.rmdir()
         return notes
 
-    seqs = ", ".join(real_id(s) for s in (*real.sequences, *real.unlabelled))
-    extra = count_real(real, project, max_frames) if build.unit == "frame" else 0
-    summary = build.summary.replace(str(staging), str(out)) + f"; real sequences {seqs} of {real.root} linked"
-    return RawBuild(build.label, build.total + extra, build.unit, run, summary)
+    ids = ", ".join(real_id(s) for s in (*real.sequences, *real.unlabelled))
+    summary = build.summary.replace(str(staging), str(out)) + f"; real sequences {ids} of {real.root} linked"
+    return RawBuild(build.label, build.total, build.unit, run, summary)
