@@ -25,6 +25,7 @@ from typer.testing import CliRunner
 
 from stages.cli import app
 from tests.dvcfile import expand
+from tests.shared_data import SHARED_KITTI
 from wganvo import config, schema
 from wganvo.config import Params, to_dict
 
@@ -172,6 +173,45 @@ def test_every_stage_declares_the_params_it_reads(project, monkeypatch):
     assert set(read) == {i.stage for i in expand(params)}
     assert {"train.portable", "train.threads"} <= read["evaluate"] & read["cross_evaluate"]
     assert "cross.root" in read["report"] and "finetune.iterations" in read["finetune"]
+
+
+REAL_OVERRIDES = {  # the real folder's stages and a real fold: the shared slice, 20 frames a sequence
+    "data": {"sequences": ["00"], "max_frames": 20, "synthetic": {"frames": 20, "workers": 1}},
+    "folds": ["r00"],
+    "runs": ["wganvo_L_beta", "wganvo_L_p"],
+    "real": {"root": str(SHARED_KITTI), "sequences": ["00", "01", "02"], "unlabelled": ["06"]},
+}
+
+
+@pytest.mark.skipif(not SHARED_KITTI.is_dir(), reason="../shared/kitti is not present")
+def test_the_real_stages_declare_the_params_they_read(tmp_path, monkeypatch):
+    params = _merge(_merge(to_dict(Params()), OVERRIDES), REAL_OVERRIDES)
+    params["cross"] = to_dict(Params())["cross"]  # off: the cross stages are checked above
+    for section, key in config.PER_STAGE_KEYS:
+        params[section].pop(key)
+    (tmp_path / "params.yaml").write_text(json.dumps(params))
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv("DVC_ROOT", str(tmp_path))
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    runner = CliRunner()
+    undeclared, read = {}, {}
+    for inst in expand(params):
+        if inst.stage == "report":
+            continue  # reads the same keys with or without real sequences (the test above)
+        declared = [str(p) for p in inst.spec.get("params") or []]
+        with recorded_reads() as reads:
+            result = runner.invoke(app, shlex.split(inst.spec["cmd"])[1:])
+        assert result.exit_code == 0, f"{inst.name}: {inst.spec['cmd']}\n{result.output}"
+        missing = sorted(r for r in reads if not _covered(r, declared))
+        if missing:
+            undeclared[inst.name] = missing
+        read.setdefault(inst.stage, set()).update(reads)
+    assert not undeclared, f"params read but not declared in dvc.yaml: {undeclared}"
+    assert {"real_preprocess", "real_triangulate", "unlabelled_mirror"} <= set(read)
+    assert {"real.root", "real.sequences", "real.unlabelled"} <= read["download"]
+    assert {"real.sequences", "real.unlabelled"} <= read["pretrain"]
+    assert "real.sequences" in read["finetune"] and "real.unlabelled" not in read["finetune"]
+    assert "real.sequences" in read["baselines"]
 
 
 def test_the_recorder_sees_a_read_and_ignores_the_loader(tmp_path):
