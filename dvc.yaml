@@ -558,6 +558,7 @@ stages:
     params:
       - data.sequences
       - real.sequences
+      - real.unlabelled  # simultaneous_L_beta's critic sees them
       - pairs.strides
       - model
       - train

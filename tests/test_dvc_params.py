@@ -178,7 +178,7 @@ def test_every_stage_declares_the_params_it_reads(project, monkeypatch):
 REAL_OVERRIDES = {  # the real folder's stages and a real fold: the shared slice, 20 frames a sequence
     "data": {"sequences": ["00"], "max_frames": 20, "synthetic": {"frames": 20, "workers": 1}},
     "folds": ["r00"],
-    "runs": ["wganvo_L_beta", "wganvo_L_p"],
+    "runs": ["wganvo_L_beta", "simultaneous_L_beta", "wganvo_L_p"],
     "real": {"root": str(SHARED_KITTI), "sequences": ["00", "01", "02"], "unlabelled": ["06"]},
 }
 
@@ -210,7 +210,7 @@ def test_the_real_stages_declare_the_params_they_read(tmp_path, monkeypatch):
     assert {"real_preprocess", "real_triangulate", "unlabelled_mirror"} <= set(read)
     assert {"real.root", "real.sequences", "real.unlabelled"} <= read["download"]
     assert {"real.sequences", "real.unlabelled"} <= read["pretrain"]
-    assert "real.sequences" in read["finetune"] and "real.unlabelled" not in read["finetune"]
+    assert {"real.sequences", "real.unlabelled"} <= read["finetune"]  # unlabelled: simultaneous_L_beta's critic
     assert "real.sequences" in read["baselines"]
 
 

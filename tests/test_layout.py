@@ -146,5 +146,4 @@ def test_real_off_adds_no_stage_and_on_names_real_sequences_apart():
     assert "data/frames/r00.arrow" in written and "data/points/r01m.arrow" in written
     assert on["preprocess@00"].outputs == ["data/frames/00.arrow"]
     assert {"real.sequences", "real.unlabelled"} <= set(on["pretrain@r00-0"].spec["params"])
-    assert "real.sequences" in on["finetune@03-wganvo_L_beta-0"].spec["params"]
-    assert "real.unlabelled" not in on["finetune@03-wganvo_L_beta-0"].spec["params"]
+    assert {"real.sequences", "real.unlabelled"} <= set(on["finetune@03-wganvo_L_beta-0"].spec["params"])

@@ -3,8 +3,8 @@
 - download links real.root's sequences into the raw dataset as rXX beside the synthetic world's, poses
   only for real.sequences; an unlabelled sequence's pose file is never read (a copy of the folder
   without it works, and so does one where it is garbage);
-- a tiny pool of synthetic and real tables trains: the GAN on every table but the held-out real 00's
-  (the unlabelled one's included), the pose model on the labelled ones only;
+- a tiny pool of synthetic and real tables trains: the GAN and the simultaneous variant on every table
+  but the held-out real 00's (the unlabelled one's included), the pose models on the labelled ones only;
 - a real fold's frames reach no training set by content, also when the same folder is the cross folder;
 - bad `real` params give one line and exit 2 before any work.
 """
@@ -172,6 +172,8 @@ def test_a_pool_of_synthetic_and_real_tables_trains_without_the_real_fold(pool):
     assert _names(gan) == {"00", "00m", "01", "01m", "r01", "r01m", "r06", "r06m"}  # r06: unlabelled, GAN only
     pose = _train(pool, "r00", "only_vo_L_beta")
     assert _names(pose) == {"00", "00m", "01", "01m", "r01", "r01m"}
+    simultaneous = _train(pool, "r00", "simultaneous_L_beta")  # its critic sees the unlabelled frames too
+    assert _names(simultaneous) == _names(gan)
     held = frame_digests(open_frames(pool / "data" / "frames" / "r00.arrow").images)
     for meta in (gan, pose):
         assert not {t["sequence"] for t in meta["tables"]} & {"r00"}

@@ -96,6 +96,10 @@ class TrainJob:
         (one of `seeds`, the pipeline passes it per stage) is the run's train.seed."""
         p = params if isinstance(params, Params) else load_params(params)
         pretrain, finetune = p.pretrain, p.finetune
+        # the adversarial training sees the unlabelled sequences: the GAN's, a simultaneous L_beta run's
+        # critic (L_p runs need points, which unlabelled frames do not have)
+        spec = None if run == PRETRAIN else parse_run(run, "--run")
+        adversarial = spec is None or (spec.adversarial and not spec.needs_points)
         if iterations is not None and run == PRETRAIN:
             pretrain = replace(pretrain, iterations=iterations)
         elif iterations is not None:
@@ -103,9 +107,7 @@ class TrainJob:
         return cls(
             fold=fold,
             run=run,
-            data=TrainData(
-                frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if run == PRETRAIN else ()
-            ),
+            data=TrainData(frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if adversarial else ()),
             out=out,
             model=p.model,
             train=replace(p.train, device=device, seed=seed),
@@ -128,7 +130,7 @@ class TrainJob:
 
     def dataset(self, with_points: bool) -> PairDataset:
         """The fold's training pairs: every labelled sequence but the held-out one (and its mirror), of
-        either domain; the pretraining's also those of the unlabelled sequences."""
+        either domain; an adversarial run's (the GAN, simultaneous L_beta) also the unlabelled sequences'."""
         if self.fold not in self.data.sequences:
             raise ConfigError(
                 f"fold {self.fold!r} is not one of the labelled sequences ({', '.join(self.data.sequences)}: "
@@ -141,7 +143,7 @@ class TrainJob:
             self.fold,
             mirrored=self.train.mirrored,
             strides=self.data.strides,
-            unlabelled=self.data.unlabelled if self.run == PRETRAIN else (),
+            unlabelled=() if with_points else self.data.unlabelled,  # set for adversarial runs only
         )
         # by content, before the first step: no table of the pool (GAN's included) holds a held-out frame
         check_held_out(dataset.tables, Path(self.data.frames_dir) / f"{self.fold}.arrow", self.fold)

@@ -30,6 +30,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, cast
 
+import numpy as np
 import torch
 
 from wganvo.config import ModelConfig, to_dict
@@ -234,7 +235,8 @@ class PoseRegression(RunKind):
             # Adam moves a bias by about lr per step: from zero, learning the mean forward motion
             # alone would take ~1/lr steps. Start the translation output there instead (reversed
             # pairs move backwards: -R^T t ~ -t, so the expected mean shrinks by 1 - 2p).
-            mean = torch.from_numpy(dataset.t.mean(0)) * (1.0 - 2.0 * self.job.finetune.reverse_pairs)
+            t = np.nanmean(dataset.t, axis=0) if dataset.unlabelled else dataset.t.mean(0)  # NaN: unlabelled
+            mean = torch.from_numpy(t) * (1.0 - 2.0 * self.job.finetune.reverse_pairs)
             with torch.no_grad():
                 head = cast(Critic, self.modules["critic"]).pose_head
                 cast(torch.nn.Linear, head[-1]).bias[:3] = mean.to(self.ctx.device)

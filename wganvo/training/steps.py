@@ -12,6 +12,7 @@ gradient penalty (losses.gradient_penalty) in a second one.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import torch
@@ -158,6 +159,27 @@ def pose_step(m: StepModules, b: Batch, obj: PoseObjective) -> Metrics:
     return {k: v.detach() for k, v in out.items()}
 
 
+def _labelled_pose_objective(obj: PoseObjective, t_hat: torch.Tensor, q_hat: torch.Tensor, b: Batch) -> Metrics:
+    """`pose_objective` over the batch's labelled pairs: an unlabelled pair (real.unlabelled, NaN labels)
+    feeds only the adversarial half of a simultaneous step. A batch of labelled pairs is unchanged."""
+    labelled = torch.isfinite(b.t).all(dim=1)  # (B,)
+    if bool(labelled.all()):
+        return pose_objective(obj, t_hat, q_hat, b)
+    if not bool(labelled.any()):  # no pose this step: a zero loss that keeps the graph
+        zero = (t_hat.float().sum() + q_hat.float().sum()) * 0.0
+        return {"translation_error": zero.detach(), "rotation_error": zero.detach(), "pose_loss": zero}
+    rows = dataclasses.replace(
+        b,
+        x=b.x[labelled],
+        t=b.t[labelled],
+        q=b.q[labelled],
+        K=b.K[labelled],
+        points=None if b.points is None else b.points[labelled],
+        mask=None if b.mask is None else b.mask[labelled],
+    )
+    return pose_objective(obj, t_hat[labelled], q_hat[labelled], rows)
+
+
 def simultaneous_step(m: StepModules, b: Batch, obj: PoseObjective, gp_lambda: float) -> Metrics:
     """One critic update on L_WGAN-GP + L_pose in the same step (Simult. GAN+VO, Sec. 4.3).
 
@@ -167,7 +189,7 @@ def simultaneous_step(m: StepModules, b: Batch, obj: PoseObjective, gp_lambda: f
     s_real, s_fake, gp, t_hat, q_hat = _critic_forward(m, b.x, heads="all")
     B = b.x.shape[0]
     adversarial = critic_loss(s_real, s_fake) + gp_lambda * gp
-    pose = pose_objective(obj, t_hat[:B], q_hat[:B], b)
+    pose = _labelled_pose_objective(obj, t_hat[:B], q_hat[:B], b)
     assert m.opt_critic is not None and m.opt_pose is not None, "a simultaneous step needs both optimisers"
     m.opt_critic.zero_grad(set_to_none=True)
     m.opt_pose.zero_grad(set_to_none=True)
