@@ -1,7 +1,7 @@
 # WGANVO pipeline parameters: the CPU profile (runs the whole pipeline on the embedded synthetic
 # world on 2 cores; README: The default run). Sequence ids are strings: always quote them ('08', not 08).
 
-folds: ['03', '07']          # held-out sequences, one fold each (leave-one-out); paper: all of 00-10
+folds: ['03', '07']          # held-out sequences, one fold each (leave-one-out; a real one: 'r00'); paper: all of 00-10
 runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]  # <variant>_<loss> per fold
 seeds: [0]                   # training seeds: every pretrain and finetune run once per seed (its train.seed)
 

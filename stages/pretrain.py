@@ -1,6 +1,7 @@
 """Pretrain the WGAN-GP of one held-out fold (WGANVO's first phase): GAN weights, checkpoints, samples.
 
-Trains on every sequence of `data.sequences` but the fold (and its mirror). Resumes from the
+Trains on every sequence of `data.sequences`, `real.sequences` and `real.unlabelled` (as rXX) but the
+fold (and its mirror), refusing a table that holds a frame of the fold's. Resumes from the
 newest checkpoint in --checkpoints written with the same config. Runs unchanged under
 `torchrun --nproc-per-node N -m stages.cli pretrain ...` (DDP; rank 0 logs and writes).
 """
