@@ -26,7 +26,7 @@ from wganvo.config import (
     to_dict,
     validate,
 )
-from wganvo.data.identity import fingerprint
+from wganvo.data.identity import check_held_out, fingerprint
 from wganvo.data.pairs import PairDataset, training_split
 from wganvo.errors import ConfigError, DataError
 from wganvo.models.critic import IMAGE_SIZE
@@ -41,8 +41,9 @@ class TrainData:
 
     frames_dir: Path
     points_dir: Path | None
-    sequences: tuple[str, ...]  # every sequence of the dataset (data.sequences)
+    sequences: tuple[str, ...]  # every labelled sequence: data.sequences, then the real ones ('r00')
     strides: tuple[int, ...] = (1,)  # pairs.strides
+    unlabelled: tuple[str, ...] = ()  # sequences only the adversarial training sees (real.unlabelled, 'r02')
 
 
 @dataclass(frozen=True)
@@ -97,6 +98,10 @@ class TrainJob:
         (one of `seeds`, the pipeline passes it per stage) is the run's train.seed."""
         p = params if isinstance(params, Params) else load_params(params)
         pretrain, finetune = p.pretrain, p.finetune
+        # the adversarial training sees the unlabelled sequences: the GAN's, a simultaneous L_beta run's
+        # critic (L_p runs need points, which unlabelled frames do not have)
+        spec = None if run == PRETRAIN else parse_run(run, "--run")
+        adversarial = spec is None or (spec.adversarial and not spec.needs_points)
         if iterations is not None and run == PRETRAIN:
             pretrain = replace(pretrain, iterations=iterations)
         elif iterations is not None:
@@ -104,7 +109,7 @@ class TrainJob:
         return cls(
             fold=fold,
             run=run,
-            data=TrainData(frames, points, p.data.sequences, p.pairs.strides),
+            data=TrainData(frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if adversarial else ()),
             out=out,
             model=p.model,
             train=replace(p.train, device=device, seed=seed),
@@ -127,9 +132,13 @@ class TrainJob:
         return PRETRAIN if self.run == PRETRAIN else "finetune"
 
     def dataset(self, with_points: bool) -> PairDataset:
-        """The fold's training pairs: every sequence but the held-out one (and its mirror)."""
+        """The fold's training pairs: every labelled sequence but the held-out one (and its mirror), of
+        either domain; an adversarial run's (the GAN, simultaneous L_beta) also the unlabelled sequences'."""
         if self.fold not in self.data.sequences:
-            raise ConfigError(f"fold {self.fold!r} is not one of data.sequences ({', '.join(self.data.sequences)})")
+            raise ConfigError(
+                f"fold {self.fold!r} is not one of the labelled sequences ({', '.join(self.data.sequences)}: "
+                "data.sequences and real.sequences)"
+            )
         dataset = training_split(
             self.data.frames_dir,
             self.data.points_dir if with_points else None,
@@ -137,7 +146,10 @@ class TrainJob:
             self.fold,
             mirrored=self.train.mirrored,
             strides=self.data.strides,
+            unlabelled=() if with_points else self.data.unlabelled,  # set for adversarial runs only
         )
+        # by content, before the first step: no table of the pool (GAN's included) holds a held-out frame
+        check_held_out(dataset.tables, Path(self.data.frames_dir) / f"{self.fold}.arrow", self.fold)
         w, h = dataset.tables[0].image_size
         if (h, w) != IMAGE_SIZE:
             raise DataError(
