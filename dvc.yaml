@@ -494,14 +494,12 @@ stages:
       - wganvo/training
     params:
       - data.sequences
-      - real.sequences
-      - real.unlabelled
       - pairs.strides
       - model
       - train
       - pretrain
       - tracking
-      - real
+      - real  # the pools (sequences, unlabelled) and the batch share
     outs:
       - models/pretrain/${item.fold}/s${item.seed}/gan.pt
       - models/pretrain/${item.fold}/s${item.seed}/samples.png
@@ -558,8 +556,6 @@ stages:
       - wganvo/training
     params:
       - data.sequences
-      - real.sequences
-      - real.unlabelled  # simultaneous_L_beta's critic sees them
       - pairs.strides
       - model
       - train
@@ -580,7 +576,7 @@ stages:
       - finetune.log_every
       - finetune.sample_every
       - tracking
-      - real
+      - real  # the pools (simultaneous_L_beta's critic sees real.unlabelled) and the batch share
     outs:
       - models/finetune/${item.fold}/${item.run}/s${item.seed}/model.pt
       - models/finetune/${item.fold}/${item.run}/s${item.seed}/mlflow_run.json

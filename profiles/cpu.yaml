@@ -7,6 +7,7 @@ real:                        # no real frames in training (profiles/sim2real.yam
   root: ''
   sequences: []
   unlabelled: []
+  share: 0.0
 model:
   width: 0.125
   dropout: 0.0

@@ -9,3 +9,5 @@ real:
   root: ../shared/kitti
   sequences: ['00', '01', '02', '06']  # labelled; '00' is the held-out fold r00, so it trains nowhere
   unlabelled: []
+  share: 0.5                 # half of every batch real: a probe (Only-VO, 1600 steps, seeds 0 and 1) halved real 00's
+                             # Sim(3) t_rel and r_rel against uniform sampling (about one pair in nine real)

@@ -145,5 +145,5 @@ def test_real_off_adds_no_stage_and_on_names_real_sequences_apart():
     written = {p for i in on.values() for p in i.outputs}
     assert "data/frames/r00.arrow" in written and "data/points/r01m.arrow" in written
     assert on["preprocess@00"].outputs == ["data/frames/00.arrow"]
-    assert {"real.sequences", "real.unlabelled"} <= set(on["pretrain@r00-0"].spec["params"])
-    assert {"real.sequences", "real.unlabelled"} <= set(on["finetune@03-wganvo_L_beta-0"].spec["params"])
+    assert "real" in on["pretrain@r00-0"].spec["params"]  # the whole section: pools and batch share
+    assert "real" in on["finetune@03-wganvo_L_beta-0"].spec["params"]
