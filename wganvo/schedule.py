@@ -88,14 +88,7 @@ class Scheduler:
     @property
     def skipped(self) -> set[str]:
         """Jobs that will never start: something they need failed."""
-        out: set[str] = set()
-        frontier = list(self.failed)
-        while frontier:
-            for d in self._dependents[frontier.pop()]:
-                if d not in out:
-                    out.add(d)
-                    frontier.append(d)
-        return out
+        return _reach(self._dependents, self.failed) - self.failed
 
     def ready(self) -> list[str]:
         """Jobs that can start now, most downstream work first."""
@@ -134,16 +127,21 @@ class Scheduler:
         return not self.running and not self.ready()
 
 
-def closure(needs: Mapping[str, Iterable[str]], targets: Iterable[str]) -> set[str]:
-    """The targets and everything they need, directly or not."""
+def _reach(edges: Mapping[str, Iterable[str]], start: Iterable[str]) -> set[str]:
+    """The start nodes and every node their edges lead to, directly or not."""
     out: set[str] = set()
-    frontier = list(targets)
+    frontier = list(start)
     while frontier:
         n = frontier.pop()
         if n not in out:
             out.add(n)
-            frontier.extend(needs.get(n, ()))
+            frontier.extend(edges.get(n, ()))
     return out
+
+
+def closure(needs: Mapping[str, Iterable[str]], targets: Iterable[str]) -> set[str]:
+    """The targets and everything they need, directly or not."""
+    return _reach(needs, targets)
 
 
 def downstream(needs: Mapping[str, Iterable[str]], changed: Iterable[str]) -> set[str]:
@@ -152,11 +150,4 @@ def downstream(needs: Mapping[str, Iterable[str]], changed: Iterable[str]) -> se
     for n, ds in needs.items():
         for d in ds:
             dependents.setdefault(d, set()).add(n)
-    out: set[str] = set()
-    frontier = list(changed)
-    while frontier:
-        n = frontier.pop()
-        if n not in out:
-            out.add(n)
-            frontier.extend(dependents.get(n, ()))
-    return out
+    return _reach(dependents, changed)
