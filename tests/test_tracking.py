@@ -176,3 +176,19 @@ def test_a_relative_sqlite_uri_is_the_working_directorys(tmp_path, monkeypatch, 
     assert (tmp_path / "rel.db").exists()
     location = MlflowClient("sqlite:///rel.db").get_experiment(exp).artifact_location
     assert location == (tmp_path / "mlartifacts").as_uri()
+
+
+def test_logging_a_model_leaves_the_environment_as_it_was(tmp_path, monkeypatch):
+    """mlflow.set_tracking_uri sets MLFLOW_TRACKING_URI; tracking_uri reads that variable as the user's
+    choice, so without the restore a second run in one process would land in the first run's store."""
+    import os
+
+    from wganvo.tracking import _set_fluent_uri, tracking_uri
+
+    monkeypatch.delenv("MLFLOW_TRACKING_URI", raising=False)
+    _set_fluent_uri(f"sqlite:///{tmp_path / 'first.db'}")
+    assert "MLFLOW_TRACKING_URI" not in os.environ
+    assert tracking_uri(tmp_path / "second") == f"sqlite:///{tmp_path / 'second' / 'mlflow.db'}"
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", "sqlite:////users/own.db")
+    _set_fluent_uri(f"sqlite:///{tmp_path / 'first.db'}")
+    assert os.environ["MLFLOW_TRACKING_URI"] == "sqlite:////users/own.db"

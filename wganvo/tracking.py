@@ -416,7 +416,7 @@ class TrackedRun:
         """
         import mlflow
 
-        mlflow.set_tracking_uri(self.uri)
+        _set_fluent_uri(self.uri)
         with mlflow.start_run(run_id=self.run_id), warnings.catch_warnings():  # the fluent API logs into the active run
             warnings.filterwarnings("ignore", message=".*An input example was not provided")  # the signature says it
             info = mlflow.pyfunc.log_model(
@@ -473,6 +473,20 @@ def _param_text(value: Any) -> str:
     if isinstance(value, list | tuple):
         return mlflow_value(json.dumps(list(value)), MAX_PARAM)
     return mlflow_value(value, MAX_PARAM)
+
+
+def _set_fluent_uri(uri: str) -> None:
+    """Point MLflow's fluent API at `uri` without touching the environment: `mlflow.set_tracking_uri`
+    also sets MLFLOW_TRACKING_URI, which `tracking_uri` reads as the user's choice, so a second run in
+    the same process (or a child it starts) would land in the first one's store."""
+    import mlflow
+
+    before = os.environ.get("MLFLOW_TRACKING_URI")
+    mlflow.set_tracking_uri(uri)
+    if before is None:
+        os.environ.pop("MLFLOW_TRACKING_URI", None)
+    else:
+        os.environ["MLFLOW_TRACKING_URI"] = before
 
 
 def start_run(
