@@ -50,6 +50,7 @@ from wganvo.data.kitti import (
     read_pose_file,
     read_sequence,
     read_times,
+    sequence_dir,
     write_prefix,
 )
 from wganvo.errors import ConfigError, DataError, WganvoError
@@ -231,18 +232,24 @@ def link_local(
     seqs = validate_tree(root, sequences, cameras, with_poses, progress, max_frames)
     with atomic_dir(out) as tmp:
         for seq in seqs:
-            folder = tmp / "sequences" / seq.id
-            for cam, files in seq.images.items():
-                (folder / cam).mkdir(parents=True)
-                for path in files:
-                    os.symlink(path, folder / cam / path.name)
-            os.symlink(seq.calib_path, folder / "calib.txt")
-            if seq.times_path is not None:
-                _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
-            if seq.poses_path is not None:
-                (tmp / "poses").mkdir(exist_ok=True)
-                _link_or_cut(seq.poses_path, poses_path(tmp, seq.id), seq.poses_lines, len(seq))
+            link_sequence(seq, tmp, seq.id)
     return [note for seq in seqs if (note := seq.partial_note()) is not None]
+
+
+def link_sequence(seq: KittiSequence, raw: Path, name: str) -> None:
+    """Links to a validated sequence's files under the raw folder `raw` as sequence `name`: its
+    images, calib.txt, times.txt and poses (where it has them; cut to its frames where longer)."""
+    folder = sequence_dir(raw, name)
+    for cam, files in seq.images.items():
+        (folder / cam).mkdir(parents=True)
+        for path in files:
+            os.symlink(path, folder / cam / path.name)
+    os.symlink(seq.calib_path, folder / "calib.txt")
+    if seq.times_path is not None:
+        _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
+    if seq.poses_path is not None:
+        (raw / "poses").mkdir(exist_ok=True)
+        _link_or_cut(seq.poses_path, poses_path(raw, name), seq.poses_lines, len(seq))
 
 
 def _link_or_cut(src: Path, dest: Path, lines: int, frames: int) -> None:

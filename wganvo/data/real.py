@@ -21,7 +21,7 @@ from pathlib import Path
 from wganvo.config import RealConfig
 from wganvo.data.domains import real_id
 from wganvo.data.kitti import KittiSequence, poses_path, sequence_dir
-from wganvo.data.local import _link_or_cut, validate_sequence
+from wganvo.data.local import link_sequence, validate_sequence
 from wganvo.data.sources import RawBuild
 from wganvo.errors import ConfigError
 from wganvo.progress import ProgressFn
@@ -86,16 +86,7 @@ def link_real(seqs: list[KittiSequence], raw: str | os.PathLike[str]) -> list[st
         folder = sequence_dir(raw, pid)
         if folder.exists():
             raise ConfigError(f"real.root: sequence {pid} is already in {raw} (a source sequence of that name?)")
-        for cam, files in seq.images.items():
-            (folder / cam).mkdir(parents=True)
-            for path in files:
-                os.symlink(path, folder / cam / path.name)
-        os.symlink(seq.calib_path, folder / "calib.txt")
-        if seq.times_path is not None:
-            _link_or_cut(seq.times_path, folder / "times.txt", seq.times_lines, len(seq))
-        if seq.poses_path is not None:  # labelled (validate_real opened no other pose file)
-            (raw / "poses").mkdir(exist_ok=True)
-            _link_or_cut(seq.poses_path, poses_path(raw, pid), seq.poses_lines, len(seq))
+        link_sequence(seq, raw, pid)  # poses only where labelled (validate_real opened no other pose file)
         note = seq.partial_note()
         if note is not None:
             notes.append(f"real {note} (as {pid})")
