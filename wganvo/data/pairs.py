@@ -243,19 +243,14 @@ def check_names(tables: Sequence[FrameTable | PointTable], names: Sequence[str])
             raise DataError(f"{table.path}: its metadata says {what} ({table.name}), its name says {name}")
 
 
-class BatchSampler:
-    """Seeded, infinite, resumable batches of indices 0..n-1, sharded over DDP ranks.
+class ShardedBatches:
+    """The part every training sampler shares: an infinite, resumable stream of global batches
+    (`global_batch(b)`, drawn from the seed), each sliced over DDP ranks: with world_size > 1,
+    `batch_size` is the global batch and rank r gets the r-th of world_size equal contiguous slices
+    of it, so the ranks together see exactly the single-process stream. `position` counts the global
+    batches drawn; subclasses put it in their state."""
 
-    The index stream is perm_0 ++ perm_1 ++ ..., perm_e a permutation of 0..n-1 drawn from (seed, e);
-    global batch b is elements b*batch_size .. (b+1)*batch_size - 1 of it (every batch full; an epoch's
-    tail continues into the next epoch). With world_size > 1, `batch_size` is the global batch and
-    rank r gets the r-th of world_size equal contiguous slices of each global batch, so the ranks
-    together see exactly the single-process stream. The state is the number of global batches drawn.
-    """
-
-    def __init__(self, n: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1):
-        if n < 1:
-            raise ValueError(f"BatchSampler needs n >= 1 items, got {n}")
+    def __init__(self, batch_size: int, seed: int, rank: int = 0, world_size: int = 1):
         if batch_size < 1:
             raise ValueError(f"batch_size must be >= 1, got {batch_size}")
         if seed < 0:
@@ -264,9 +259,36 @@ class BatchSampler:
             raise ValueError(f"rank {rank} is not in 0..world_size-1 (world_size {world_size})")
         if batch_size % world_size:
             raise ValueError(f"global batch {batch_size} does not split evenly over {world_size} ranks")
-        self.n, self.batch_size, self.seed = int(n), int(batch_size), int(seed)
+        self.batch_size, self.seed = int(batch_size), int(seed)
         self.rank, self.world_size = int(rank), int(world_size)
         self.position = 0  # global batches drawn so far
+
+    def global_batch(self, b: int) -> np.ndarray:
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        return self
+
+    def __next__(self) -> np.ndarray:
+        batch = self.global_batch(self.position)
+        self.position += 1
+        part = self.batch_size // self.world_size
+        return batch[self.rank * part : (self.rank + 1) * part]
+
+
+class BatchSampler(ShardedBatches):
+    """Seeded, infinite, resumable batches of indices 0..n-1, sharded over DDP ranks (`ShardedBatches`).
+
+    The index stream is perm_0 ++ perm_1 ++ ..., perm_e a permutation of 0..n-1 drawn from (seed, e);
+    global batch b is elements b*batch_size .. (b+1)*batch_size - 1 of it (every batch full; an epoch's
+    tail continues into the next epoch). The state is the number of global batches drawn.
+    """
+
+    def __init__(self, n: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1):
+        if n < 1:
+            raise ValueError(f"BatchSampler needs n >= 1 items, got {n}")
+        super().__init__(batch_size, seed, rank, world_size)
+        self.n = int(n)
         self._perms: dict[int, np.ndarray] = {}
 
     def _perm(self, epoch: int) -> np.ndarray:
@@ -293,15 +315,6 @@ class BatchSampler:
     def epoch(self) -> int:
         """The epoch the next batch starts in."""
         return self.position * self.batch_size // self.n
-
-    def __iter__(self) -> Iterator[np.ndarray]:
-        return self
-
-    def __next__(self) -> np.ndarray:
-        batch = self.global_batch(self.position)
-        self.position += 1
-        share = self.batch_size // self.world_size
-        return batch[self.rank * share : (self.rank + 1) * share]
 
     def state_dict(self) -> dict[str, int]:
         return {"n": self.n, "batch_size": self.batch_size, "seed": self.seed, "position": self.position}

@@ -15,13 +15,13 @@ pairs, bit for bit. The state is the number of global batches drawn, as for `Bat
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator, Mapping
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 
 from wganvo.data.domains import is_real
-from wganvo.data.pairs import BatchSampler, PairDataset
+from wganvo.data.pairs import BatchSampler, PairDataset, ShardedBatches
 from wganvo.errors import ConfigError
 
 MERGE_STREAM = 1  # seeds the merge order apart from the domains' permutations: rng([seed, b, MERGE_STREAM])
@@ -38,9 +38,9 @@ def real_count(share: float, batch: int) -> int:
     return int(math.floor(share * batch + 0.5))
 
 
-class ShareSampler:
+class ShareSampler(ShardedBatches):
     """Seeded, infinite, resumable batches of pair indices holding `real_count(share, batch_size)`
-    pairs where `real` is True; sharded over DDP ranks as `BatchSampler` is."""
+    pairs where `real` is True; sharded over DDP ranks (`ShardedBatches`, as `BatchSampler` is)."""
 
     def __init__(self, real: np.ndarray, batch_size: int, share: float, seed: int, rank: int = 0, world_size: int = 1):
         real = np.asarray(real, dtype=bool).reshape(-1)
@@ -55,18 +55,11 @@ class ShareSampler:
             raise ValueError("a real share needs real pairs; there are none")
         if self.k < batch_size and not self.other_idx.size:
             raise ValueError(f"{batch_size - self.k} non-real pairs a batch, but there are none")
-        if seed < 0:
-            raise ValueError(f"seed must be >= 0, got {seed}")
-        if world_size < 1 or not 0 <= rank < world_size:
-            raise ValueError(f"rank {rank} is not in 0..world_size-1 (world_size {world_size})")
-        if batch_size % world_size:
-            raise ValueError(f"global batch {batch_size} does not split evenly over {world_size} ranks")
-        self.n, self.batch_size, self.seed, self.share = int(real.size), int(batch_size), int(seed), float(share)
-        self.rank, self.world_size = int(rank), int(world_size)
+        super().__init__(batch_size, seed, rank, world_size)
+        self.n, self.share = int(real.size), float(share)
         self._real = BatchSampler(self.real_idx.size, self.k, seed) if self.k else None
         rest = batch_size - self.k
         self._other = BatchSampler(self.other_idx.size, rest, seed) if rest else None
-        self.position = 0
 
     def global_batch(self, b: int) -> np.ndarray:
         """(batch_size,) int64 pair indices of global batch b: k real, the rest not, in a seeded order."""
@@ -77,15 +70,6 @@ class ShareSampler:
             parts.append(self.other_idx[self._other.global_batch(b)])
         merged = np.concatenate(parts)
         return merged[np.random.default_rng([self.seed, b, MERGE_STREAM]).permutation(self.batch_size)]
-
-    def __iter__(self) -> Iterator[np.ndarray]:
-        return self
-
-    def __next__(self) -> np.ndarray:
-        batch = self.global_batch(self.position)
-        self.position += 1
-        part = self.batch_size // self.world_size
-        return batch[self.rank * part : (self.rank + 1) * part]
 
     def state_dict(self) -> dict[str, Any]:
         return {
