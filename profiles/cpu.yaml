@@ -3,6 +3,8 @@
 # variant, the synthetic world) runs on 2 cores (README: The default run). Apply with
 #   wganvo profile cpu          (after `wganvo profile paper`, to switch back)
 folds: ['03', '07']
+runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]
+seeds: [0]
 real:                        # no real frames in training (profiles/sim2real.yaml adds them)
   root: ''
   sequences: []

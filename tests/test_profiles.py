@@ -89,7 +89,7 @@ def test_bad_profiles_change_nothing(project):
     with pytest.raises(ConfigError, match="quoted sequence id"):
         read_profile(bad)
     assert params.read_text() == text
-    assert available_profiles(params) == ["cpu", "paper", "sim2real"]
+    assert available_profiles(params) == ["claim", "cpu", "paper", "sim2real"]
 
 
 def test_sim2real_then_cpu_round_trip(project):
@@ -116,3 +116,15 @@ def test_profile_command(project):
     assert load_params(project / "params.yaml").model.width == 1.0
     again = subprocess.run(cmd, capture_output=True, text=True, check=True, env=env)
     assert "already on profile paper" in again.stderr
+
+
+@pytest.mark.parametrize("name", sorted(p.stem for p in (ROOT / "profiles").glob("*.yaml")))
+def test_every_profile_switches_back_with_cpu(project, name):
+    """Whatever a profile changes, `wganvo profile cpu` restores: its keys are among cpu's, and the
+    round trip gives the shipped params again."""
+    profile = read_profile(profile_path(name, project / "params.yaml"))
+    assert set(_keys(profile)) <= set(_keys(read_profile(ROOT / "profiles" / "cpu.yaml")))
+    apply_profile(project / "params.yaml", profile)
+    load_params(project / "params.yaml")  # valid after the switch
+    apply_profile(project / "params.yaml", read_profile(profile_path("cpu", project / "params.yaml")))
+    assert load_params(project / "params.yaml") == load_params(ROOT / "params.yaml")
