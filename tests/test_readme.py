@@ -30,11 +30,11 @@ def test_ci_runs_the_readme_test_command_verbatim():
     assert "set -euo pipefail" in lines  # a failing step fails CI
 
 
-def test_readme_names_the_default_frames_and_folds():
-    # The numbers the README quotes for the default run are the shipped params'.
+def test_the_docs_name_the_default_frames_and_folds():
+    # The numbers the README and docs/ quote for the default run are the shipped params'.
     from wganvo.config import load_params
 
     params = load_params(ROOT / "params.yaml")
-    text = (ROOT / "README.md").read_text()
+    text = "\n".join(path.read_text() for path in [ROOT / "README.md", *sorted((ROOT / "docs").glob("*.md"))])
     assert f"per sequence ({params.data.synthetic.frames})" in text
     assert f"default `{list(params.folds)}`" in text
