@@ -38,6 +38,7 @@ COMMANDS = {
     "infer": "stages.infer",
     "timings": "stages.timings",
     "repro": "stages.repro",
+    "results": "stages.results",
 }
 
 for _name, _module in COMMANDS.items():
