@@ -252,3 +252,61 @@ def test_no_summary_json_or_an_odd_name_is_refused(tmp_path):
         with pytest.raises(ConfigError, match="--section"):
             write_results(tmp_path, name, tmp_path / "results.md")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["reports"]
+
+
+def _copy(project: Path, tmp_path: Path) -> Path:
+    copy = tmp_path / "project"
+    shutil.copytree(project, copy)
+    return copy
+
+
+def test_other_alignments_where_summary_json_has_them(one_seed, tmp_path):
+    project = _copy(one_seed, tmp_path)
+    summary = _summary(project)
+    for fold in FOLDS:
+        summary["folds"][fold]["wganvo_L_beta"]["frame_scale"] = {"t_rel": 1.234, "r_rel": None}
+    summary["mean"]["wganvo_L_beta"]["frame_scale"] = {"t_rel": 1.5, "r_rel": None}
+    (project / "reports" / "summary.json").write_text(json.dumps(summary))
+    write_results(project, "default", tmp_path / "results.md")
+    section = block((tmp_path / "results.md").read_text(), "default")
+    assert "### Other alignments" in section
+    other = tables(section)[1]
+    assert other[("wganvo_L_beta", "03 t_rel (%) frame_scale")] == "1.23"
+    assert other[("wganvo_L_beta", "07 r_rel (deg/100m) frame_scale")] == "–"
+    assert other[("wganvo_L_beta", "mean t_rel (%) frame_scale")] == "1.50"
+    assert other[("only_vo_L_beta", "03 t_rel (%) frame_scale")] == "–"  # a method without it
+
+
+def test_many_folds_give_the_readme_the_mean_only(one_seed, tmp_path):
+    project = _copy(one_seed, tmp_path)
+    summary = _summary(project)
+    summary["folds"]["05"] = summary["folds"]["03"]
+    (project / "reports" / "summary.json").write_text(json.dumps(summary))
+    readme = _readme(tmp_path / "README.md")
+    write_results(project, "default", tmp_path / "docs" / "results.md", readme)
+    cells = tables(block(readme.read_text(), "default:headline"))[0]
+    assert {column for _, column in cells} == {"reported", "mean t_rel (%)", "mean r_rel (deg/100m)"}
+    assert cells.items() <= tables(block((tmp_path / "docs" / "results.md").read_text(), "default"))[0].items()
+
+
+def test_seeds_from_summary_json_where_claim_json_is_missing(three_seeds, tmp_path):
+    project = _copy(three_seeds, tmp_path)
+    (project / "reports" / "claim.json").unlink()
+    write_results(project, "default", tmp_path / "results.md")
+    section = block((tmp_path / "results.md").read_text(), "default")
+    entry = _summary(project)["seeds"]["07"]["wganvo_L_p"]["t_rel"]
+    assert "claim.json is missing" in section
+    assert f"| 07 | wganvo_L_p | 3 | {entry['mean']:.2f} | [{entry['low']:.2f}, {entry['high']:.2f}] |" in section
+
+
+def test_a_project_without_params_or_timings(one_seed, tmp_path):
+    project = _copy(one_seed, tmp_path)
+    (project / LOG).unlink()
+    write_results(project, "default", tmp_path / "results.md")
+    section = block((tmp_path / "results.md").read_text(), "default")
+    assert "date unknown (no repro in .dvc/tmp/wganvo-timings.jsonl)" in section
+    assert "No repro recorded" in section
+    (project / "params.yaml").unlink()
+    with pytest.raises(ConfigError, match="params.yaml"):
+        write_results(project, "other", tmp_path / "results.md")
+    assert "results:other" not in (tmp_path / "results.md").read_text()
