@@ -310,3 +310,11 @@ def test_a_project_without_params_or_timings(one_seed, tmp_path):
     with pytest.raises(ConfigError, match="params.yaml"):
         write_results(project, "other", tmp_path / "results.md")
     assert "results:other" not in (tmp_path / "results.md").read_text()
+
+
+def test_a_marker_quoted_in_text_is_not_a_marker(one_seed, tmp_path):
+    readme = tmp_path / "README.md"
+    text = "Put `<!-- results:default:headline -->` on a line of its own.\n"
+    readme.write_text(text)
+    written = write_results(one_seed, "default", tmp_path / "results.md", readme)
+    assert written.readme is None and readme.read_text() == text

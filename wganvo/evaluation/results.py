@@ -44,7 +44,8 @@ from wganvo.profiles import apply_profile, available_profiles, profile_path, rea
 from wganvo.timings import LOG, Breakdown, breakdown, last_repro, read_log
 
 NAME = re.compile(r"[a-z0-9]+(?:[-_][a-z0-9]+)*\Z")
-MARKER = re.compile(r"<!--\s*(/?)results:(\S*?)\s*-->")
+# A marker stands on a line of its own: one quoted in prose or in `code` is text, not a marker.
+MARKER = re.compile(r"^[ \t]*<!--[ \t]*(/?)results:(\S*?)[ \t]*-->[ \t]*$", re.M)
 HEADLINE = "headline"  # the README block's suffix: results:NAME:headline
 UNITS = {"t_rel": "t_rel (%)", "r_rel": "r_rel (deg/100m)"}
 FEW_FOLDS = 2  # the README shows every fold up to this many, else the mean over folds only
