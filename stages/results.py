@@ -7,12 +7,13 @@ section NAME of the results page, between `<!-- results:NAME -->` and `<!-- /res
 line (commit, dirty files, date, this machine's CPU, cores and memory, folds, runs, seeds, data.source,
 the profile the params are on, how many stages ran at once), the headline table (t_rel % and r_rel
 deg/100m per method and held-out sequence and their mean; unaligned, classical mono after Sim(3)), the
-seed statistics (means, 95 % intervals and paired comparisons; with one seed, a line saying no interval
-exists), the timings (per stage wall, CPU, share; total; DVC's own time) and the report's trajectory and
-seeds figures, copied to <page folder>/images/results/NAME/. The page is created when missing; every
-other section stays byte for byte. With --readme, the README's block `<!-- results:NAME:headline -->`
-... `<!-- /results:NAME:headline -->` gets the same headline numbers and a link to the section; a README
-without that block is left untouched. Running it twice changes nothing.
+other alignments and the cross-evaluation where summary.json has them, the seed statistics (means, 95 %
+intervals and paired comparisons; with one seed, a line saying no interval exists), the timings (per
+stage wall, CPU, share; total; DVC's own time) and the report's trajectory (held-out and
+cross-evaluated) and seeds figures, copied to <page folder>/images/results/NAME/. The page is created
+when missing; every other section stays byte for byte. With --readme, the README's block
+`<!-- results:NAME:headline -->` ... `<!-- /results:NAME:headline -->` gets the same headline numbers and a
+link to the section; a README without that block is left untouched. Running it twice changes nothing.
 
 Bad input (no summary.json, a marker opened but not closed, a NAME with odd characters) is one line
 naming the file or option, exit 2, and nothing written.

@@ -318,3 +318,20 @@ def test_a_marker_quoted_in_text_is_not_a_marker(one_seed, tmp_path):
     readme.write_text(text)
     written = write_results(one_seed, "default", tmp_path / "results.md", readme)
     assert written.readme is None and readme.read_text() == text
+
+
+def test_cross_evaluation_and_a_heading_taken(one_seed, tmp_path):
+    project = _copy(one_seed, tmp_path)
+    summary = _summary(project)
+    summary["cross"] = {"03": {"r00": {"wganvo_L_beta": {"t_rel": 40.0, "r_rel": 12.345}}}}
+    (project / "reports" / "summary.json").write_text(json.dumps(summary))
+    out = tmp_path / "results.md"
+    write_results(project, "default", out)
+    section = block(out.read_text(), "default")
+    cross = tables(section.split("### Cross-domain")[1])[0]
+    assert cross[("wganvo_L_beta", "03 -> r00 t_rel (%)")] == "40.00"
+    assert cross[("wganvo_L_beta", "03 -> r00 r_rel (deg/100m)")] == "12.35"
+    before = out.read_text()
+    with pytest.raises(ConfigError, match="'The default run' is the heading of section default"):
+        write_results(project, "other", out, title="The default run")
+    assert out.read_text() == before

@@ -1,13 +1,14 @@
 """One source for every figure of a run: `docs/results.md`, generated from the run's own outputs.
 
-`write_results` reads a finished project (reports/summary.json, reports/claim.json when there, params.yaml,
-the last repro of .dvc/tmp/wganvo-timings.jsonl, its git commit) and writes one named section of the
-results page, between `<!-- results:NAME -->` and `<!-- /results:NAME -->`; every other byte of the page
-stays as it was. The section holds a run line (commit, date, machine, params, how the stages ran), the
-headline table as summary.json has it, the seed statistics, the timings and the report's trajectory and
-seed figures (copied beside the page, linked relatively). A README block `<!-- results:NAME:headline -->`
-... `<!-- /results:NAME:headline -->`, when there is one, is rewritten with the same headline numbers
-and a link to the section, so the README and the page cannot disagree.
+`write_results` reads a finished project (reports/summary.json, reports/claim.json when there,
+params.yaml, the last repro of .dvc/tmp/wganvo-timings.jsonl, its git commit) and writes one named section
+of the results page, between `<!-- results:NAME -->` and `<!-- /results:NAME -->`; every other byte of the
+page stays as it was. The section holds a run line (commit, date, machine, params, how the stages ran),
+the headline table as summary.json has it (and its other alignments and cross-evaluation), the seed
+statistics, the timings and the report's trajectory and seed figures (copied beside the page, linked
+relatively). A README block `<!-- results:NAME:headline -->` ... `<!-- /results:NAME:headline -->`, when
+there is one, is rewritten with the same headline numbers and a link to the section, so the README and the
+page cannot disagree.
 
 Nothing is written until every input has been read and every marker checked; the page, the README and
 the figures folder are each replaced atomically.
@@ -373,10 +374,28 @@ def _caption(name: str) -> str:
 
 
 def _figures(reports: Path) -> list[Path]:
-    """The report's trajectory figures (one per held-out sequence) and its seeds figure."""
+    """The report's trajectory figures (one per held-out sequence, one per cross-evaluated pair) and its
+    seeds figure."""
     folder = reports / "figures"
-    found = sorted(folder.glob("trajectories_*.png"))
+    found = sorted(folder.glob("trajectories_*.png")) + sorted(folder.glob("cross_*.png"))
     return found + [p for p in [folder / "seeds_t_rel.png"] if p.is_file()]
+
+
+def cross_table(summary: Mapping[str, Any]) -> str | None:
+    """summary.json's cross-evaluation ({fold: {sequence: {method: ...}}}) as rows of methods, a column pair
+    per (fold -> sequence); None without one."""
+    cross = summary.get("cross")
+    if not isinstance(cross, Mapping) or not cross:
+        return None
+    pairs = {f"{fold} -> {seq}": methods for fold, per_seq in cross.items() for seq, methods in per_seq.items()}
+    return plain_table(*metric_table({"folds": pairs}, list(UNITS), list(pairs), mean=False))[0]
+
+
+def _check_heading(page: str, spans: Mapping[str, tuple[int, int]], name: str, title: str, out: Path) -> None:
+    """Another section under the same heading would take the anchor the README links to."""
+    for other, (start, end) in spans.items():
+        if other != name and re.search(rf"^## {re.escape(title)}$", page[start:end], flags=re.M):
+            raise ConfigError(f"--title: {title!r} is the heading of section {other} of {out} already; name another")
 
 
 def write_results(project: Path, name: str, out: Path, readme: Path | None = None, title: str | None = None) -> Written:
@@ -401,6 +420,7 @@ def write_results(project: Path, name: str, out: Path, readme: Path | None = Non
 
     page = read_text(out, "results page") if out.is_file() else HEADER
     spans = blocks(page, out)
+    _check_heading(page, spans, name, title, out)
     readme_text, readme_span = "", None
     if readme is not None:
         readme_text = read_text(readme, "README")
@@ -430,6 +450,16 @@ def write_results(project: Path, name: str, out: Path, readme: Path | None = Non
     if extra:
         folds = list(summary["folds"])
         parts += ["### Other alignments", "", plain_table(*metric_table(summary, extra, folds, len(folds) > 1))[0]]
+    cross = cross_table(summary)
+    if cross is not None:
+        parts += [
+            "### Cross-domain",
+            "",
+            "Every fold's models scored on the sequences of the cross-evaluation folder (`cross.root`), "
+            "exactly as on their held-out sequence.",
+            "",
+            cross,
+        ]
     parts += ["### Seeds", ""] + [p.rstrip("\n") + "\n" for p in seeds_text(seeds, summary, claim)]
     parts += ["### Where the time went", ""]
     if records:
