@@ -12,6 +12,7 @@ cases run the command as a process of an unprivileged user (see _run_unprivilege
 from __future__ import annotations
 
 import inspect
+import json
 import os
 import shutil
 import subprocess
@@ -88,6 +89,7 @@ OUTPUTS = {
     ("kitti-eval", "--plots"): "folder",
     ("infer", "--out"): "file",
     ("infer", "--plot"): "file",
+    ("results", "--out"): "file",
 }
 
 # The name an output gets in a case (its suffix is what the stage expects).
@@ -103,7 +105,7 @@ NAMES = {
 
 def _name(command: str, option: str) -> str:
     if option == "--out" and OUTPUTS[(command, option)] == "file":
-        return "trajectory.txt" if command == "infer" else "03.arrow"
+        return {"infer": "trajectory.txt", "results": "results.md"}.get(command, "03.arrow")
     return NAMES.get(option, option.strip("-"))
 
 
@@ -191,6 +193,13 @@ def _recipe(inputs: Path, command: str, out: dict[str, Path]) -> list[str]:
     if command == "infer":
         images = ["--images", str(root / "raw/sequences/03/image_0"), "--crop", str(CROP[0]), str(CROP[1])]
         return ["infer", *model, *images, *outs]
+    if command == "results":  # a finished run: its summary.json and params
+        run = inputs / "run"
+        (run / "reports").mkdir(parents=True, exist_ok=True)
+        scores = {"wganvo_L_beta": {"t_rel": 9.5, "r_rel": 3.25}}
+        (run / "reports" / "summary.json").write_text(json.dumps({"folds": {"03": scores}, "mean": scores}))
+        shutil.copy(inputs / "params.yaml", run / "params.yaml")
+        return ["results", "--project", str(run), "--section", "default", *outs]
     raise AssertionError(command)
 
 
