@@ -226,6 +226,10 @@ def test_dirty_names_tracked_changes_but_not_its_own_outputs(one_seed, tmp_path)
             "<!-- results:a -->\n<!-- results:b -->\n<!-- /results:b -->\n<!-- /results:a -->\n",
             "results.md:2: results:b opens inside results:a",
         ),
+        (
+            "<!-- results:a -->\n<!-- /results:a -->\n<!-- results:a -->\n<!-- /results:a -->\n",
+            "results.md:3: a second block results:a",
+        ),
     ],
 )
 def test_a_broken_marker_is_one_line_and_nothing_written(one_seed, tmp_path, page, where):
