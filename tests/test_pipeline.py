@@ -321,6 +321,28 @@ def test_timings_prints_where_the_last_repro_went(project):
     assert "of which DVC itself" in result.stdout
 
 
+def test_results_writes_the_runs_figures_from_its_outputs(project, tmp_path):
+    """`wganvo results` on the real run: the headline is summary.json's, the timings `wganvo timings`' last repro."""
+    from tests.results_tables import block, tables
+
+    page, readme = tmp_path / "docs" / "results.md", tmp_path / "README.md"
+    readme.write_text("<!-- results:tiny:headline -->\n<!-- /results:tiny:headline -->\n")
+    wganvo = str(BIN / "wganvo")
+    sh(project, wganvo, "results", "--section", "tiny", "--out", str(page), "--readme", str(readme))
+    section = block(page.read_text(), "tiny")
+    summary = json.loads((project / "reports/summary.json").read_text())
+    headline = tables(section)[0]
+    for fold in FOLDS:
+        t_rel = summary["folds"][fold]["wganvo_L_beta"]["t_rel"]
+        assert headline[("wganvo_L_beta", f"{fold} t_rel (%)")] == ("–" if t_rel is None else f"{t_rel:.2f}")
+    assert tables(block(readme.read_text(), "tiny:headline"))[0].items() <= headline.items()
+    stages = sh(project, wganvo, "timings").stdout.splitlines()[0].split()[-2]  # "last dvc repro: N stages"
+    commit = sh(project, "git", "rev-parse", "--short", "HEAD").stdout.strip()
+    run = next(line for line in section.splitlines() if line.startswith("**Run:**"))
+    assert f"commit `{commit}`" in run and f"; {stages} stage" in run and "folds 03, 07" in run, run
+    assert (page.parent / "images/results/tiny/trajectories_03.png").is_file()
+
+
 def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(project, tmp_path):
     """seeds [0] -> [0, 1]: DVC runs the seed-1 pretrain, finetune and evaluate stages and the report,
     nothing of seed 0; the report has intervals over two seeds; MLflow's runs table, grouped by the
