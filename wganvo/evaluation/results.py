@@ -467,9 +467,9 @@ def write_results(project: Path, name: str, out: Path, readme: Path | None = Non
             " Stages ran side by side, so their shares add up to more than 100 %." if concurrency(records) > 1 else ""
         )
         parts += [
-            f"The last repro's {len(records)} stage records (`wganvo timings`): wall and CPU time per stage "
-            "(CPU/wall 2.0: two cores busy), DVC's own time between the stages (hashing outputs, writing "
-            f"dvc.lock), and the total from DVC's start to the last stage's end.{side_by_side}",
+            f"The last repro ({len(records)} stage{'s' * (len(records) != 1)}; `wganvo timings`): wall and CPU "
+            "time per stage (CPU/wall 2.0: two cores busy), DVC's own time between the stages (hashing outputs, "
+            f"writing dvc.lock), and the total from DVC's start to the last stage's end.{side_by_side}",
             "",
             timings_table(breakdown(records)),
         ]
