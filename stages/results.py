@@ -44,10 +44,14 @@ def main(
         Path | None, typer.Option("--readme", help="a README whose results:NAME:headline block to rewrite")
     ] = None,
     title: Annotated[str | None, typer.Option("--title", help="the section's heading (default: The NAME run)")] = None,
+    note: Annotated[
+        str | None,
+        typer.Option("--note", help="one line on the run line: what its files cannot say (e.g. the cores were shared)"),
+    ] = None,
 ) -> None:
     from wganvo.evaluation.results import write_results
 
-    written = write_results(project, section, out, readme, title)
+    written = write_results(project, section, out, readme, title, note)
     echo(f"{written.out}: section {section} written, {len(written.figures)} figure(s) in its images folder")
     if readme is not None:
         if written.readme is None:

@@ -339,3 +339,14 @@ def test_cross_evaluation_and_a_heading_taken(one_seed, tmp_path):
     with pytest.raises(ConfigError, match="'The default run' is the heading of section default"):
         write_results(project, "other", out, title="The default run")
     assert out.read_text() == before
+
+
+def test_a_note_goes_on_the_run_line_and_a_bad_one_is_refused(one_seed, tmp_path):
+    out = tmp_path / "results.md"
+    write_results(one_seed, "default", out, note="another job shared the cores.")
+    run_line = next(line for line in out.read_text().splitlines() if line.startswith("**Run:**"))
+    assert run_line.endswith("; note: another job shared the cores.")
+    before = out.read_text()
+    with pytest.raises(ConfigError, match="--note"):
+        write_results(one_seed, "default", out, note="two\nlines")
+    assert out.read_text() == before

@@ -398,9 +398,19 @@ def _check_heading(page: str, spans: Mapping[str, tuple[int, int]], name: str, t
             raise ConfigError(f"--title: {title!r} is the heading of section {other} of {out} already; name another")
 
 
-def write_results(project: Path, name: str, out: Path, readme: Path | None = None, title: str | None = None) -> Written:
-    """Write section `name` of the results page `out` (and README's headline block of it) from `project`."""
+def write_results(
+    project: Path,
+    name: str,
+    out: Path,
+    readme: Path | None = None,
+    title: str | None = None,
+    note: str | None = None,
+) -> Written:
+    """Write section `name` of the results page `out` (and README's headline block of it) from `project`;
+    `note`: what the run's files cannot say (another job on the cores, a run by hand), on the run line."""
     check_name(name)
+    if note is not None and (not note.strip() or any(ord(c) < 32 for c in note)):
+        raise ConfigError(f"--note: {note!r}, expected one line of text")
     title = title if title is not None else f"The {name} run"
     if not title.strip() or any(ord(c) < 32 for c in title):
         raise ConfigError(f"--title: {title!r}, expected one line of text")
@@ -437,6 +447,8 @@ def write_results(project: Path, name: str, out: Path, readme: Path | None = Non
     run += [f"machine: {machine()}", f"params: {params_summary(params)}"]
     if records:
         run.append(how_it_ran(records))
+    if note:
+        run.append(f"note: {note.strip().rstrip('.')}")
     rel = Path(os.path.relpath(images, out.parent)).as_posix()
     parts = [f"## {title}", "", "**Run:** " + "; ".join(run) + ".", "", "### Headline", "", headline(summary)]
     parts += [
