@@ -177,6 +177,16 @@ def test_a_sequence_shorter_than_100_m_is_named_not_failed(tmp_path):
     assert "07 are shorter than 100 m" in md
 
 
+def test_one_method_without_a_segment_is_named_not_its_sequence(tmp_path):
+    # the stereo baseline on a sequence whose right camera stops early: the sequence is long enough
+    root = make_eval_tree(tmp_path, folds=("03",))
+    results = collect(root / "eval", ("03",), RUNS, 0)
+    results["03"].methods["classical_stereo"].metrics["unaligned"]["segments"] = 0
+    md = (build_report(ReportInputs(results, root / "poses"), root / "reports").paths["report_md"]).read_text()
+    assert "shorter than 100 m" not in md
+    assert "No 100 m segment for classical_stereo on 03" in md
+
+
 def test_the_report_in_a_real_browser(built, tmp_path):
     """Chromium opens report.html from disk: no console error, every image decodes, every table has
     its rows, and no request leaves the machine (a screenshot lands in the test's folder)."""

@@ -436,18 +436,32 @@ def _cross_text(inputs: ReportInputs) -> str:
 
 
 def _short_text(results: Mapping[str, FoldResults]) -> str:
-    """A warning naming the held-out sequences too short for any 100 m segment (t_rel undefined)."""
-    short = [
-        fold
-        for fold, res in results.items()
-        if any(((m.metrics.get("unaligned") or {}).get("segments") or 0) == 0 for m in res.methods.values())
-    ]
-    if not short:
-        return ""
-    return (
-        f" **Sequence(s) {', '.join(short)} are shorter than 100 m, the KITTI metric's shortest segment: "
-        "their t_rel and r_rel are undefined (–); compare ATE in the table of every metric.**"
-    )
+    """A warning naming the held-out sequences too short for any 100 m segment (t_rel undefined for
+    every method), and the methods that cover none on a longer one (the stereo baseline on a
+    sequence with few right frames)."""
+
+    def no_segment(m) -> bool:
+        return ((m.metrics.get("unaligned") or {}).get("segments") or 0) == 0
+
+    short, partial = [], []
+    for fold, res in results.items():
+        missing = [name for name, m in res.methods.items() if no_segment(m)]
+        if missing and len(missing) == len(res.methods):
+            short.append(fold)
+        elif missing:
+            partial.append(f"{', '.join(missing)} on {fold}")
+    text = ""
+    if short:
+        text += (
+            f" **Sequence(s) {', '.join(short)} are shorter than 100 m, the KITTI metric's shortest segment: "
+            "their t_rel and r_rel are undefined (–); compare ATE in the table of every metric.**"
+        )
+    if partial:
+        text += (
+            f" **No 100 m segment for {'; '.join(partial)} (a method that ran on fewer frames, e.g. the stereo "
+            "baseline on the frames with a right image): its t_rel and r_rel are undefined (–).**"
+        )
+    return text
 
 
 def _learning_text(checks: Sequence[LearningCheck]) -> str:
