@@ -466,6 +466,8 @@ stages:
       --checkpoints models/pretrain/${item.fold}/s${item.seed}/checkpoints
       --samples models/pretrain/${item.fold}/s${item.seed}/samples.png
       --curves models/pretrain/${item.fold}/s${item.seed}/curves
+      --snapshots models/pretrain/${item.fold}/s${item.seed}/snapshots
+      --run-info models/pretrain/${item.fold}/s${item.seed}/mlflow_run.json
     deps:
       - data/frames
       - stages/__init__.py
@@ -503,8 +505,11 @@ stages:
     outs:
       - models/pretrain/${item.fold}/s${item.seed}/gan.pt
       - models/pretrain/${item.fold}/s${item.seed}/samples.png
+      - models/pretrain/${item.fold}/s${item.seed}/mlflow_run.json
       - models/pretrain/${item.fold}/s${item.seed}/checkpoints:
           persist: true
+      - models/pretrain/${item.fold}/s${item.seed}/snapshots:
+          persist: true  # like the checkpoints: a resumed run keeps the snapshots it wrote before its kill
     plots:
       - models/pretrain/${item.fold}/s${item.seed}/curves:
           cache: false
@@ -584,6 +589,85 @@ stages:
           persist: true
     plots:
       - models/finetune/${item.fold}/${item.run}/s${item.seed}/curves:
+          cache: false
+          x: step
+          y: value
+
+  gan_quality:
+    # The GAN phase measured: KID of every generator snapshot of a pretrain run vs the fold's real
+    # training pairs, on the frozen critic trunk of the Only-VO model of the same fold and seed (so
+    # only_vo_L_beta must be in runs), and the motion its pose head reads from generated pairs.
+    # Logged into the pretrain's MLflow run at each snapshot's generator step.
+    matrix:
+      fold: ${folds}
+      seed: ${seeds}
+    cmd: >-
+      wganvo gan-quality --params params.yaml --fold ${item.fold} --seed ${item.seed} --frames data/frames
+      --snapshots models/pretrain/${item.fold}/s${item.seed}/snapshots
+      --yardstick models/finetune/${item.fold}/only_vo_L_beta/s${item.seed}/model.pt
+      --mlflow-run models/pretrain/${item.fold}/s${item.seed}/mlflow_run.json
+      --out models/pretrain/${item.fold}/s${item.seed}/quality.json
+      --curves models/pretrain/${item.fold}/s${item.seed}/quality
+      --figure models/pretrain/${item.fold}/s${item.seed}/quality.png
+    deps:
+      - data/frames
+      - models/pretrain/${item.fold}/s${item.seed}/snapshots
+      - models/pretrain/${item.fold}/s${item.seed}/mlflow_run.json
+      - models/finetune/${item.fold}/only_vo_L_beta/s${item.seed}/model.pt
+      - stages/__init__.py
+      - stages/_common.py
+      - stages/gan_quality.py
+      - wganvo/__init__.py
+      - wganvo/config.py
+      - wganvo/data/__init__.py
+      - wganvo/data/domains.py
+      - wganvo/data/frames.py
+      - wganvo/data/identity.py
+      - wganvo/data/pairs.py
+      - wganvo/data/points.py
+      - wganvo/device.py
+      - wganvo/errors.py
+      - wganvo/evaluation/__init__.py
+      - wganvo/evaluation/alignment.py
+      - wganvo/evaluation/kid.py
+      - wganvo/evaluation/kitti_metric.py
+      - wganvo/evaluation/plausibility.py
+      - wganvo/evaluation/plots.py
+      - wganvo/evaluation/quality.py
+      - wganvo/fsutil.py
+      - wganvo/geometry
+      - wganvo/models/__init__.py
+      - wganvo/models/critic.py
+      - wganvo/models/export.py
+      - wganvo/models/generator.py
+      - wganvo/models/layers.py
+      - wganvo/models/snapshots.py
+      - wganvo/runs.py
+      - wganvo/runtime.py
+      - wganvo/schema.py
+      - wganvo/timings.py
+      - wganvo/tracking.py
+      - wganvo/training/__init__.py
+      - wganvo/training/job.py
+    params:
+      - runs
+      - data.sequences
+      - pairs.strides
+      - train.mirrored
+      - train.device
+      - train.portable
+      - train.threads
+      - real.sequences
+      - real.unlabelled
+      - gan_quality
+      - tracking
+    outs:
+      - models/pretrain/${item.fold}/s${item.seed}/quality.png
+    metrics:
+      - models/pretrain/${item.fold}/s${item.seed}/quality.json:
+          cache: false
+    plots:
+      - models/pretrain/${item.fold}/s${item.seed}/quality:
           cache: false
           x: step
           y: value

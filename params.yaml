@@ -95,6 +95,8 @@ pretrain:
   log_every: 5
   sample_every: 10           # generated pairs as an image grid in MLflow
   samples: 16                # pairs in the grid
+  snapshot_every: 10         # generator-only snapshots every N generator steps and at the last, for gan_quality
+                             # (0 = none: gan_quality then has nothing to measure)
 
 finetune:
   iterations:                # steps of each run (its own key: changing one reruns only that run)
@@ -138,6 +140,11 @@ real:                        # real KITTI-layout sequences in training beside da
   sequences: []              # labelled: frames and poses join every fold's training set
   unlabelled: []             # frames only the adversarial training sees (no poses read)
   share: 0.0                 # of each batch's pairs drawn from real sequences (0: uniform over all pairs)
+
+gan_quality:                 # KID and pose plausibility of every pretrain snapshot (README: the GAN's samples)
+  pairs: 200                 # generated pairs, and as many real training pairs, a snapshot
+  subsets: 10                # KID's subsets, for its spread
+  subset_size: 100           # pairs a subset
 
 report:
   title: WGANVO reproduction

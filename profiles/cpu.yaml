@@ -24,6 +24,7 @@ pretrain:
   log_every: 5
   sample_every: 10
   samples: 16
+  snapshot_every: 10
 finetune:
   iterations:
     wganvo_L_beta: 3200

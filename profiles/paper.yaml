@@ -20,6 +20,7 @@ pretrain:
   log_every: 50
   sample_every: 500
   samples: 16
+  snapshot_every: 500
 finetune:
   iterations:
     wganvo_L_beta: 40000

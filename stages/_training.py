@@ -77,7 +77,7 @@ def train_run(
     from wganvo.config import load_params, replace
     from wganvo.fsutil import check_outputs
 
-    files, folders = ("model", "samples", "run_info"), ("checkpoints", "curves")
+    files, folders = ("model", "samples", "run_info"), ("checkpoints", "curves", "snapshots")
     check_outputs([outputs.get(k) for k in files], [outputs.get(k) for k in folders])  # before torch loads
     p = load_params(params)
     train_cfg = in_processes(p.train, "pretrain" if run == "pretrain" else "finetune", description)

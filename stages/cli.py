@@ -29,6 +29,7 @@ COMMANDS = {
     "triangulate": "stages.triangulate",
     "pretrain": "stages.pretrain",
     "finetune": "stages.finetune",
+    "gan-quality": "stages.gan_quality",
     "evaluate": "stages.evaluate",
     "baselines": "stages.baselines",
     "report": "stages.report",

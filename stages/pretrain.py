@@ -3,7 +3,9 @@
 Trains on every sequence of `data.sequences`, `real.sequences` and `real.unlabelled` (as rXX) but the
 fold (and its mirror), refusing a table that holds a frame of the fold's. Resumes from the
 newest checkpoint in --checkpoints written with the same config. Runs unchanged under
-`torchrun --nproc-per-node N -m stages.cli pretrain ...` (DDP; rank 0 logs and writes).
+`torchrun --nproc-per-node N -m stages.cli pretrain ...` (DDP; rank 0 logs and writes). Keeps the
+generator of every `pretrain.snapshot_every`-th step and of the last in --snapshots (the gan_quality
+stage measures them) and names its MLflow run in --run-info.
 """
 
 from __future__ import annotations
@@ -37,6 +39,13 @@ def main(
     checkpoints: CheckpointsOption,
     samples: Annotated[Path | None, typer.Option("--samples", help="output: PNG grid of generated pairs")] = None,
     curves: CurvesOption = None,
+    snapshots: Annotated[
+        Path | None,
+        typer.Option("--snapshots", help="output: folder of generator snapshots, every pretrain.snapshot_every steps"),
+    ] = None,
+    run_info: Annotated[
+        Path | None, typer.Option("--run-info", help="output: mlflow_run.json naming the run (read by gan-quality)")
+    ] = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
         int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
@@ -54,7 +63,14 @@ def main(
         run="pretrain",
         frames=frames,
         description=f"pretrain {fold}",
-        outputs={"model": model, "checkpoints": checkpoints, "samples": samples, "curves": curves},
+        outputs={
+            "model": model,
+            "checkpoints": checkpoints,
+            "samples": samples,
+            "curves": curves,
+            "snapshots": snapshots,
+            "run_info": run_info,
+        },
         iterations=iterations,
         seed=seed,
         device=device,

@@ -47,6 +47,7 @@ OVERRIDES = {
         "sample_every": 2,
     },
     "evaluate": {"timing_frames": 2, "warmup": 1, "throughput_batch": 8},
+    "gan_quality": {"pairs": 8, "subsets": 2, "subset_size": 4},
     "cross": {"root": "cross_raw", "sequences": ["00"], "max_frames": 30},
 }
 SKIP_FILES = ("schema.py", "dataclasses.py", "<string>")  # the loader and dataclass internals
@@ -196,8 +197,8 @@ def test_the_real_stages_declare_the_params_they_read(tmp_path, monkeypatch):
     runner = CliRunner()
     undeclared, read = {}, {}
     for inst in expand(params):
-        if inst.stage == "report":
-            continue  # reads the same keys with or without real sequences (the test above)
+        if inst.stage in ("report", "gan_quality"):
+            continue  # read the same keys with or without real sequences (the test above; no only_vo_L_beta here)
         declared = [str(p) for p in inst.spec.get("params") or []]
         with recorded_reads() as reads:
             result = runner.invoke(app, shlex.split(inst.spec["cmd"])[1:])

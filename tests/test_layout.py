@@ -61,6 +61,7 @@ def test_every_stage_and_kind_of_item_is_covered():
         "unlabelled_mirror",
         "pretrain",
         "finetune",
+        "gan_quality",
         "evaluate",
         "baselines",
         "cross_data",
@@ -86,13 +87,18 @@ def test_seeds_expand_the_training_stages_and_nothing_else():
     params = _params(cross=False)
     one = {i.name: i for i in expand(params)}
     three = {i.name: i for i in expand({**params, "seeds": [0, 1, 2]})}
-    per_seed = {"pretrain", "finetune", "evaluate"}
+    per_seed = {"pretrain", "finetune", "gan_quality", "evaluate"}
     for name, inst in three.items():
         if inst.stage not in per_seed:
             assert name in one
     counts = {s: sum(i.stage == s for i in three.values()) for s in per_seed}
     folds, runs = len(params["folds"]), len(params["runs"])
-    assert counts == {"pretrain": 3 * folds, "finetune": 3 * folds * runs, "evaluate": 3 * folds * runs}
+    assert counts == {
+        "pretrain": 3 * folds,
+        "finetune": 3 * folds * runs,
+        "gan_quality": 3 * folds,
+        "evaluate": 3 * folds * runs,
+    }
     for name, inst in one.items():  # seed 0's stages are the same with more seeds
         if inst.stage in per_seed:
             assert three[name].spec == inst.spec, name
@@ -102,6 +108,8 @@ def test_seeds_expand_the_training_stages_and_nothing_else():
     assert "--seed 2" in ft.spec["cmd"] and "models/pretrain/03/s2/gan.pt" in ft.paths("deps")
     assert "models/finetune/03/wganvo_L_beta/s2/model.pt" in three["evaluate@03-wganvo_L_beta-2"].paths("deps")
     assert "seeds" in three["report"].spec["params"]
+    quality = three["gan_quality@07-2"].paths("deps")
+    assert {"models/pretrain/07/s2/snapshots", "models/finetune/07/only_vo_L_beta/s2/model.pt"} <= set(quality)
 
 
 def test_a_layout_change_is_noticed():
@@ -139,6 +147,7 @@ def test_real_off_adds_no_stage_and_on_names_real_sequences_apart():
         "unlabelled_preprocess@06",
         "unlabelled_mirror@06",
         "pretrain@r00-0",
+        "gan_quality@r00-0",
         "baselines@r00",
         *(f"{s}@r00-{r}-0" for s in ("finetune", "evaluate") for r in _params(cross=False)["runs"]),
     }

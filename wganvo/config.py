@@ -241,6 +241,8 @@ class PretrainConfig:
     log_every: Count = 5
     sample_every: Optional0 = 10  # generated pairs logged as an image grid
     samples: Annotated[int, Range(1, 256)] = 16  # pairs in the grid
+    # generator-only snapshots kept at every N-th generator step and the last, for gan_quality (0 = none)
+    snapshot_every: Optional0 = 10
 
 
 @dataclass(frozen=True)
@@ -351,6 +353,15 @@ class RealConfig:
 
 
 @dataclass(frozen=True)
+class GanQualityConfig:
+    """The gan_quality stage: KID and pose plausibility of every generator snapshot (evaluation/quality.py)."""
+
+    pairs: Annotated[int, Range(2, 100_000)] = 200  # generated pairs, and as many real training pairs, a snapshot
+    subsets: Count = 10  # KID's subsets (its spread)
+    subset_size: Annotated[int, Range(2, 100_000)] = 100  # pairs a subset (at most `pairs`)
+
+
+@dataclass(frozen=True)
 class ReportConfig:
     title: str = "WGANVO reproduction"
 
@@ -388,6 +399,7 @@ class Params:
     baselines: BaselinesConfig = field(default_factory=BaselinesConfig)
     cross: CrossConfig = field(default_factory=CrossConfig)
     real: RealConfig = field(default_factory=RealConfig)
+    gan_quality: GanQualityConfig = field(default_factory=GanQualityConfig)
     report: ReportConfig = field(default_factory=ReportConfig)
     tracking: TrackingConfig = field(default_factory=TrackingConfig)
 

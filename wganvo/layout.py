@@ -10,7 +10,9 @@ them through this module.
     data/points/XX.arrow, data/points/XXm.arrow        triangulate
     data/cross/raw/YY/, data/cross/frames/YY.arrow     cross_data
     (the real folder's sequences as rXX: data/frames/rXX.arrow, ...: real_* and unlabelled_* stages)
-    models/pretrain/XX/sN/{gan.pt, samples.png, checkpoints/, curves/}                  pretrain
+    models/pretrain/XX/sN/{gan.pt, samples.png, mlflow_run.json, checkpoints/, curves/,
+                           snapshots/}                                                 pretrain
+    models/pretrain/XX/sN/{quality.json, quality.png, quality/}                        gan_quality
     models/finetune/XX/<run>/sN/{model.pt, mlflow_run.json, checkpoints/, curves/}      finetune
     eval/XX/<run>/sN[/cross/YY]/{trajectory.txt, metrics.json, info.json, timings.json,
                                  plots/, series/}                                       evaluate
@@ -85,6 +87,31 @@ def samples(models: Path, fold: str, seed: int | str) -> Path:
     return pretrain_dir(models, fold, seed) / "samples.png"
 
 
+def pretrain_run_info(models: Path, fold: str, seed: int | str) -> Path:
+    """mlflow_run.json of a pretrain run: the MLflow run the gan_quality stage logs into."""
+    return pretrain_dir(models, fold, seed) / "mlflow_run.json"
+
+
+def snapshots(models: Path, fold: str, seed: int | str) -> Path:
+    """The folder of a pretrain run's generator snapshots (models/snapshots.py)."""
+    return pretrain_dir(models, fold, seed) / "snapshots"
+
+
+def quality(models: Path, fold: str, seed: int | str) -> Path:
+    """quality.json of a pretrain run (gan_quality): KID and pose plausibility per snapshot."""
+    return pretrain_dir(models, fold, seed) / "quality.json"
+
+
+def quality_figure(models: Path, fold: str, seed: int | str) -> Path:
+    """quality.png: KID +- its spread over subsets vs the generator step (gan_quality)."""
+    return pretrain_dir(models, fold, seed) / "quality.png"
+
+
+def quality_curves(models: Path, fold: str, seed: int | str) -> Path:
+    """The folder of gan_quality's curves, <metric>.csv (step, value), for `dvc plots`."""
+    return pretrain_dir(models, fold, seed) / "quality"
+
+
 def finetune_dir(models: Path, fold: str, run: str, seed: int | str) -> Path:
     return Path(models) / "finetune" / fold / run / seed_name(seed)
 
@@ -142,7 +169,17 @@ def stage_outputs(stage: str, **ids: str) -> list[Path]:
     if stage == "pretrain":
         fold, seed = need("fold"), need("seed")
         folder = pretrain_dir(MODELS, fold, seed)
-        return [gan(MODELS, fold, seed), samples(MODELS, fold, seed), folder / "checkpoints", folder / "curves"]
+        return [
+            gan(MODELS, fold, seed),
+            samples(MODELS, fold, seed),
+            pretrain_run_info(MODELS, fold, seed),
+            folder / "checkpoints",
+            folder / "curves",
+            snapshots(MODELS, fold, seed),
+        ]
+    if stage == "gan_quality":
+        fold, seed = need("fold"), need("seed")
+        return [quality(MODELS, fold, seed), quality_figure(MODELS, fold, seed), quality_curves(MODELS, fold, seed)]
     if stage == "finetune":
         fold, run, seed = need("fold"), need("run"), need("seed")
         folder = finetune_dir(MODELS, fold, run, seed)

@@ -91,6 +91,8 @@ def test_the_walk_finds_the_schema_numbers():
         "finetune.iterations.wganvo_L_p",
         "data.synthetic.gain",
         "preprocess.crop[0]",
+        "pretrain.snapshot_every",
+        "gan_quality.pairs",
     } <= keys
     assert len(keys) > 60
 

@@ -75,10 +75,15 @@ OUTPUTS = {
     ("pretrain", "--checkpoints"): "folder",
     ("pretrain", "--samples"): "file",
     ("pretrain", "--curves"): "folder",
+    ("pretrain", "--snapshots"): "folder",
+    ("pretrain", "--run-info"): "file",
     ("finetune", "--model"): "file",
     ("finetune", "--checkpoints"): "folder",
     ("finetune", "--run-info"): "file",
     ("finetune", "--curves"): "folder",
+    ("gan-quality", "--out"): "file",
+    ("gan-quality", "--curves"): "folder",
+    ("gan-quality", "--figure"): "file",
     ("evaluate", "--out"): "folder",
     ("baselines", "--out"): "folder",
     ("report", "--out"): "folder",
@@ -97,13 +102,14 @@ NAMES = {
     "--run-info": "mlflow_run.json",
     "--json": "scores.json",
     "--plot": "plot.png",
+    "--figure": "quality.png",
     "--out-mirrored": "03m.arrow",
 }
 
 
 def _name(command: str, option: str) -> str:
     if option == "--out" and OUTPUTS[(command, option)] == "file":
-        return "trajectory.txt" if command == "infer" else "03.arrow"
+        return {"infer": "trajectory.txt", "gan-quality": "quality.json"}.get(command, "03.arrow")
     return NAMES.get(option, option.strip("-"))
 
 
@@ -142,7 +148,12 @@ def inputs(tiny_project):
         ev = root / "eval"
         evaluate = _recipe(root, "evaluate", {"--out": ev / "03/wganvo_L_beta/s0"})
         baselines = _recipe(root, "baselines", {"--out": ev / "03/baselines"})
-        for args in (evaluate, baselines):
+        # gan-quality's inputs: a pretrain's snapshots and an Only-VO model (its params list only_vo_L_beta)
+        (root / "quality.yaml").write_text(params.replace("runs: [wganvo_L_beta]", "runs: [only_vo_L_beta]"))
+        pretrain = _recipe(root, "pretrain", {"--model": root / "q/gan.pt", "--checkpoints": root / "q/ck"})
+        pretrain += ["--snapshots", str(root / "q/snapshots")]
+        finetune = _recipe(root, "finetune", {"--model": root / "q/vo.pt", "--checkpoints": root / "q/vo"})
+        for args in (evaluate, baselines, pretrain, finetune):
             res = CliRunner().invoke(app, args)
             assert res.exit_code == 0, res.output
         yield root
@@ -173,6 +184,10 @@ def _recipe(inputs: Path, command: str, out: dict[str, Path]) -> list[str]:
         return ["pretrain", *training]
     if command == "finetune":
         return ["finetune", "--run", "only_vo_L_beta", *training]
+    if command == "gan-quality":
+        q = inputs / "q"
+        ins = ["--snapshots", str(q / "snapshots"), "--yardstick", str(q / "vo.pt"), "--frames", frames]
+        return ["gan-quality", "--fold", "03", "--seed", "0", *ins, *outs, "--params", str(inputs / "quality.yaml")]
     if command == "evaluate":
         return ["evaluate", *model, "--frames", table, "--fold", "03", "--run", "wganvo_L_beta", *outs, *params]
     if command == "baselines":

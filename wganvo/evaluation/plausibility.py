@@ -145,13 +145,16 @@ def sample_quality(
     """One GAN checkpoint's samples measured: {"kid": KIDResult as a dict, "plausibility": pose_plausibility}.
 
     `trunk` and `pose_model` come from `kid.load_yardstick` (an Only-VO model); `dataset` is the
-    GAN's training set: its labels are the reference motions, `n` of its pairs (seeded) the
-    reference images. The same `n` generated pairs (noise seeded with `seed`) feed both measures.
+    GAN's training set: `n` of its pairs (seeded) are the reference images (unlabelled ones
+    included: the GAN's data), its labelled pairs' labels the reference motions. The same `n`
+    generated pairs (noise seeded with `seed`) feed both measures.
     """
     result = generator_kid(generator, trunk, dataset, n, seed, n_subsets, subset_size)
     fake = generated_pairs(generator, n, seed)
     real = real_pairs(dataset, n, seed + 1)
-    return {"kid": result.to_dict(), "plausibility": pose_plausibility(pose_model, fake, dataset.t, dataset.q, real)}
+    labelled = np.isfinite(dataset.t).all(1)  # unlabelled frames (real.unlabelled) have NaN labels
+    plausibility = pose_plausibility(pose_model, fake, dataset.t[labelled], dataset.q[labelled], real)
+    return {"kid": result.to_dict(), "plausibility": plausibility}
 
 
 def quality_metrics(quality: Mapping[str, Mapping]) -> dict[str, float]:

@@ -4,6 +4,8 @@
   finished finetune run; `wganvo infer` and the evaluate stage load it with `load_pose_model`.
 - GAN (`models/pretrain/XX/gan.pt`): critic and generator of a finished pretrain run; the WGANVO
   finetune starts from its critic.
+- generator snapshot (`models/pretrain/XX/sN/snapshots/generator_XXXXXXX.pt`): the generator alone at
+  one step of a pretrain run, for the gan_quality stage to measure afterwards (`load_generator`).
 
 Files hold plain data only (state dicts, the config as a dict, a JSON-able `meta`), so they load
 with `torch.load(weights_only=True)`: no pickled code runs on load.
@@ -30,6 +32,7 @@ M = TypeVar("M", Critic, Generator)
 
 POSE_FORMAT = "wganvo-pose-model"
 GAN_FORMAT = "wganvo-gan"
+GENERATOR_FORMAT = "wganvo-generator"
 VERSION = 1
 
 
@@ -137,6 +140,7 @@ def check_layout(path: Path, blob: Mapping[str, Any], layout: Mapping[str, str],
 _LAYOUTS = {
     POSE_FORMAT: {"model": "dict", "state_dict": "state", "meta": "dict", "checksum": "str"},
     GAN_FORMAT: {"model": "dict", "critic": "state", "generator": "state", "meta": "dict", "checksum": "str"},
+    GENERATOR_FORMAT: {"model": "dict", "generator": "state", "meta": "dict", "checksum": "str"},
 }
 
 
@@ -228,3 +232,30 @@ def load_gan(
     critic = _build(path, Critic, cfg, blob["critic"])
     generator = _build(path, Generator, cfg, blob["generator"])
     return critic, generator, cfg, blob["meta"]
+
+
+def save_generator(
+    path: str | os.PathLike[str], generator: torch.nn.Module, model_cfg: ModelConfig, meta: dict[str, Any]
+) -> None:
+    """Write a generator snapshot (its weights, ModelConfig, meta), atomically. Draws no random numbers."""
+    blob = {
+        "format": GENERATOR_FORMAT,
+        "version": VERSION,
+        "model": to_dict(model_cfg),
+        "generator": _plain_state(generator),
+        "meta": _check_meta(meta),
+    }
+    blob["checksum"] = tensor_digest(blob["generator"])
+    with atomic_path(path) as tmp:
+        torch.save(blob, tmp)
+
+
+def load_generator(
+    path: str | os.PathLike[str], map_location: str | torch.device = "cpu"
+) -> tuple[Generator, ModelConfig, dict[str, Any]]:
+    """(generator in eval mode, model config, meta) from a file written by `save_generator`."""
+    path = Path(path)
+    blob = _read(path, GENERATOR_FORMAT, map_location)
+    verify_digest(path, blob["generator"], blob.get("checksum"))
+    cfg = _model_config(path, blob["model"])
+    return _build(path, Generator, cfg, blob["generator"]).to(map_location).eval(), cfg, blob["meta"]

@@ -53,8 +53,9 @@ class Outputs:
     model: Path  # gan.pt (pretrain) or the pose model, model.pt (finetune)
     checkpoints: Path  # the run's checkpoint folder
     samples: Path | None = None  # pretrain: a PNG grid of generated pairs
-    run_info: Path | None = None  # finetune: mlflow_run.json, read by the evaluate stage
+    run_info: Path | None = None  # mlflow_run.json, read by the evaluate (finetune) and gan_quality (pretrain) stages
     curves: Path | None = None  # a folder of training curves as data, <metric>.csv (step, value), for `dvc plots`
+    snapshots: Path | None = None  # pretrain: a folder of generator snapshots (models/snapshots.py)
 
 
 @dataclass(frozen=True)
@@ -109,7 +110,7 @@ class TrainJob:
         return cls(
             fold=fold,
             run=run,
-            data=TrainData(frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if adversarial else ()),
+            data=training_data(p, frames, points, adversarial),
             out=out,
             model=p.model,
             train=replace(p.train, device=device, seed=seed),
@@ -132,31 +133,8 @@ class TrainJob:
         return PRETRAIN if self.run == PRETRAIN else "finetune"
 
     def dataset(self, with_points: bool) -> PairDataset:
-        """The fold's training pairs: every labelled sequence but the held-out one (and its mirror), of
-        either domain; an adversarial run's (the GAN, simultaneous L_beta) also the unlabelled sequences'."""
-        if self.fold not in self.data.sequences:
-            raise ConfigError(
-                f"fold {self.fold!r} is not one of the labelled sequences ({', '.join(self.data.sequences)}: "
-                "data.sequences and real.sequences)"
-            )
-        dataset = training_split(
-            self.data.frames_dir,
-            self.data.points_dir if with_points else None,
-            self.data.sequences,
-            self.fold,
-            mirrored=self.train.mirrored,
-            strides=self.data.strides,
-            unlabelled=() if with_points else self.data.unlabelled,  # set for adversarial runs only
-        )
-        # by content, before the first step: no table of the pool (GAN's included) holds a held-out frame
-        check_held_out(dataset.tables, Path(self.data.frames_dir) / f"{self.fold}.arrow", self.fold)
-        w, h = dataset.tables[0].image_size
-        if (h, w) != IMAGE_SIZE:
-            raise DataError(
-                f"{dataset.tables[0].path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]} "
-                f"(preprocess.size)"
-            )
-        return dataset
+        """The fold's training pairs (`fold_dataset`); with points for an L_p run."""
+        return fold_dataset(self.data, self.fold, self.train.mirrored, with_points)
 
     def config(self, dataset: PairDataset, tables: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         """The resolved config of the run, as its checkpoints, MLflow run and exported model record it.
@@ -196,3 +174,38 @@ class TrainJob:
         if spec.adversarial:
             config["pretrain"] = {k: to_dict(self.pretrain)[k] for k in ("n_critic", "gp_lambda", "lr", "betas")}
         return config
+
+
+def training_data(p: Params, frames: Path, points: Path | None = None, adversarial: bool = True) -> TrainData:
+    """Where the pairs of a run come from under params `p`: every labelled sequence (either domain), and
+    for an adversarial run (the GAN, simultaneous L_beta) the unlabelled ones too."""
+    return TrainData(frames, points, p.labelled, p.pairs.strides, p.real.unlabelled_ids if adversarial else ())
+
+
+def fold_dataset(data: TrainData, fold: str, mirrored: bool, with_points: bool = False) -> PairDataset:
+    """The fold's training pairs: every labelled sequence but the held-out one (and its mirror), of
+    either domain; an adversarial run's (the GAN, simultaneous L_beta) also the unlabelled sequences'.
+    The gan_quality stage reads the GAN's real pairs through here, as pretrain does."""
+    if fold not in data.sequences:
+        raise ConfigError(
+            f"fold {fold!r} is not one of the labelled sequences ({', '.join(data.sequences)}: "
+            "data.sequences and real.sequences)"
+        )
+    dataset = training_split(
+        data.frames_dir,
+        data.points_dir if with_points else None,
+        data.sequences,
+        fold,
+        mirrored=mirrored,
+        strides=data.strides,
+        unlabelled=() if with_points else data.unlabelled,  # set for adversarial runs only
+    )
+    # by content, before the first step: no table of the pool (GAN's included) holds a held-out frame
+    check_held_out(dataset.tables, Path(data.frames_dir) / f"{fold}.arrow", fold)
+    w, h = dataset.tables[0].image_size
+    if (h, w) != IMAGE_SIZE:
+        raise DataError(
+            f"{dataset.tables[0].path}: images are {w}x{h}, the network takes {IMAGE_SIZE[1]}x{IMAGE_SIZE[0]} "
+            f"(preprocess.size)"
+        )
+    return dataset

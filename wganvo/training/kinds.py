@@ -39,6 +39,7 @@ from wganvo.device import prepare_module
 from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_paths, write_png
 from wganvo.models import Critic, Generator, load_gan, save_gan, save_pose_model
+from wganvo.models.snapshots import save_snapshot
 from wganvo.training.augment import random_reversal
 from wganvo.training.distributed import DistContext
 from wganvo.training.feed import Feed
@@ -182,7 +183,13 @@ class Pretrain(RunKind):
             max(1, p.checkpoint_every),
             p.sample_every,
             self.job.train.keep_checkpoints,
+            p.snapshot_every if self.job.out.snapshots is not None else 0,
         )
+
+    def snapshot(self, step: int, meta: dict[str, Any]) -> None:
+        """Keep the generator of `step` in the snapshots folder (rank 0; draws no random numbers)."""
+        assert self.job.out.snapshots is not None and self.generator is not None
+        save_snapshot(self.job.out.snapshots, step, self.generator, self.job.model, meta)
 
     def iteration(self, step: int, m: StepModules, feed: Feed) -> Metrics:
         p = self.job.pretrain

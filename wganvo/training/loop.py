@@ -4,6 +4,7 @@
         metrics = step_fn(step)                   # one iteration; losses as device tensors
         every log_every steps:        check every loss is finite, log window means
         every sample_every steps:     log an image grid (generated pairs)
+        every snapshot_every steps:   keep a snapshot (and at the last step; pretrain: the generator alone)
         every checkpoint_every steps: checkpoint (and always at the last step)
 
 Losses are checked in batches, not every step (no host sync per step), yet a NaN or inf names
@@ -33,6 +34,7 @@ from wganvo.training.feed import Feed
 
 StepFn = Callable[[int], Mapping[str, torch.Tensor]]  # step number (1-based) -> losses
 SampleFn = Callable[[], np.ndarray]
+SnapshotFn = Callable[[int], None]  # step -> (writes the snapshot of that step)
 
 
 class Logger(Protocol):
@@ -88,6 +90,7 @@ class Schedule:
     checkpoint_every: int
     sample_every: int = 0  # 0: no samples
     keep_checkpoints: int = 2
+    snapshot_every: int = 0  # 0: no snapshots
 
 
 @dataclass
@@ -179,8 +182,12 @@ def run_loop(
     stage: str,
     progress: ProgressFn | None = None,
     sample_fn: SampleFn | None = None,
+    snapshot_fn: SnapshotFn | None = None,
 ) -> None:
-    """Train from `state.step` to `schedule.total`, logging, sampling and checkpointing (above)."""
+    """Train from `state.step` to `schedule.total`, logging, sampling, snapshotting and checkpointing (above).
+
+    A snapshot is taken after its step's losses are checked (never of weights a NaN reached) and
+    before that step's checkpoint, so a run resumed from a checkpoint has every snapshot up to it."""
     if progress is not None and state.step:
         progress(min(state.step, schedule.total))
     saved: list[Path] = []
@@ -201,7 +208,9 @@ def run_loop(
         last = step == schedule.total
         log_now = step % schedule.log_every == 0 or last
         ckpt_now = step % schedule.checkpoint_every == 0 or last
-        if log_now or ckpt_now:
+        every = schedule.snapshot_every if snapshot_fn is not None else 0
+        snap_now = every > 0 and (step % every == 0 or last)
+        if log_now or ckpt_now or snap_now:
             for key, (total, count) in _check(pending, ctx, stage, last_good).items():
                 s0, c0 = window.get(key, (0.0, 0))
                 window[key] = (s0 + total, c0 + count)
@@ -216,6 +225,8 @@ def run_loop(
         sample_now = schedule.sample_every and (step % schedule.sample_every == 0 or last)
         if sample_fn is not None and sample_now and ctx.is_main:  # no collectives: rank 0 alone
             logger.log_image(sample_fn(), f"samples/step_{step:07d}.png")
+        if snap_now and snapshot_fn is not None and ctx.is_main:  # no collectives: rank 0 alone
+            snapshot_fn(step)
         if ckpt_now:
             ckpt = state.checkpoint(ctx)  # collective: every rank takes part
             if ctx.is_main:

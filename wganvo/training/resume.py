@@ -52,6 +52,7 @@ SCHEDULE_KEYS = frozenset(
         "pretrain.log_every",
         "pretrain.sample_every",
         "pretrain.samples",
+        "pretrain.snapshot_every",
         "finetune.iterations",
         "finetune.checkpoint_every",
         "finetune.log_every",

@@ -7,7 +7,7 @@
         train.seed + 1 + rank for the training randomness (noise, interpolation weights,
         dropout, reversed pairs)
     open the MLflow run (rank 0; a resumed run continues its own)
-    run the loop (loop.py) over that kind's iteration
+    run the loop (loop.py) over that kind's iteration (a pretrain also keeps generator snapshots)
     export the model, log it, write mlflow_run.json; end the MLflow run FINISHED (or FAILED/KILLED)
 
 Seeds: `train.seed` initialises the weights (the same on every rank) and the batch sampler; the
@@ -35,12 +35,13 @@ from wganvo.device import check_switches, make_deterministic, maybe_compile
 from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_dir, check_outputs, write_csv
 from wganvo.models import pyfunc
+from wganvo.models.snapshots import prune_snapshots
 from wganvo.progress import ProgressFn
 from wganvo.timings import process_times
 from wganvo.training.distributed import DistContext, init_distributed, wrap
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
-from wganvo.training.kinds import RunKind, run_kind_for
+from wganvo.training.kinds import Pretrain, RunKind, run_kind_for
 from wganvo.training.loop import NullLogger, TrainState, run_loop
 from wganvo.training.mixing import ShareSampler, training_sampler
 from wganvo.training.resume import Notice, resume, resume_keys
@@ -62,7 +63,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     """Run `job` to its last step (resuming where it stopped) and export its model."""
     notice = notice or (lambda _: None)
     out = job.out  # every output checked before the first step, not when the run ends
-    check_outputs([out.model, out.samples, out.run_info], [out.checkpoints, out.curves])
+    check_outputs([out.model, out.samples, out.run_info], [out.checkpoints, out.curves, out.snapshots])
     kind_cls = run_kind_for(job)  # refuses a job without the inputs its run needs
     spec = job.spec
     ctx = _join(job.train)
@@ -90,6 +91,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
     if ctx.is_main and run.run_id != state.extra.get("mlflow_run_id"):
         run.log_datasets(tables, "training")  # a new MLflow run (a resumed one has them)
     state.extra["mlflow_run_id"] = run.run_id
+    snapshot = _snapshots(job, kind, ctx, start, run.run_id)
     logger = History(run, state.extra.setdefault("history", []))
     try:
         m = step_modules(kind, ctx, job.train, job.model.z_dim)
@@ -111,6 +113,7 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
                 job.stage if spec is None else f"finetune {spec.name}",
                 progress,
                 sample,
+                snapshot,
             )
         seconds = time.perf_counter() - t0
         if ctx.is_main:
@@ -136,6 +139,20 @@ def train(job: TrainJob, progress: ProgressFn | None = None, notice: Notice | No
         feed.close()
     _end(run, "FINISHED")
     return RunResult(state.step, start, seconds, logger.last, state.extra.get("mlflow_run_id"), state.modules)
+
+
+def _snapshots(job: TrainJob, kind: RunKind, ctx: DistContext, start: int, run_id: str | None):
+    """The loop's snapshot callback of a pretrain run writing snapshots (None otherwise), its folder made
+    ready: the snapshots of steps after `start` removed (a fresh run removes them all), so the folder
+    ends as an uninterrupted run's (models/snapshots.py)."""
+    folder = job.out.snapshots
+    if folder is None or not isinstance(kind, Pretrain):
+        return None
+    if ctx.is_main:
+        folder.mkdir(parents=True, exist_ok=True)  # a DVC out even when pretrain.snapshot_every is 0
+        prune_snapshots(folder, start)
+    meta = {"stage": job.stage, "fold": job.fold, "run": job.run, "seed": job.train.seed, "mlflow_run_id": run_id}
+    return lambda step: kind.snapshot(step, meta)
 
 
 def _join(train: TrainConfig) -> DistContext:
