@@ -29,7 +29,7 @@ def main(
     from wganvo.config import load_params
     from wganvo.evaluation import record
     from wganvo.evaluation.collect import collect, collect_cross, collect_seeds
-    from wganvo.evaluation.history import pipeline_curves, sample_grids
+    from wganvo.evaluation.history import gan_quality, pipeline_curves, sample_grids
     from wganvo.evaluation.report import ReportInputs, build_report
     from wganvo.fsutil import check_output
 
@@ -44,6 +44,7 @@ def main(
         results = collect(eval_dir, p.folds, p.runs, seed)
         seed_results = collect_seeds(eval_dir, p.folds, p.runs, p.seeds)
         samples = sample_grids(models, p.folds, seed) if models is not None else {}
+        quality = gan_quality(models, p.folds, p.seeds) if models is not None else {}
         curves = pipeline_curves(handle.uri, models, p.folds, p.runs, seed) if models is not None and handle else {}
         cross, cross_gt = {}, {}
         if p.cross.sequences:  # the ground truth the cross baselines were scored against
@@ -62,6 +63,7 @@ def main(
             cross_source=p.cross.root,
             seed=seed,
             seed_results=seed_results,
+            quality=quality,
         )
         report = build_report(inputs, out)
         for check in report.learning:

@@ -287,3 +287,65 @@ def test_evaluations_without_the_frame_scale_block_have_no_such_table(tmp_path):
     md = (root / "reports" / "report.md").read_text()
     assert "### At ground-truth scale" not in md and "TartanVO" not in md
     assert _table_row(md, "### Every metric", "### Learning check", "03 | wganvo_L_beta")[7] == "–"
+
+
+def _measured(steps, kids):
+    """What quality.measure_snapshots returns, with made-up numbers: KID falling along the run."""
+    out = []
+    for step, value in zip(steps, kids, strict=True):
+        labels = {"n": 80.0, "t_norm_median": 1.25, "forward_fraction": 1.0, "rotation_deg_median": 0.4}
+        generated = {**labels, "t_norm_median": 0.9, "forward_fraction": 0.75, "t_forward_mean": 0.8}
+        kid = {"kid": value, "subset_mean": value, "subset_std": 0.1 * value, "n_generated": 32, "n_real": 32}
+        q = {
+            "kid": {**kid, "features": 768, "standardized": True, "layer": "trunk"},
+            "plausibility": {
+                "generated": generated,
+                "labels": labels,
+                "generated_vs_labels": {"ks_t_norm": 0.5, "ks_t_forward": 0.4, "in_range_fraction": 0.6},
+            },
+        }
+        from wganvo.evaluation.plausibility import quality_metrics
+
+        out.append({"step": step, **q, "metrics": quality_metrics(q)})
+    return out
+
+
+def test_the_gans_sample_quality_beside_its_samples_in_summary_and_figure(tmp_path):
+    from wganvo import layout
+    from wganvo.evaluation.history import gan_quality
+    from wganvo.evaluation.quality import quality_document, write_quality
+
+    root = make_eval_tree(tmp_path)
+    models = root / "models"
+    for fold, seed, kids in (("03", 0, (2.0, 1.0, 0.5)), ("03", 1, (2.2, 1.1, 0.7)), ("07", 0, (1.8, 0.9, 0.4))):
+        doc = quality_document(_measured((10, 20, 40), kids))
+        write_quality(layout.quality(models, fold, seed), None, None, doc)
+    grid = models / "pretrain/03/s0/samples.png"
+    import cv2
+
+    cv2.imwrite(str(grid), np.zeros((20, 40), np.uint8))
+    quality = gan_quality(models, ("03", "07"), (0, 1))
+    assert sorted(quality) == ["03", "07"] and sorted(quality["03"]) == [0, 1] and sorted(quality["07"]) == [0]
+    results = collect(root / "eval", ("03", "07"), RUNS, 0)
+    inputs = ReportInputs(results, root / "poses", "Test report", samples={"03": grid}, quality=quality)
+    report = build_report(inputs, root / "reports")
+    data = json.loads((root / "reports" / "summary.json").read_text())
+    last = data["gan_quality"]["03"]["1"]
+    assert last["step"] == 40 and last["kid"] == pytest.approx(0.7) and last["kid_std"] == pytest.approx(0.07)
+    assert last["gen_t_norm_median"] == 0.9 and last["labels_t_norm_median"] == 1.25
+    assert last["gen_forward_fraction"] == 0.75 and last["vs_labels_ks_t_norm"] == 0.5
+    assert set(data["gan_quality"]["07"]) == {"0"} and _numbers_or_null(data)
+    md = (root / "reports" / "report.md").read_text()
+    section = md[md.index("### The GAN's samples: KID and pose plausibility") : md.index("## Figures")]
+    assert "Only-VO model of the same fold and seed" in section
+    assert "| 03 | 1 | 40 | 0.700 ± 0.070 | 0.90 | 1.25 | 75 | 0.40 | 0.50 |" in section
+    # the sample grid's caption carries its GAN's numbers (seed 0, the tables' seed)
+    caption = md[md.index("![samples_03]") :].split("\n\n")[1]
+    assert "At generator step 40: KID 0.500 ± 0.050" in caption and "75 % of them forward" in caption
+    assert report.figures["kid_curves"].is_file()
+    assert "KID of every generator snapshot" in (root / "reports" / "report.html").read_text()
+    # a quality.json that is not the stage's is named
+    layout.quality(models, "07", 1).parent.mkdir(parents=True)
+    layout.quality(models, "07", 1).write_text('{"kid": 1}')
+    with pytest.raises(DataError, match=r"07/s1/quality.json: expected the gan_quality stage's"):
+        gan_quality(models, ("07",), (1,))

@@ -152,7 +152,8 @@ def inputs(tiny_project):
         (root / "quality.yaml").write_text(params.replace("runs: [wganvo_L_beta]", "runs: [only_vo_L_beta]"))
         pretrain = _recipe(root, "pretrain", {"--model": root / "q/gan.pt", "--checkpoints": root / "q/ck"})
         pretrain += ["--snapshots", str(root / "q/snapshots")]
-        finetune = _recipe(root, "finetune", {"--model": root / "q/vo.pt", "--checkpoints": root / "q/vo"})
+        vo = {"--model": root / "q/vo.pt", "--checkpoints": root / "q/vo", "--run-info": root / "q/vo.json"}
+        finetune = _recipe(root, "finetune", vo)
         for args in (evaluate, baselines, pretrain, finetune):
             res = CliRunner().invoke(app, args)
             assert res.exit_code == 0, res.output

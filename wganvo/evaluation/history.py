@@ -17,12 +17,13 @@ from wganvo import layout, tracking
 
 SKIP = ("train_seconds", "iterations_per_s")  # bookkeeping, not learning
 SYSTEM = "system/"  # MLflow's system metrics (CPU, memory, disk, network): in the MLflow UI, not the report
+QUALITY = "quality/"  # the gan_quality stage's metrics in a pretrain run: the report shows them apart
 
 
 def run_curves(uri: str, run_id: str) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """{metric: (steps, values)} of the run's learning curves (bookkeeping and evaluation left out)."""
     curves = tracking.metric_curves(uri, run_id)
-    return {k: v for k, v in curves.items() if k not in SKIP and "." not in k and not k.startswith(SYSTEM)}
+    return {k: v for k, v in curves.items() if k not in SKIP and "." not in k and not k.startswith((SYSTEM, QUALITY))}
 
 
 def fold_curves(uri: str, run_ids: Mapping[str, str | None]) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
@@ -71,3 +72,23 @@ def sample_grids(models: Path, folds: Sequence[str], seed: int) -> dict[str, Pat
     """{fold: the fold's samples.png} of training seed `seed`, for the folds whose pretraining wrote one."""
     grids = {f: layout.samples(models, f, seed) for f in folds}
     return {f: p for f, p in grids.items() if p.is_file()}
+
+
+def gan_quality(models: Path, folds: Sequence[str], seeds: Sequence[int]) -> dict[str, dict[int, dict]]:
+    """{fold: {seed: quality.json}} of the pretrain runs the gan_quality stage measured (the others left
+    out); a quality.json without the numbers the report shows is a DataError naming it."""
+    from wganvo.errors import DataError
+    from wganvo.fsutil import read_json
+
+    out: dict[str, dict[int, dict]] = {}
+    for fold in folds:
+        for seed in seeds:
+            path = layout.quality(models, fold, seed)
+            if not path.is_file():
+                continue
+            doc = read_json(path)
+            good = isinstance(doc, dict) and all(isinstance(doc.get(k), dict) for k in ("last", "snapshots"))
+            if not good or "kid" not in doc["last"]:
+                raise DataError(f"{path}: expected the gan_quality stage's 'last' and 'snapshots' (run it again)")
+            out.setdefault(fold, {})[int(seed)] = doc
+    return out

@@ -1,5 +1,5 @@
 """The report's figures (PNG, matplotlib Agg): trajectories of a fold, per-frame time boxplots,
-training curves, and generated sample pairs.
+training curves, generated sample pairs, and the KID of the GAN's snapshots along its pretraining.
 
 Trajectories are drawn as each method is scored: monocular VO after its Sim(3) alignment (it has
 no scale), every other method as estimated (paper, Fig. 4). The time boxplot pools every fold's
@@ -100,5 +100,31 @@ def training_curves(
         axes[0, 0].text(0.5, 0.5, "no training curves found", ha="center", va="center")
     if title:
         fig.suptitle(title)
+    fig.tight_layout()
+    return save(fig, path)
+
+
+def kid_curves(path: Path, quality: Mapping[str, Mapping[int, Mapping]], title: str = "") -> Path:
+    """KID +- its spread over subsets vs the generator step, one line per fold and seed:
+    quality[fold][seed] is the gan_quality stage's quality.json."""
+    plt = pyplot()
+    fig, ax = plt.subplots(figsize=(6.4, 3.8), dpi=110)
+    k = 0
+    for fold, seeds in quality.items():
+        for seed, doc in seeds.items():
+            steps = sorted(int(s) for s in doc["snapshots"])
+            rows = [doc["snapshots"][str(s)] for s in steps]
+            kid = np.array([r.get("kid", np.nan) for r in rows], float)
+            std = np.array([r.get("kid_std", np.nan) for r in rows], float)
+            style = {"marker": "o", "ms": 3, "lw": 1.2, "capsize": 2, "color": f"C{k}"}
+            ax.errorbar(steps, kid, yerr=std, label=f"{fold} s{seed}", **style)
+            k += 1
+    ax.axhline(0.0, color="black", lw=0.8, ls="--")
+    ax.set_xlabel("generator step")
+    ax.set_ylabel("KID (standardised features)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, title="fold, seed", title_fontsize=7)
+    if title:
+        ax.set_title(title, fontsize=9)
     fig.tight_layout()
     return save(fig, path)
