@@ -47,6 +47,10 @@ OVERRIDES = {
     "pretrain.checkpoint_every": 4,
     "pretrain.log_every": 2,
     "pretrain.sample_every": 4,
+    "pretrain.snapshot_every": 2,
+    "gan_quality.pairs": 16,
+    "gan_quality.subsets": 2,
+    "gan_quality.subset_size": 8,
     "finetune.iterations": {"wganvo_L_beta": 6, "only_vo_L_beta": 6, "simultaneous_L_beta": 4, "wganvo_L_p": 6},
     "finetune.checkpoint_every": 6,
     "finetune.log_every": 2,
@@ -135,7 +139,7 @@ def project(tmp_path_factory):
     procs = []
     for fold in FOLDS:
         stages = [f"pretrain@{fold}-0"] + [f"finetune@{fold}-{r}-0" for r in RUNS]
-        stages += [f"evaluate@{fold}-{r}-0" for r in RUNS] + [f"baselines@{fold}"]
+        stages += [f"evaluate@{fold}-{r}-0" for r in RUNS] + [f"baselines@{fold}", f"gan_quality@{fold}-0"]
         procs.append(
             subprocess.Popen(
                 [str(BIN / "dvc"), "--wait-for-lock", "repro", "-s", *stages],
@@ -171,6 +175,11 @@ def test_outputs_and_no_lost_metric(project):
     html = (project / "reports/report.html").read_text()
     assert "data:image/png;base64," in html and "Types of training" in html
     assert "One seed: no interval over seeds exists" in html
+    for fold in FOLDS:  # the GAN's snapshots (steps 2 and 4) measured on the fold's Only-VO trunk
+        quality = json.loads((project / f"models/pretrain/{fold}/s0/quality.json").read_text())
+        assert sorted(quality["snapshots"], key=int) == ["2", "4"]
+        assert summary["gan_quality"][fold]["0"]["kid"] == quality["last"]["kid"]
+    assert "The GAN's samples: KID and pose plausibility" in html
     lock = (project / "dvc.lock").read_text()
     for fold in FOLDS:
         for run in RUNS:
@@ -322,11 +331,11 @@ def test_timings_prints_where_the_last_repro_went(project):
 
 
 def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(project, tmp_path):
-    """seeds [0] -> [0, 1]: DVC runs the seed-1 pretrain, finetune and evaluate stages and the report,
+    """seeds [0] -> [0, 1]: DVC runs the seed-1 pretrain, finetune, gan_quality and evaluate stages and the report,
     nothing of seed 0; the report has intervals over two seeds; MLflow's runs table, grouped by the
     fold and method tags, shows each group's two seeds and their average t_rel."""
     set_params(project / "params.yaml", {"seeds": [0, 1]})
-    seed1 = {f"pretrain@{f}-1" for f in FOLDS}
+    seed1 = {f"{stage}@{f}-1" for stage in ("pretrain", "gan_quality") for f in FOLDS}
     seed1 |= {f"{stage}@{f}-{r}-1" for stage in ("finetune", "evaluate") for f in FOLDS for r in RUNS}
     status = dvc(project, "status").stdout
     assert _changed(status) == seed1 | {"report"}, status  # the report: its `seeds` param
