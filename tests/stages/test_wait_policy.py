@@ -135,10 +135,14 @@ COMMANDS = {
         "--cross",
         "05",
     ],
+    "gan_quality": [
+        *("gan-quality", "--fold", "03", "--seed", "0", "--frames", "frames", "--snapshots", "snapshots"),
+        *("--yardstick", "model.pt", "--out", "quality.json"),
+    ],
     "infer": ["infer", "--model", "model.pt", "--out", "trajectory.txt", "--images", "."],
     "report": ["report", "--eval", "eval", "--gt", "poses", "--models", "models", "--out", "reports"],
 }
-READS_PARAMS = {"pretrain", "finetune", "evaluate", "cross_evaluate", "report"}
+READS_PARAMS = {"pretrain", "finetune", "gan_quality", "evaluate", "cross_evaluate", "report"}
 # With train.portable, the pins too: pretrain (finetune shares its set-up, stages/_training.py) and
 # evaluate (cross_evaluate is the same command); infer and report read no train section.
 CASES = [(command, False) for command in COMMANDS] + [("pretrain", True), ("evaluate", True)]
@@ -146,7 +150,10 @@ CASES = [(command, False) for command in COMMANDS] + [("pretrain", True), ("eval
 
 @pytest.mark.parametrize(("command", "portable"), CASES)
 def test_torch_loads_with_sleeping_threads(command, portable, tmp_path):
-    (tmp_path / "params.yaml").write_text(PARAMS.format(portable=str(portable).lower()))
+    text = PARAMS.format(portable=str(portable).lower())
+    if command == "gan_quality":  # it measures on the Only-VO model: refused before torch without it in runs
+        text = text.replace("runs: [wganvo_L_beta]", "runs: [only_vo_L_beta]")
+    (tmp_path / "params.yaml").write_text(text)
     if command == "report":
         report_inputs(tmp_path)
     args = COMMANDS[command] + (["--params", "params.yaml"] if command in READS_PARAMS else [])
