@@ -20,7 +20,7 @@ pretrain:
   log_every: 50
   sample_every: 500
   samples: 16
-  snapshot_every: 500
+  snapshot_every: 1000
 finetune:
   iterations:
     wganvo_L_beta: 40000
