@@ -91,3 +91,21 @@ def test_a_bad_snapshots_folder_is_one_line(tmp_path):
     with pytest.raises(DataError, match="gan.pt is not a generator snapshot"):
         read_snapshots(tmp_path / "empty")
     assert prune_snapshots(tmp_path / "none", 0) == []
+
+
+def test_a_snapshot_of_another_fold_or_renamed_is_refused(tmp_path):
+    from wganvo.config import ModelConfig
+    from wganvo.evaluation.quality import open_snapshots
+    from wganvo.models import Generator
+    from wganvo.models.snapshots import save_snapshot
+
+    cfg = ModelConfig(width=0.125)
+    path = save_snapshot(tmp_path / "s", 10, Generator(cfg), cfg, {"fold": "03", "seed": 0})
+    assert [s for s, _ in open_snapshots(read_snapshots(tmp_path / "s"), "03", 0)] == [10]
+    with pytest.raises(DataError, match="a snapshot of fold '03' seed 0, expected fold '07' seed 0"):
+        open_snapshots(read_snapshots(tmp_path / "s"), "07", 0)
+    with pytest.raises(DataError, match="expected fold '03' seed 1"):
+        open_snapshots(read_snapshots(tmp_path / "s"), "03", 1)
+    path.rename(tmp_path / "s" / snapshot_name(20))
+    with pytest.raises(DataError, match="its name says step 20, the file step 10"):
+        open_snapshots(read_snapshots(tmp_path / "s"), "03", 0)
