@@ -181,6 +181,18 @@ PRE_IMPORT = {
     ],
     "infer --device npu": ["infer", "--model", "m.pt", "--images", ".", "--out", "t.txt", "--device", "npu"],
     "kitti-eval --seq ../gt/00": ["kitti-eval", "--gt", ".", "--est", ".", "--seq", "../gt/00"],
+    "gan-quality --fold ../x": [
+        *("gan-quality", "--fold", "../x", "--seed", "0", "--frames", "f", "--snapshots", "s"),
+        *("--yardstick", "m.pt", "--out", "q.json"),
+    ],
+    "gan-quality --device gpu": [
+        *("gan-quality", "--fold", "03", "--seed", "0", "--frames", "f", "--snapshots", "s"),
+        *("--yardstick", "m.pt", "--out", "q.json", "--device", "gpu"),
+    ],
+    "gan-quality without only_vo_L_beta in runs": [
+        *("gan-quality", "--fold", "03", "--seed", "0", "--frames", "f", "--snapshots", "s"),
+        *("--yardstick", "m.pt", "--out", "q.json", "--params", "runs.yaml"),
+    ],
 }
 
 
@@ -188,6 +200,7 @@ PRE_IMPORT = {
 @pytest.mark.parametrize("case", sorted(PRE_IMPORT))
 def test_a_bad_command_line_value_is_refused_before_torch_loads(tmp_path, case):
     (tmp_path / "params.yaml").write_text("{}\n")
+    (tmp_path / "runs.yaml").write_text("runs: [wganvo_L_beta]\n")
     env = {**os.environ, "PYTHONPATH": str(ROOT)}
     res = subprocess.run(
         [sys.executable, "-c", textwrap.dedent(_PROBE), *PRE_IMPORT[case]],
