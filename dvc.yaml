@@ -124,15 +124,19 @@ stages:
         - data/frames/${item}m.arrow
 
   features:
-    # SIFT once per frame of both cameras at native resolution, read by triangulate and baselines.
-    # About 1.8 GB for the default world (11 sequences x 300 stereo frames at 2000 keypoints).
+    # SIFT once per frame of both cameras at native resolution, read by triangulate and baselines:
+    # whole frames for the folds (the baselines), elsewhere only triangulation's windows of the frames
+    # table's crop box (data/keypoints.py; the window needs calib.txt, min_depth and max_dy).
     foreach: ${data.sequences}
     do:
       cmd: >-
-        wganvo features --raw data/raw --sequence ${item} --out data/features/${item}
+        wganvo features --raw data/raw --sequence ${item} --frames data/frames/${item}.arrow
+        --out data/features/${item}
       deps:
         - data/raw/sequences/${item}/image_0
         - data/raw/sequences/${item}/image_1
+        - data/raw/sequences/${item}/calib.txt
+        - data/frames/${item}.arrow
         - stages/__init__.py
         - stages/_common.py
         - stages/features.py
@@ -145,6 +149,7 @@ stages:
         - wganvo/data/images.py
         - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
+        - wganvo/data/windows.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry/__init__.py
@@ -158,12 +163,15 @@ stages:
         - wganvo/schema.py
         - wganvo/timings.py
       params:
+        - folds  # a fold's tables are whole frames
         - features.features
         - features.precise_upscale
         - features.workers
+        - triangulate.min_depth
+        - triangulate.max_dy
       outs:
         - data/features/${item}:
-            cache: false  # 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
+            cache: false  # up to 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
 
   triangulate:
     foreach: ${data.sequences}
@@ -190,6 +198,7 @@ stages:
         - wganvo/data/kitti.py
         - wganvo/data/points.py
         - wganvo/data/triangulate.py
+        - wganvo/data/windows.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry/__init__.py
@@ -292,10 +301,13 @@ stages:
     foreach: ${real.sequences}
     do:
       cmd: >-
-        wganvo features --raw data/raw --sequence r${item} --out data/features/r${item}
+        wganvo features --raw data/raw --sequence r${item} --frames data/frames/r${item}.arrow
+        --out data/features/r${item}
       deps:
         - data/raw/sequences/r${item}/image_0
         - data/raw/sequences/r${item}/image_1
+        - data/raw/sequences/r${item}/calib.txt
+        - data/frames/r${item}.arrow
         - stages/__init__.py
         - stages/_common.py
         - stages/features.py
@@ -308,6 +320,7 @@ stages:
         - wganvo/data/images.py
         - wganvo/data/keypoints.py
         - wganvo/data/kitti.py
+        - wganvo/data/windows.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry/__init__.py
@@ -321,12 +334,15 @@ stages:
         - wganvo/schema.py
         - wganvo/timings.py
       params:
+        - folds  # a fold's tables are whole frames
         - features.features
         - features.precise_upscale
         - features.workers
+        - triangulate.min_depth
+        - triangulate.max_dy
       outs:
         - data/features/r${item}:
-            cache: false  # 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
+            cache: false  # up to 0.27 MB an image (2000 keypoints): not copied into DVC's cache too
 
   real_triangulate:
     # A mono sequence (no image_1 frames: real 02) gives points tables of empty frames, as any mono one.
@@ -354,6 +370,7 @@ stages:
         - wganvo/data/kitti.py
         - wganvo/data/points.py
         - wganvo/data/triangulate.py
+        - wganvo/data/windows.py
         - wganvo/errors.py
         - wganvo/fsutil.py
         - wganvo/geometry/__init__.py
@@ -699,6 +716,7 @@ stages:
         - wganvo/data/kitti.py
         - wganvo/data/pairs.py
         - wganvo/data/points.py
+        - wganvo/data/windows.py
         - wganvo/errors.py
         - wganvo/evaluation/__init__.py
         - wganvo/evaluation/alignment.py
@@ -878,6 +896,7 @@ stages:
       - wganvo/data/kitti.py
       - wganvo/data/pairs.py
       - wganvo/data/points.py
+      - wganvo/data/windows.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py
@@ -936,6 +955,7 @@ stages:
       - wganvo/data/images.py
       - wganvo/data/keypoints.py
       - wganvo/data/kitti.py
+      - wganvo/data/windows.py
       - wganvo/errors.py
       - wganvo/evaluation/__init__.py
       - wganvo/evaluation/alignment.py

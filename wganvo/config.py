@@ -166,7 +166,7 @@ class MirrorConfig:
 
 @dataclass(frozen=True)
 class FeaturesConfig:
-    features: Count = 2000  # SIFT features per native-resolution image, both cameras
+    features: Count = 2000  # SIFT features per native-resolution image (or window: data/keypoints.py), both cameras
     precise_upscale: bool = True  # OpenCV's unbiased upscale (data/features.py)
     workers: Workers = 0  # threads; 0 = one per core
 

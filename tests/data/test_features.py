@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 import pytest
 
 from tests.data.kitti_fixture import texture
@@ -146,6 +147,7 @@ def test_the_table_round_trips_losslessly(tmp_path, image):
     write_features(tmp_path / "f.arrow", **kw)
     table = open_features(tmp_path / "f.arrow", "04", "image_1")
     assert len(table) == 3 and table.image_size == (640, 240) and table.detect_options == kw["opts"]
+    assert table.window is None  # the whole image
     np.testing.assert_array_equal(table.seconds, [0.1, 0.2, 0.3])
     for k, f in enumerate(found):
         got = table.features(k)
@@ -167,6 +169,23 @@ def test_the_table_refuses_what_it_cannot_hold(tmp_path, image):
         open_features(tmp_path / "f.arrow", camera="image_0")
     with pytest.raises(DataError, match="holds sequence 04, expected 05"):
         open_features(tmp_path / "f.arrow", sequence="05")
+
+
+def test_the_table_keeps_its_window_and_refuses_the_older_format(tmp_path, image):
+    _, kw = _table(image)
+    write_features(tmp_path / "w.arrow", **{**kw, "window": ((96, 400), (0, 240))})
+    assert open_features(tmp_path / "w.arrow").window == ((96, 400), (0, 240))
+    batch = features_batch(**kw)
+    meta = {k.decode(): v for k, v in batch.schema.metadata.items()}
+    for changes, message in (
+        ({"format": b'"wganvo.features/1"'}, "an older format .* run features again"),
+        ({"window": b"[96, 400]"}, r"metadata window is \[96, 400\], expected null or"),
+    ):
+        old = batch.replace_schema_metadata({**meta, **changes})
+        with pa.OSFile(str(tmp_path / "old.arrow"), "wb") as sink, pa.ipc.new_file(sink, old.schema) as writer:
+            writer.write_batch(old)
+        with pytest.raises(DataError, match=message):
+            open_features(tmp_path / "old.arrow")
 
 
 def test_a_flipped_byte_is_named(tmp_path, image):

@@ -106,6 +106,59 @@ def test_the_features_stage_writes_one_table_per_camera(project):
     assert left.descriptors.dtype == np.uint8 and (left.seconds > 0).all()
 
 
+def test_the_features_stage_detects_in_windows_unless_the_sequence_is_a_fold(project):
+    """With --frames (as dvc.yaml runs it): a fold gets whole frames, the very features the baselines
+    would detect themselves; any other sequence triangulation's windows of the crop box."""
+    from wganvo.data.features import DetectOptions
+    from wganvo.data.keypoints import open_features
+    from wganvo.data.kitti import read_sequence
+    from wganvo.evaluation.baselines.sequence import detect_features
+
+    assert preprocess(project).exit_code == 0
+    cmd = ["features", "--raw", str(project / "raw"), "--sequence", "00", "--frames", str(project / "frames/00.arrow")]
+    result = run(project, *cmd, "--out", str(project / "features/fold"))  # 00 is PARAMS' fold
+    assert result.exit_code == 0, result.output
+    assert "(whole frames)" in " ".join(result.output.split())  # rich wraps the line
+    own = detect_features(read_sequence(project / "raw", "00", ("image_0", "image_1")), DetectOptions(1000))
+    for camera, found in (("image_0", own.left), ("image_1", own.right)):
+        table = open_features(project / f"features/fold/{camera}.arrow", "00", camera)
+        assert table.window is None and len(table) == len(found) == 3
+        for k, f in enumerate(found):
+            got = table.features(k)
+            np.testing.assert_array_equal(got.points, f.points)
+            np.testing.assert_array_equal(got.descriptors, f.descriptors)
+    other = PARAMS.replace("folds: ['00']", "folds: ['03']").replace("sequences: ['00']", "sequences: ['00', '03']")
+    (project / "params.yaml").write_text(other)
+    result = run(project, *cmd, "--out", str(project / "features/00"))
+    assert result.exit_code == 0, result.output
+    assert "image_0 x 352..896, image_1 x 208..896" in " ".join(
+        result.output.split()
+    )  # min_depth 3 m: 128.7 px of disparity
+    left = open_features(project / "features/00/image_0.arrow", "00", "image_0")
+    right = open_features(project / "features/00/image_1.arrow", "00", "image_1")
+    assert left.window == ((352, 896), (0, 376)) and right.window == ((208, 896), (0, 376))
+    result = run(project, *cmd, "--whole", "--out", str(project / "features/whole"))
+    assert result.exit_code == 0 and "(whole frames)" in " ".join(result.output.split())
+    result = run(  # triangulate reads the windows
+        project,
+        "triangulate",
+        "--raw",
+        str(project / "raw"),
+        "--sequence",
+        "00",
+        "--frames",
+        str(project / "frames/00.arrow"),
+        "--features",
+        str(project / "features/00"),
+        "--out",
+        str(project / "points/00.arrow"),
+        "--out-mirrored",
+        str(project / "points/00m.arrow"),
+    )
+    assert result.exit_code == 0, result.output
+    assert (open_points(project / "points/00.arrow").counts == 64).all()
+
+
 def test_the_features_stage_names_a_bad_png_and_writes_nothing(project):
     (project / "raw/sequences/00/image_1/000002.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
     assert_one_line_error(features(project), "image_1/000002.png: truncated PNG")

@@ -9,9 +9,24 @@ triangulation and the classical baselines, hold one row per frame:
     seconds      float64                                    the detection's time (the baselines' per-frame cost)
 
 and schema metadata (UTF-8 JSON values): `format`, `sequence`, `camera`, `image_size` [w, h], the
-detector settings (`features`, `precise_upscale`) and `checksum` (frames, offsets, points and
-descriptors). OpenCV's SIFT descriptors are float32 holding integers 0..255; `write_features` refuses
-any other value, so the uint8 column loses nothing. `open_features` maps the file (zero-copy).
+detector settings (`features`, `precise_upscale`), `window` (null: the whole image; or [[x0, x1], [y0,
+y1]], the part of the image SIFT ran on) and `checksum` (frames, offsets, points and descriptors).
+OpenCV's SIFT descriptors are float32 holding integers 0..255; `write_features` refuses any other
+value, so the uint8 column loses nothing. `open_features` maps the file (zero-copy).
+
+Two kinds of table, one rule for which a sequence gets (`sequence_windows`, the features stage):
+- whole frames, for a sequence something evaluates (a fold: the classical baselines run on whole
+  frames of both cameras, and read these bit for bit as when they detected SIFT themselves);
+- the triangulation windows (data/windows.py) for every other sequence: the crop box of its frames
+  table in the left image, that box widened toward smaller x by the largest disparity the depth range
+  allows in the right one, plus SIFT's margin. About 44 % and 54 % of a 1241-px-wide KITTI frame.
+Triangulation restricts either kind to the same regions (data/windows.py), so the two give the same
+candidates; they differ only where a window's detection does (the keypoint cap holds per window, and
+the odd large-scale keypoint at a window's edge). Why not windows everywhere and whole frames beside
+them for the folds (one kind of detection for every triangulated sequence)? Measured
+(bench/bench_features.py), a windowed stereo frame costs about 55 % of a whole one, so on the default
+run (11 sequences, 2 folds) that choice cuts the features CPU by about 27 %, this one by about 37 %.
+The price: changing `folds` reruns every sequence's features stage (the rule reads `folds`).
 """
 
 from __future__ import annotations
@@ -30,9 +45,10 @@ import pyarrow as pa
 
 from wganvo.config import FeaturesConfig, validate
 from wganvo.data.features import DESCRIPTOR_SIZE, DetectOptions, Features, detect
-from wganvo.data.frames import content_digest, open_ipc, primitive_array, primitive_view, verify_checksum
+from wganvo.data.frames import content_digest, open_frames, open_ipc, primitive_array, primitive_view, verify_checksum
 from wganvo.data.images import map_ordered, read_grey
 from wganvo.data.kitti import read_sequence
+from wganvo.data.windows import Window, stereo_windows
 from wganvo.errors import DataError
 from wganvo.fsutil import atomic_path, atomic_paths, check_output
 from wganvo.progress import ProgressFn
@@ -40,7 +56,7 @@ from wganvo.runtime import resolve_workers
 
 CAMERAS = ("image_0", "image_1")
 
-FORMAT = "wganvo.features/1"
+FORMAT = "wganvo.features/2"  # /2: the `window` metadata
 POINTS_TYPE = pa.list_(pa.list_(pa.float32(), 2))
 DESCRIPTORS_TYPE = pa.list_(pa.binary(DESCRIPTOR_SIZE))
 
@@ -63,6 +79,12 @@ class FeatureTable:
     def detect_options(self) -> DetectOptions:
         meta = self.metadata
         return DetectOptions(features=int(meta["features"]), precise_upscale=bool(meta["precise_upscale"]))
+
+    @property
+    def window(self) -> Window | None:
+        """The part of the image SIFT ran on, ((x0, x1), (y0, y1)); None: the whole image."""
+        w = self.metadata["window"]
+        return None if w is None else ((int(w[0][0]), int(w[0][1])), (int(w[1][0]), int(w[1][1])))
 
     @property
     def image_size(self) -> tuple[int, int]:
@@ -98,8 +120,10 @@ def features_batch(
     seconds: Sequence[float] | np.ndarray,
     image_size: tuple[int, int],
     opts: DetectOptions,
+    window: Window | None = None,
 ) -> pa.RecordBatch:
-    """A features table as one record batch: `features[k]` are frame k's."""
+    """A features table as one record batch: `features[k]` are frame k's, detected in `window` (None: the
+    whole image)."""
     n = len(features)
     if len(seconds) != n:
         raise ValueError(f"write_features: {len(seconds)} times for {n} frames")
@@ -121,6 +145,7 @@ def features_batch(
         "image_size": [int(image_size[0]), int(image_size[1])],
         "features": int(opts.features),
         "precise_upscale": bool(opts.precise_upscale),
+        "window": None if window is None else [[int(v) for v in window[0]], [int(v) for v in window[1]]],
         "checksum": content_digest(frames, offsets, points, descriptors),
     }
     offsets_arr = primitive_array(offsets, pa.int32())
@@ -143,10 +168,19 @@ def open_features(path: str | os.PathLike[str], sequence: str | None = None, cam
     """Open a features table (zero-copy); with `sequence` / `camera`, a DataError unless it holds those."""
     path = Path(path)
     batch, meta = open_ipc(path, "features")
-    keys = ("format", "sequence", "camera", "image_size", "features", "precise_upscale")
+    keys = ("format", "sequence", "camera", "image_size", "features", "precise_upscale", "window")
     missing = [k for k in keys if k not in meta]
+    if meta.get("format") == "wganvo.features/1":
+        raise DataError(f"{path}: a features table of an older format (no window): run features again")
     if missing or meta["format"] != FORMAT:
         raise DataError(f"{path}: not a wganvo features table (metadata lacks {', '.join(missing) or 'its format'})")
+    window = meta["window"]
+    if window is not None and not (
+        isinstance(window, list)
+        and len(window) == 2
+        and all(isinstance(s, list) and len(s) == 2 and all(type(v) is int for v in s) for s in window)
+    ):
+        raise DataError(f"{path}: metadata window is {window!r}, expected null or [[x0, x1], [y0, y1]]")
     expected = [
         ("frame", pa.int32()),
         ("points", POINTS_TYPE),
@@ -198,13 +232,17 @@ def detect_sequence(
     out: str | os.PathLike[str],
     cfg: FeaturesConfig,
     progress: ProgressFn | None = None,
+    windows: Mapping[str, Window] | None = None,
 ) -> dict[str, FeatureTable]:
     """SIFT on every left frame and every right frame of a raw sequence (the right camera may hold
-    fewer: frames 0..M-1); one table per camera under `out`. Frames run on a thread pool with
+    fewer: frames 0..M-1); one table per camera under `out`, of whole frames or, with `windows`
+    (camera -> window, `sequence_windows`), of those windows. Frames run on a thread pool with
     OpenCV's own pool at one thread, as in triangulation. Progress: one unit per image."""
     validate(cfg, "features")
     check_output(out, folder=True)
     seq = read_sequence(raw, sequence, cameras=CAMERAS)
+    if windows is not None and set(windows) != set(CAMERAS):
+        raise ValueError(f"detect_sequence: windows for {sorted(windows)}, expected {list(CAMERAS)}")
     opts = DetectOptions(features=cfg.features, precise_upscale=cfg.precise_upscale)
     counts = {"image_0": len(seq), "image_1": seq.stereo_frames}
     workers = max(1, resolve_workers(cfg.workers))
@@ -218,12 +256,13 @@ def detect_sequence(
             found: list[Features | None] = [None] * len(paths)
             sizes: list[tuple[int, int] | None] = [None] * len(paths)
             seconds = np.zeros(len(paths))
+            window = None if windows is None else windows[camera]
 
-            def one(k: int, paths=paths, found=found, sizes=sizes, seconds=seconds) -> None:
+            def one(k: int, paths=paths, found=found, sizes=sizes, seconds=seconds, window=window) -> None:
                 image = read_grey(paths[k])
                 sizes[k] = (image.shape[1], image.shape[0])
                 t0 = time.perf_counter()
-                found[k] = detect(image, opts)
+                found[k] = detect(image, opts, window)
                 seconds[k] = time.perf_counter() - t0
 
             map_ordered(one, len(paths), workers, progress)
@@ -236,7 +275,15 @@ def detect_sequence(
     finally:
         cv2.setNumThreads(threads)
     batches = [
-        features_batch(sequence=sequence, camera=camera, features=found, seconds=seconds, image_size=size, opts=opts)
+        features_batch(
+            sequence=sequence,
+            camera=camera,
+            features=found,
+            seconds=seconds,
+            image_size=size,
+            opts=opts,
+            window=None if windows is None else windows[camera],
+        )
         for camera, (found, seconds, size) in tables.items()
     ]
     Path(out).mkdir(parents=True, exist_ok=True)
@@ -244,3 +291,18 @@ def detect_sequence(
         for tmp, batch in zip(tmps, batches, strict=True):
             _write_batch(tmp, batch)
     return {camera: open_features(features_path(out, camera), sequence, camera) for camera in CAMERAS}
+
+
+def sequence_windows(
+    raw: str | os.PathLike[str], sequence: str, frames_path: str | os.PathLike[str], min_depth: float, max_dy: float
+) -> dict[str, Window]:
+    """The triangulation windows (data/windows.py) of a raw sequence's cameras: the crop box of its
+    frames table (`frames_path`), f b from its calib.txt, triangulation's `min_depth` and `max_dy`.
+    A sequence without right frames needs no right window: it gets the left one (no rows to fill)."""
+    seq = read_sequence(raw, sequence, cameras=CAMERAS)
+    table = open_frames(frames_path)
+    if table.sequence != sequence or table.mirrored:
+        raise DataError(f"{frames_path}: holds sequence {table.name}, expected {sequence}")
+    fb = seq.calib().stereo_scale("P0", "P1") if seq.stereo_frames else 0.0
+    left, right = stereo_windows(table.crop_box, table.native_size, fb, min_depth, max_dy)
+    return {"image_0": left, "image_1": right}

@@ -36,6 +36,7 @@ from wganvo.data.images import map_ordered
 from wganvo.data.keypoints import features_path, open_features
 from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
+from wganvo.data.windows import in_region, stereo_regions, stereo_windows
 from wganvo.errors import DataError
 from wganvo.fsutil import check_outputs
 from wganvo.geometry.mirror import mirror_points
@@ -94,21 +95,18 @@ def features_points(
     """
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
-    stereo_scale(P0, P1)  # refuses a pair that is not rectified
+    fb = stereo_scale(P0, P1)  # refuses a pair that is not rectified
     H, W = shape
     x0, y0, bw, bh = box if box is not None else (0, 0, W, H)
     uv_l, desc_l, uv_r = left.points, left.descriptors, right.points
-    # A left keypoint whose point can project into the box (within max_dy / 2 of it).
-    near = max_dy / 2 + 0.5
-    inside = (
-        (uv_l[:, 0] >= x0 - near)
-        & (uv_l[:, 0] < x0 + bw - 1 + near)
-        & (uv_l[:, 1] >= y0 - near)
-        & (uv_l[:, 1] < y0 + bh - 1 + near)
-    )
-    cand = np.flatnonzero(inside)
-    pairs = match_band(left.subset(cand), right, dataclasses.replace(TRIANGULATION, ratio=ratio), max_dy)
-    il, ir = cand[pairs[:, 0]], pairs[:, 1]
+    # The keypoints whose point can project into the box (data/windows.py): a left one within max_dy / 2
+    # of it, a right one in its rows and disparities; the same candidates from whole-frame and windowed tables.
+    region_l, region_r = stereo_regions((x0, y0, bw, bh), fb, min_depth, max_dy)
+    cand = np.flatnonzero(in_region(uv_l, region_l))
+    cand_r = np.flatnonzero(in_region(uv_r, region_r))
+    policy = dataclasses.replace(TRIANGULATION, ratio=ratio)
+    pairs = match_band(left.subset(cand), right.subset(cand_r), policy, max_dy)
+    il, ir = cand[pairs[:, 0]], cand_r[pairs[:, 1]]
     pl, pr = uv_l[il], uv_r[ir]
     if len(il):
         X = cv2.triangulatePoints(P0, P1, pl.T.astype(np.float64), pr.T.astype(np.float64))
@@ -136,6 +134,11 @@ def features_points(
         pick = np.sort(np.random.default_rng(seed).choice(len(il), size=max_points, replace=False))
         il, pl, pr, X = il[pick], pl[pick], pr[pick], X[pick]
     return StereoPoints(points=X, left=pl, right=pr, descriptors=desc_l[il])
+
+
+def _fmt(window: tuple[tuple[int, int], tuple[int, int]]) -> str:
+    (a, b), (c, d) = window
+    return f"x {a}..{b}, y {c}..{d}"
 
 
 def triangulate_stereo(left: np.ndarray, right: np.ndarray, P0: np.ndarray, P1: np.ndarray, **opts) -> np.ndarray:
@@ -183,10 +186,19 @@ def triangulate_sequence(
                 f"{feats.path}: images of {feats.image_size[0]}x{feats.image_size[1]}, but the sequence's frames "
                 f"are {native[0]}x{native[1]} ({frames_path})"
             )
+    fb = 0.0
     if stereo:
         calib = seq.calib()
         P0, P1 = calib["P0"], calib["P1"]
-        calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
+        fb = calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
+    # A windowed table must hold the windows these inputs need (whole-frame tables hold everything).
+    need = stereo_windows(table.crop_box, native, fb, cfg.min_depth, cfg.max_dy)
+    for feats, window in zip((lefts, rights), need, strict=True):
+        if len(feats) and feats.window is not None and feats.window != window:
+            raise DataError(
+                f"{feats.path}: detected in the window {_fmt(feats.window)}, but triangulation needs {_fmt(window)} "
+                f"(crop box of {frames_path}, calib.txt, min_depth, max_dy): run features again"
+            )
     opts: dict[str, Any] = dict(
         ratio=cfg.ratio,
         max_dy=cfg.max_dy,

@@ -95,6 +95,12 @@ def read_features(
         table = open_features(features_path(folder, camera), sequence.id, camera)
         if len(table) != n:
             raise DataError(f"{table.path}: {len(table)} frames but {n} in {sequence.path} (run features again)")
+        if table.window is not None:  # triangulation's windows (data/keypoints.py): the VOs see whole frames
+            (a, b), (c, d) = table.window
+            raise DataError(
+                f"{table.path}: detected in x {a}..{b}, y {c}..{d} only (triangulation's window); the baselines "
+                f"need whole frames: list {sequence.id} in folds, or run `wganvo features` without --frames"
+            )
         feats = []
         for k in range(n):
             feats.append(table.features(k))
