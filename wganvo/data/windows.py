@@ -36,9 +36,7 @@ SIFT_MARGIN = 16  # px around a region (SIFT's border exclusion and descriptor s
 ALIGN = 16  # px: window starts on the whole image's grid down to octave 5 (16 px steps)
 
 
-def stereo_regions(
-    box: tuple[int, int, int, int], fb: float, min_depth: float, max_dy: float
-) -> tuple[Region, Region]:
+def stereo_regions(box: tuple[int, int, int, int], fb: float, min_depth: float, max_dy: float) -> tuple[Region, Region]:
     """(left, right) regions of the keypoints triangulation can use (module docstring).
 
     box (x0, y0, w, h): the crop box in the native image; fb: f * baseline (px m); min_depth (m) > 0."""
