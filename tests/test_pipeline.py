@@ -283,12 +283,14 @@ def test_an_evaluate_param_reruns_only_evaluations(project):
     changed = sorted(_changed(dvc(project, "status").stdout))
     assert changed == sorted(f"finetune@{f}-simultaneous_L_beta-0" for f in FOLDS), changed
     set_params(project / "params.yaml", {"finetune.iterations.simultaneous_L_beta": 4})
-    # and adding a fold touches nothing of the existing folds
+    # and adding a fold touches nothing of the existing folds' training and evaluation; every features
+    # stage reads `folds` (a fold's tables are whole frames, the others' triangulation's windows:
+    # data/keypoints.py), so each is listed and re-detects
     set_params(project / "params.yaml", {"evaluate.warmup": 1, "folds": ["03", "07", "00"]})
     status = dvc(project, "status").stdout
     changed = _changed(status)
     assert changed, status
-    assert all("@00" in s or s == "report" for s in changed), status
+    assert all("@00" in s or s == "report" or s.startswith("features@") for s in changed), status
     set_params(project / "params.yaml", {"folds": list(FOLDS)})
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
 

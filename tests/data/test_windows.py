@@ -30,9 +30,9 @@ def test_the_windows_of_the_default_crop():
     # toward smaller x by f b / min_depth (+ 1 px), the rows by max_dy
     np.testing.assert_allclose(right, (369.0 - FB / 3.0 - 1.0, 870.0, -2.0, 376.0))
     # + SIFT's 16 px margin, on the 16 px grid, clipped to the image
-    assert stereo_windows(BOX, SIZE, FB, 3.0, 1.0) == (((352, 896), (0, 376)), ((208, 896), (0, 376)))
-    assert stereo_windows(BOX, SIZE, FB, 1.0, 1.0)[1] == ((0, 896), (0, 376))  # nearer: wider, not past x = 0
-    assert stereo_windows(BOX, SIZE, 0.0, 3.0, 1.0)[1] == ((352, 896), (0, 376))  # no right camera: no disparity
+    assert stereo_windows(BOX, SIZE, FB, 3.0, 1.0) == (((352, 886), (0, 376)), ((208, 886), (0, 376)))
+    assert stereo_windows(BOX, SIZE, FB, 1.0, 1.0)[1] == ((0, 886), (0, 376))  # nearer: wider, not past x = 0
+    assert stereo_windows(BOX, SIZE, 0.0, 3.0, 1.0)[1] == ((352, 886), (0, 376))  # no right camera: no disparity
     with pytest.raises(ValueError, match="min_depth 0"):
         stereo_regions(BOX, FB, 0.0, 1.0)
 
@@ -126,7 +126,7 @@ def test_triangulation_from_the_windows_finds_the_whole_frames_points(near_plane
 def test_triangulation_refuses_windows_for_other_params(near_plane):
     root, _ = near_plane
     cfg = TriangulateConfig(min_depth=2.0, workers=1)  # the windows were cut for 3 m
-    with pytest.raises(DataError, match=r"image_1.arrow: detected in the window x 208..896, .* run features again"):
+    with pytest.raises(DataError, match=r"image_1.arrow: detected in the window x 208..886, .* run features again"):
         _triangulate(root, "windows", "p_refused", cfg)
     assert not (root / "p_refused.arrow").exists()
     _triangulate(root, "whole", "p_any", dataclasses.replace(cfg))  # whole frames hold every window
@@ -139,5 +139,5 @@ def test_the_baselines_refuse_windowed_tables(near_plane):
     root, _ = near_plane
     seq = read_sequence(root / "raw", "00", ("image_0", "image_1"))
     assert len(read_features(root / "whole", seq).left) == 2
-    with pytest.raises(DataError, match=r"image_0.arrow: detected in x 352..896, y 0..376 only .* list 00 in folds"):
+    with pytest.raises(DataError, match=r"image_0.arrow: detected in x 352..886, y 0..376 only .* list 00 in folds"):
         read_features(root / "windows", seq)

@@ -131,12 +131,12 @@ def test_the_features_stage_detects_in_windows_unless_the_sequence_is_a_fold(pro
     (project / "params.yaml").write_text(other)
     result = run(project, *cmd, "--out", str(project / "features/00"))
     assert result.exit_code == 0, result.output
-    assert "image_0 x 352..896, image_1 x 208..896" in " ".join(
+    assert "image_0 x 352..886, image_1 x 208..886" in " ".join(
         result.output.split()
     )  # min_depth 3 m: 128.7 px of disparity
     left = open_features(project / "features/00/image_0.arrow", "00", "image_0")
     right = open_features(project / "features/00/image_1.arrow", "00", "image_1")
-    assert left.window == ((352, 896), (0, 376)) and right.window == ((208, 896), (0, 376))
+    assert left.window == ((352, 886), (0, 376)) and right.window == ((208, 886), (0, 376))
     result = run(project, *cmd, "--whole", "--out", str(project / "features/whole"))
     assert result.exit_code == 0 and "(whole frames)" in " ".join(result.output.split())
     result = run(  # triangulate reads the windows

@@ -1,7 +1,8 @@
 """Stereo triangulation: 3-D points per frame from the rectified stereo pair (for L_p, paper eq. 7-9).
 
 For each frame, at native resolution: the SIFT keypoints of the left and right images (detected once
-per frame by the features stage, data/keypoints.py); each left keypoint that can project into the
+per frame by the features stage, data/keypoints.py: whole frames, or only the windows data/windows.py
+gives; both kinds restricted to the same regions here); each left keypoint that can project into the
 crop box is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
 positive disparity) with the `TRIANGULATION` policy of data/features.py: Lowe's ratio test inside
 the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
@@ -15,7 +16,10 @@ Points are in camera-0 coordinates (the frame of P0 = K [I | 0]), metres. The mi
 the same points with x -> -x (geometry/mirror.py), as the flipped frames see them. A frame without
 its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 of 300) has no points.
 The depth range is applied to the triangulated points, not to the band: a true partner can lie
-outside it, and the ratio test must see it there.
+outside it, and the ratio test must see it there. The one exception is the right region's edge
+(data/windows.py): right keypoints left of the box by more than f b / min_depth + 1 px are not
+candidates, the price of detecting only in the windows (a left keypoint near the box's left edge
+cannot see a partner nearer than min_depth).
 """
 
 from __future__ import annotations

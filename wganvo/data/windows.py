@@ -16,13 +16,14 @@ reads, so a whole-frame table and a windowed one give the same candidates.
 
 A detection window (`stereo_windows`) is a region widened by `SIFT_MARGIN` px on every side (SIFT
 drops keypoints within 5 px of the border in every octave's pixels, and a keypoint's orientation and
-descriptor see a neighbourhood several times its scale), its start rounded down and its end up to a
-multiple of `ALIGN` px, clipped to the image. The aligned start keeps the window's scale-space grid on
-the whole image's (each octave keeps every second pixel of the one below): inside a region, windowed
-detection finds the whole image's keypoints at the same positions with the same descriptors, bar
-the odd large-scale one and the cap (`DetectOptions.features` holds per window). Measured on
-rendered and real KITTI frames, uncapped: 97.6-99.3 % of the keypoints inside the left region found
-identically with 16 px margins aligned to 16 px, 91-97 % unaligned.
+descriptor see a neighbourhood several times its scale), its start rounded down to a multiple of
+`ALIGN` px (its end up to a whole pixel), clipped to the image. The aligned start keeps the window's
+scale-space grid on the whole image's (each octave keeps every second pixel of the one below): inside
+a region, windowed detection finds the whole image's keypoints at the same positions (to float32
+rounding: the window's offset is added after detection) with the same descriptors, bar the odd
+large-scale one and the cap (`DetectOptions.features` holds per window). Measured uncapped on two
+rendered frames and one real KITTI 00 frame: 98.1-99.6 % of the whole image's keypoints inside a
+region found so (tests/data/test_windows.py pins > 97 %); 82-90 % with the same margin unaligned.
 """
 
 from __future__ import annotations
@@ -57,8 +58,8 @@ def region_window(region: Region, image_size: tuple[int, int]) -> Window:
     W, H = image_size
 
     def span(lo: float, hi: float, n: int) -> tuple[int, int]:
-        a = math.floor((lo - SIFT_MARGIN) / ALIGN) * ALIGN
-        b = math.ceil((hi + SIFT_MARGIN) / ALIGN) * ALIGN
+        a = math.floor((lo - SIFT_MARGIN) / ALIGN) * ALIGN  # the start sets the grid; the end need not
+        b = math.ceil(hi + SIFT_MARGIN)
         return max(0, min(a, n)), max(0, min(b, n))
 
     return span(x_lo, x_hi, W), span(y_lo, y_hi, H)
