@@ -19,14 +19,19 @@ Two kinds of table, one rule for which a sequence gets (`sequence_windows`, the 
   frames of both cameras, and read these bit for bit as when they detected SIFT themselves);
 - the triangulation windows (data/windows.py) for every other sequence: the crop box of its frames
   table in the left image, that box widened toward smaller x by the largest disparity the depth range
-  allows in the right one, plus SIFT's margin. About 44 % and 54 % of a 1241-px-wide KITTI frame.
+  allows in the right one, plus SIFT's margin: 534 and 678 of a KITTI frame's 1241 columns.
 Triangulation restricts either kind to the same regions (data/windows.py), so the two give the same
-candidates; they differ only where a window's detection does (the keypoint cap holds per window, and
-the odd large-scale keypoint at a window's edge). Why not windows everywhere and whole frames beside
-them for the folds (one kind of detection for every triangulated sequence)? Measured
-(bench/bench_features.py), a windowed stereo frame costs about 55 % of a whole one, so on the default
-run (11 sequences, 2 folds) that choice cuts the features CPU by about 27 %, this one by about 37 %.
-The price: changing `folds` reruns every sequence's features stage (the rule reads `folds`).
+candidates; they differ where a window's detection does: the keypoint cap holds per window, so where
+it binds on a whole frame a window keeps more keypoints in the crop (triangulated points a frame
+before the max_points cap, median, whole frames -> windows: 343 -> 402 on rendered 00, 314 -> 350 on
+03, 152 -> 152 on 01; 98-99 % of the whole frames' points found from the windows, within 1 mm).
+Why not windows for every sequence and whole frames beside them for the folds (one kind of detection
+for every triangulated sequence)? Measured (bench/bench_features.py, 3 rendered sequences), a
+windowed image costs 49-59 % of a whole one's CPU, so on the default run (11 sequences, 2 folds) that
+choice cuts the features CPU by 27 %, this one by 37 %; with every sequence a fold (the paper's
+leave-one-out) that choice costs 1.5x today's, this one the same. The price: every features stage
+reads `folds`, so changing the folds re-detects every sequence (and reruns the old folds' baselines:
+their tables' detection times change).
 """
 
 from __future__ import annotations
