@@ -30,6 +30,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 Region = tuple[float, float, float, float]  # x_lo, x_hi, y_lo, y_hi: x_lo <= x < x_hi, y_lo <= y < y_hi
 Window = tuple[tuple[int, int], tuple[int, int]]  # ((x0, x1), (y0, y1)), as data/features.py `detect` takes it
 
@@ -73,7 +75,7 @@ def stereo_windows(
     return region_window(left, image_size), region_window(right, image_size)
 
 
-def in_region(points, region: Region):
+def in_region(points: np.ndarray, region: Region) -> np.ndarray:
     """(n,) bool: which of the (n, 2) pixel positions (x, y) lie inside the region."""
     x_lo, x_hi, y_lo, y_hi = region
     x, y = points[:, 0], points[:, 1]
