@@ -23,12 +23,14 @@ Two kinds of table, one rule for which a sequence gets (`sequence_windows`, the 
 Triangulation restricts either kind to the same regions (data/windows.py), so the two give the same
 candidates; they differ where a window's detection does: the keypoint cap holds per window, so where
 it binds on a whole frame a window keeps more keypoints in the crop (triangulated points a frame
-before the max_points cap, median, whole frames -> windows: 343 -> 402 on rendered 00, 314 -> 350 on
-03, 152 -> 152 on 01; 98-99 % of the whole frames' points found from the windows, within 1 mm).
+before the max_points cap, median, whole frames -> windows: 343 -> 402 on rendered 00, 314 -> 349 on
+03, 152 -> 152 on 01; 97.7-98.8 % of the whole frames' points found from the windows, within 1 mm;
+with the cap of 256, the fewest a frame on 03: 134 -> 238).
 Why not windows for every sequence and whole frames beside them for the folds (one kind of detection
-for every triangulated sequence)? Measured (bench/bench_features.py, 3 rendered sequences), a
-windowed image costs 49-59 % of a whole one's CPU, so on the default run (11 sequences, 2 folds) that
-choice cuts the features CPU by 27 %, this one by 37 %; with every sequence a fold (the paper's
+for every triangulated sequence)? Measured (bench/bench_features.py, 3 rendered sequences, two runs
+on a loaded machine), a windowed image costs 42-59 % of a whole one's CPU, so on the default run (11
+sequences, 2 folds) that choice cuts the features CPU by 27-32 %, this one by 37-41 %; with every
+sequence a fold (the paper's
 leave-one-out) that choice costs 1.5x today's, this one the same. The price: every features stage
 reads `folds`, so changing the folds re-detects every sequence (and reruns the old folds' baselines:
 their tables' detection times change).
