@@ -30,10 +30,10 @@ Why not windows for every sequence and whole frames beside them for the folds (o
 for every triangulated sequence)? Measured (bench/bench_features.py, 3 rendered sequences, two runs
 on a loaded machine), a windowed image costs 42-59 % of a whole one's CPU, so on the default run (11
 sequences, 2 folds) that choice cuts the features CPU by 27-32 %, this one by 37-41 %; with every
-sequence a fold (the paper's
-leave-one-out) that choice costs 1.5x today's, this one the same. The price: every features stage
-reads `folds`, so changing the folds re-detects every sequence (and reruns the old folds' baselines:
-their tables' detection times change).
+sequence a fold (the paper's leave-one-out) that choice costs 1.5x today's, this one the same. The
+price: every features stage reads `folds`, so changing the folds re-detects (and re-triangulates)
+every sequence and reruns the old folds' baselines (their tables' detection times change); trained
+models and their evaluations stay (the points come out the same).
 """
 
 from __future__ import annotations
