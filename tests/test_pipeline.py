@@ -8,7 +8,7 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
    and finetune run, each with t_rel and r_rel and its trajectory artifact;
 4. changing an evaluate param reruns only the evaluations and the report, never the training;
    changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
-   the report);
+   the report, and every features stage: a fold's tables are whole frames);
 5. `dvc exp run -S key=value` lands in the same MLflow store;
 6. a second training seed runs only its own stages (and the report), through `wganvo repro --jobs 2`
    (stages side by side), and the MLflow runs table groups the evaluations by fold and method with
