@@ -43,8 +43,8 @@ def stereo_regions(box: tuple[int, int, int, int], fb: float, min_depth: float, 
     """(left, right) regions of the keypoints triangulation can use (module docstring).
 
     box (x0, y0, w, h): the crop box in the native image; fb: f * baseline (px m); min_depth (m) > 0."""
-    if min_depth <= 0 or fb < 0 or max_dy < 0:
-        raise ValueError(f"stereo_regions: min_depth {min_depth} must be > 0, fb {fb} and max_dy {max_dy} >= 0")
+    if not (min_depth > 0 and fb >= 0 and max_dy >= 0 and math.isfinite(fb) and math.isfinite(max_dy)):
+        raise ValueError(f"stereo_regions: min_depth {min_depth} must be > 0, fb {fb} and max_dy {max_dy} finite >= 0")
     x0, y0, w, h = box
     near = max_dy / 2 + 0.5
     left = (x0 - near, x0 + w - 1 + near, y0 - near, y0 + h - 1 + near)
