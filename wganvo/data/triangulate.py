@@ -18,8 +18,11 @@ its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 o
 The depth range is applied to the triangulated points, not to the band: a true partner can lie
 outside it, and the ratio test must see it there. The one exception is the right region's edge
 (data/windows.py): right keypoints left of the box by more than f b / min_depth + 1 px are not
-candidates, the price of detecting only in the windows (a left keypoint near the box's left edge
-cannot see a partner nearer than min_depth).
+candidates, the price of detecting only in the windows. A left keypoint near the box's left edge so
+sees fewer candidates: a partner alone there is dropped as lone where the whole row held a second
+(real KITTI 00 frames 6, 10, 14: 269, 300, 350 points before the max_points cap, against 280, 308,
+360 with every right keypoint of the row; the ground-truth check of tests/data/test_real_kitti.py
+alike).
 """
 
 from __future__ import annotations
