@@ -171,10 +171,8 @@ def test_stereo_points_land_on_the_next_frames_matches_under_the_ground_truth(re
         if i >= 20:
             # under a pixel; far for the identity and for the pose the other way round (T_i_j for T_j_i)
             assert gt < 1.0 and ident > max(3.0, 3 * gt) and rev > max(3.0, 3 * gt), (i, gt, ident, rev)
-        else:  # the car creeps at first (identity errors of 3.6-7 px), and the ground truth is less precise
-            # (frame 6: identity 1.54 px above the ground truth's error with the whole right image's
-            # keypoints, 1.31 with those of triangulation's right region: the seeded subset draws others)
-            assert gt < 2.5 and ident > gt + 1.2 and rev > gt + 1.5, (i, gt, ident, rev)
+        else:  # the car creeps at first (identity errors of 4-7 px), and the ground truth is less precise
+            assert gt < 2.5 and ident > gt + 1.5 and rev > gt + 1.5, (i, gt, ident, rev)
 
 
 def test_the_mirrored_tables_fit_the_flipped_images(real00):

@@ -20,9 +20,10 @@ Two kinds of table, one rule for which a sequence gets (`sequence_windows`, the 
 - the triangulation windows (data/windows.py) for every other sequence: the crop box of its frames
   table in the left image, that box widened toward smaller x by the largest disparity the depth range
   allows in the right one, plus SIFT's margin: 534 and 678 of a KITTI frame's 1241 columns.
-Triangulation restricts either kind to the same regions (data/windows.py), so the two give the same
-candidates; they differ where a window's detection does: the keypoint cap holds per window, so where
-it binds on a whole frame a window keeps more keypoints in the crop (triangulated points a frame
+Triangulation reads a whole-frame table as before the windows, a windowed one with the right
+keypoints of its region only (data/triangulate.py); the two differ there and where a window's
+detection does: the keypoint cap holds per window, so where it binds on a whole frame a window keeps
+more keypoints in the crop (triangulated points a frame
 before the max_points cap, median, whole frames -> windows: 343 -> 402 on rendered 00, 314 -> 349 on
 03, 152 -> 152 on 01; 97.7-98.8 % of the whole frames' points found from the windows, within 1 mm;
 with the cap of 256, the fewest a frame on 03: 134 -> 238).

@@ -2,10 +2,9 @@
 
 For each frame, at native resolution: the SIFT keypoints of the left and right images (detected once
 per frame by the features stage, data/keypoints.py: whole frames, or only the windows data/windows.py
-gives; both kinds restricted to the same regions here); each left keypoint that can project into the
-crop box is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
-positive disparity) with the `TRIANGULATION` policy of data/features.py: Lowe's ratio test inside
-the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
+gives); each left keypoint that can project into the crop box is matched only against the right
+keypoints of its rectified row band (|dy| <= `max_dy`, positive disparity) with the `TRIANGULATION`
+policy of data/features.py: Lowe's ratio test inside the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
 whole image, so the ratio test alone passes more wrong matches whose true partner went undetected);
 then linear triangulation with `cv2.triangulatePoints` and the projection matrices P0, P1 of
 calib.txt, a depth range, and, given the crop box, only points that project inside it (those the
@@ -16,13 +15,13 @@ Points are in camera-0 coordinates (the frame of P0 = K [I | 0]), metres. The mi
 the same points with x -> -x (geometry/mirror.py), as the flipped frames see them. A frame without
 its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 of 300) has no points.
 The depth range is applied to the triangulated points, not to the band: a true partner can lie
-outside it, and the ratio test must see it there. The one exception is the right region's edge
-(data/windows.py): right keypoints left of the box by more than f b / min_depth + 1 px are not
-candidates, the price of detecting only in the windows. A left keypoint near the box's left edge so
-sees fewer candidates: a partner alone there is dropped as lone where the whole row held a second
-(real KITTI 00 frames 6, 10, 14: 269, 300, 350 points before the max_points cap, against 280, 308,
-360 with every right keypoint of the row; the ground-truth check of tests/data/test_real_kitti.py
-alike).
+outside it, and the ratio test must see it there. The one exception is a windowed right table
+(data/windows.py): right keypoints left of the box by more than f b / min_depth + 1 px were never
+detected, so only its region's keypoints are candidates (and a whole-frame table's are all, as
+before the windows). A left keypoint near the box's left edge so sees fewer candidates there: a
+partner alone in the window is dropped as lone where the whole row held a second (real KITTI 00
+frames 6, 10, 14, restricted to the region: 269, 300, 350 points before the max_points cap, against
+280, 308, 360 with every right keypoint of the row).
 """
 
 from __future__ import annotations
@@ -93,12 +92,15 @@ def features_points(
     box: tuple[int, int, int, int] | None = None,
     max_points: int | None = None,
     seed: int | Sequence[int] = 0,
+    windowed: bool = False,
 ) -> StereoPoints:
     """Triangulate the keypoints of a rectified stereo pair of images of `shape` (H, W) with its 3x4
     projections P0 (left), P1.
 
     box (x0, y0, w, h): keep only points that project inside it (with P0); None keeps every point.
     max_points: keep a seeded random subset of at most this many (None keeps all).
+    windowed: the right keypoints come from triangulation's window (data/windows.py): only those of
+    its region are candidates (False: every right keypoint of the row band, as on a whole image).
     """
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
@@ -106,11 +108,11 @@ def features_points(
     H, W = shape
     x0, y0, bw, bh = box if box is not None else (0, 0, W, H)
     uv_l, desc_l, uv_r = left.points, left.descriptors, right.points
-    # The keypoints whose point can project into the box (data/windows.py): a left one within max_dy / 2
-    # of it, a right one in its rows and disparities; the same candidates from whole-frame and windowed tables.
+    # The left keypoints whose point can project into the box (data/windows.py: within max_dy / 2 of
+    # it); from a window, the right ones of its region only (a window's edge cuts what lies beyond).
     region_l, region_r = stereo_regions((x0, y0, bw, bh), fb, min_depth, max_dy)
     cand = np.flatnonzero(in_region(uv_l, region_l))
-    cand_r = np.flatnonzero(in_region(uv_r, region_r))
+    cand_r = np.flatnonzero(in_region(uv_r, region_r)) if windowed else np.arange(len(uv_r))
     policy = dataclasses.replace(TRIANGULATION, ratio=ratio)
     pairs = match_band(left.subset(cand), right.subset(cand_r), policy, max_dy)
     il, ir = cand[pairs[:, 0]], cand_r[pairs[:, 1]]
@@ -206,6 +208,7 @@ def triangulate_sequence(
                 f"{feats.path}: detected in the window {_fmt(feats.window)}, but triangulation needs {_fmt(window)} "
                 f"(crop box of {frames_path}, calib.txt, min_depth, max_dy): run features again"
             )
+    windowed = rights.window is not None
     opts: dict[str, Any] = dict(
         ratio=cfg.ratio,
         max_dy=cfg.max_dy,
@@ -219,7 +222,9 @@ def triangulate_sequence(
 
     def one(k: int) -> None:
         seed = (cfg.seed, int(table.frames[k]))
-        pts = features_points(lefts.features(k), rights.features(k), shape, P0, P1, seed=seed, **opts).points
+        pts = features_points(
+            lefts.features(k), rights.features(k), shape, P0, P1, seed=seed, windowed=windowed, **opts
+        ).points
         results[k] = pts.astype(np.float32)
 
     # Matching is numpy (it releases the GIL in its large operations): a small pool still helps.

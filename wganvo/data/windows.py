@@ -11,8 +11,8 @@ lies on its rectified row band (|dy| <= max_dy) at a positive disparity of at mo
     right  x in [x0 - near - f b / min_depth - 1, x0 + w - 1 + near) y in the left rows widened by max_dy
 
 (`stereo_regions`; the right region is the left box widened toward smaller x by the largest
-disparity). Triangulation restricts both cameras' keypoints to these regions whichever table it
-reads, so a whole-frame table and a windowed one give the same candidates.
+disparity). Triangulation takes the left keypoints of the left region from any table, and from a
+windowed right table the keypoints of the right region only (data/triangulate.py).
 
 A detection window (`stereo_windows`) is a region widened by `SIFT_MARGIN` px on every side (SIFT
 drops keypoints within 5 px of the border in every octave's pixels, and a keypoint's orientation and
