@@ -4,8 +4,9 @@ For each frame, at native resolution: the SIFT keypoints of the left and right i
 per frame by the features stage, data/keypoints.py: whole frames, or only the windows data/windows.py
 gives); each left keypoint that can project into the crop box is matched only against the right
 keypoints of its rectified row band (|dy| <= `max_dy`, positive disparity) with the `TRIANGULATION`
-policy of data/features.py: Lowe's ratio test inside the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
-whole image, so the ratio test alone passes more wrong matches whose true partner went undetected);
+policy of data/features.py: Lowe's ratio test inside the band, lone candidates dropped, a mutual-best
+check (a band holds fewer distractors than the whole image, so the ratio test alone passes more wrong
+matches whose true partner went undetected);
 then linear triangulation with `cv2.triangulatePoints` and the projection matrices P0, P1 of
 calib.txt, a depth range, and, given the crop box, only points that project inside it (those the
 128x96 frames see). At most `max_points` are kept, a seeded random subset of the points sorted by
