@@ -23,13 +23,13 @@ Two kinds of table, one rule for which a sequence gets (`sequence_windows`, the 
 Triangulation reads a whole-frame table as before the windows, a windowed one with the right
 keypoints of its region only (data/triangulate.py); the two differ there and where a window's
 detection does: the keypoint cap holds per window, so where it binds on a whole frame a window keeps
-more keypoints in the crop (triangulated points a frame
-before the max_points cap, median, whole frames -> windows: 343 -> 402 on rendered 00, 314 -> 349 on
-03, 152 -> 152 on 01; 97.7-98.8 % of the whole frames' points found from the windows, within 1 mm;
-with the cap of 256, the fewest a frame on 03: 134 -> 238).
+more keypoints in the crop. Triangulated points a frame before the max_points cap (median), whole
+frames -> windows, bench/bench_features.py on rendered frames: 312 -> 472 on 00's first 12 frames
+(the cap binds there), 310 -> 320 on 03's; 95-97 % of the whole frames' points found from the
+windows (within 1 mm); with the cap of 256 every frame of those keeps 256.
 Why not windows for every sequence and whole frames beside them for the folds (one kind of detection
-for every triangulated sequence)? Measured (bench/bench_features.py, 3 rendered sequences, two runs
-on a loaded machine), a windowed image costs 42-59 % of a whole one's CPU, so on the default run (11
+for every triangulated sequence)? Measured (bench/bench_features.py, rendered sequences, three runs
+on a loaded machine), a windowed image costs 42-60 % of a whole one's CPU, so on the default run (11
 sequences, 2 folds) that choice cuts the features CPU by 27-32 %, this one by 37-41 %; with every
 sequence a fold (the paper's leave-one-out) that choice costs 1.5x today's, this one the same. The
 price: every features stage reads `folds`, so changing the folds re-detects (and re-triangulates)
