@@ -24,9 +24,10 @@ Triangulation reads a whole-frame table as before the windows, a windowed one wi
 keypoints of its region only (data/triangulate.py); the two differ there and where a window's
 detection does: the keypoint cap holds per window, so where it binds on a whole frame a window keeps
 more keypoints in the crop. Triangulated points a frame before the max_points cap (median), whole
-frames -> windows, bench/bench_features.py on rendered frames: 312 -> 472 on 00's first 12 frames
-(the cap binds there), 310 -> 320 on 03's; 95-97 % of the whole frames' points found from the
-windows (within 1 mm); with the cap of 256 every frame of those keeps 256.
+frames -> windows, bench/bench_features.py on rendered frames: 354 -> 402 on 00 (40 frames), 156 ->
+152 on 01 (the motorway: the fewest a frame, capped, 103 -> 97), 310 -> 320 on 03 (12 frames);
+94.5-97 % of the whole frames' points found from the windows (within 1 mm); the cap of 256 binds on
+every frame of 00 and 03 either way.
 Why not windows for every sequence and whole frames beside them for the folds (one kind of detection
 for every triangulated sequence)? Measured (bench/bench_features.py, rendered sequences, three runs
 on a loaded machine), a windowed image costs 42-60 % of a whole one's CPU, so on the default run (11
