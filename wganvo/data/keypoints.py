@@ -25,13 +25,13 @@ keypoints of its region only (data/triangulate.py); the two differ there and whe
 detection does: the keypoint cap holds per window, so where it binds on a whole frame a window keeps
 more keypoints in the crop. Triangulated points a frame before the max_points cap (median), whole
 frames -> windows, bench/bench_features.py on rendered frames: 354 -> 402 on 00 (40 frames), 156 ->
-152 on 01 (the motorway: the fewest a frame, capped, 103 -> 97), 310 -> 320 on 03 (12 frames);
-94.5-97 % of the whole frames' points found from the windows (within 1 mm); the cap of 256 binds on
-every frame of 00 and 03 either way.
+152 on 01 (the motorway: the fewest a frame, capped, 103 -> 97), 332 -> 349 on 03 (the fewest a
+frame, capped at 256: 145 -> 238); 94.5-95.5 % of the whole frames' points found from the windows
+(within 1 mm).
 Why not windows for every sequence and whole frames beside them for the folds (one kind of detection
 for every triangulated sequence)? Measured (bench/bench_features.py, rendered sequences, three runs
 on a loaded machine), a windowed image costs 42-60 % of a whole one's CPU, so on the default run (11
-sequences, 2 folds) that choice cuts the features CPU by 27-32 %, this one by 37-41 %; with every
+sequences, 2 folds) that choice cuts the features CPU by 27-33 %, this one by 37-42 %; with every
 sequence a fold (the paper's leave-one-out) that choice costs 1.5x today's, this one the same. The
 price: every features stage reads `folds`, so changing the folds re-detects (and re-triangulates)
 every sequence and reruns the old folds' baselines (their tables' detection times change); trained
