@@ -8,7 +8,7 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
    and finetune run, each with t_rel and r_rel and its trajectory artifact;
 4. changing an evaluate param reruns only the evaluations and the report, never the training;
    changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
-   the report);
+   the report, and every features stage: a fold's tables are whole frames);
 5. `dvc exp run -S key=value` lands in the same MLflow store;
 6. a second training seed runs only its own stages (and the report), through `wganvo repro --jobs 2`
    (stages side by side), and the MLflow runs table groups the evaluations by fold and method with
@@ -292,12 +292,14 @@ def test_an_evaluate_param_reruns_only_evaluations(project):
     changed = sorted(_changed(dvc(project, "status").stdout))
     assert changed == sorted(f"finetune@{f}-simultaneous_L_beta-0" for f in FOLDS), changed
     set_params(project / "params.yaml", {"finetune.iterations.simultaneous_L_beta": 4})
-    # and adding a fold touches nothing of the existing folds
+    # and adding a fold touches nothing of the existing folds' training and evaluation; every features
+    # stage reads `folds` (a fold's tables are whole frames, the others' triangulation's windows:
+    # data/keypoints.py), so each is listed and re-detects
     set_params(project / "params.yaml", {"evaluate.warmup": 1, "folds": ["03", "07", "00"]})
     status = dvc(project, "status").stdout
     changed = _changed(status)
     assert changed, status
-    assert all("@00" in s or s == "report" for s in changed), status
+    assert all("@00" in s or s == "report" or s.startswith("features@") for s in changed), status
     set_params(project / "params.yaml", {"folds": list(FOLDS)})
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
 

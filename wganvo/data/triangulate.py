@@ -1,11 +1,12 @@
 """Stereo triangulation: 3-D points per frame from the rectified stereo pair (for L_p, paper eq. 7-9).
 
 For each frame, at native resolution: the SIFT keypoints of the left and right images (detected once
-per frame by the features stage, data/keypoints.py); each left keypoint that can project into the
-crop box is matched only against the right keypoints of its rectified row band (|dy| <= `max_dy`,
-positive disparity) with the `TRIANGULATION` policy of data/features.py: Lowe's ratio test inside
-the band, lone candidates dropped, a mutual-best check (a band holds fewer distractors than the
-whole image, so the ratio test alone passes more wrong matches whose true partner went undetected);
+per frame by the features stage, data/keypoints.py: whole frames, or only the windows data/windows.py
+gives); each left keypoint that can project into the crop box is matched only against the right
+keypoints of its rectified row band (|dy| <= `max_dy`, positive disparity) with the `TRIANGULATION`
+policy of data/features.py: Lowe's ratio test inside the band, lone candidates dropped, a mutual-best
+check (a band holds fewer distractors than the whole image, so the ratio test alone passes more wrong
+matches whose true partner went undetected);
 then linear triangulation with `cv2.triangulatePoints` and the projection matrices P0, P1 of
 calib.txt, a depth range, and, given the crop box, only points that project inside it (those the
 128x96 frames see). At most `max_points` are kept, a seeded random subset of the points sorted by
@@ -15,7 +16,13 @@ Points are in camera-0 coordinates (the frame of P0 = K [I | 0]), metres. The mi
 the same points with x -> -x (geometry/mirror.py), as the flipped frames see them. A frame without
 its right image (a partial folder: 00 of ../shared/kitti has right frames 0-99 of 300) has no points.
 The depth range is applied to the triangulated points, not to the band: a true partner can lie
-outside it, and the ratio test must see it there.
+outside it, and the ratio test must see it there. The one exception is a windowed right table
+(data/windows.py): right keypoints left of the box by more than f b / min_depth + 1 px were never
+detected, so only its region's keypoints are candidates (and a whole-frame table's are all, as
+before the windows). A left keypoint near the box's left edge so sees fewer candidates there: a
+partner alone in the window is dropped as lone where the whole row held a second (real KITTI 00
+frames 6, 10, 14, restricted to the region: 269, 300, 350 points before the max_points cap, against
+280, 308, 360 with every right keypoint of the row).
 """
 
 from __future__ import annotations
@@ -36,6 +43,7 @@ from wganvo.data.images import map_ordered
 from wganvo.data.keypoints import features_path, open_features
 from wganvo.data.kitti import read_sequence, stereo_scale
 from wganvo.data.points import PointTable, open_points, write_point_pair
+from wganvo.data.windows import in_region, stereo_regions, stereo_windows
 from wganvo.errors import DataError
 from wganvo.fsutil import check_outputs
 from wganvo.geometry.mirror import mirror_points
@@ -85,30 +93,30 @@ def features_points(
     box: tuple[int, int, int, int] | None = None,
     max_points: int | None = None,
     seed: int | Sequence[int] = 0,
+    windowed: bool = False,
 ) -> StereoPoints:
     """Triangulate the keypoints of a rectified stereo pair of images of `shape` (H, W) with its 3x4
     projections P0 (left), P1.
 
     box (x0, y0, w, h): keep only points that project inside it (with P0); None keeps every point.
     max_points: keep a seeded random subset of at most this many (None keeps all).
+    windowed: the right keypoints come from triangulation's window (data/windows.py): only those of
+    its region are candidates (False: every right keypoint of the row band, as on a whole image).
     """
     P0 = np.asarray(P0, dtype=np.float64)
     P1 = np.asarray(P1, dtype=np.float64)
-    stereo_scale(P0, P1)  # refuses a pair that is not rectified
+    fb = stereo_scale(P0, P1)  # refuses a pair that is not rectified
     H, W = shape
     x0, y0, bw, bh = box if box is not None else (0, 0, W, H)
     uv_l, desc_l, uv_r = left.points, left.descriptors, right.points
-    # A left keypoint whose point can project into the box (within max_dy / 2 of it).
-    near = max_dy / 2 + 0.5
-    inside = (
-        (uv_l[:, 0] >= x0 - near)
-        & (uv_l[:, 0] < x0 + bw - 1 + near)
-        & (uv_l[:, 1] >= y0 - near)
-        & (uv_l[:, 1] < y0 + bh - 1 + near)
-    )
-    cand = np.flatnonzero(inside)
-    pairs = match_band(left.subset(cand), right, dataclasses.replace(TRIANGULATION, ratio=ratio), max_dy)
-    il, ir = cand[pairs[:, 0]], pairs[:, 1]
+    # The left keypoints whose point can project into the box (data/windows.py: within max_dy / 2 of
+    # it); from a window, the right ones of its region only (a window's edge cuts what lies beyond).
+    region_l, region_r = stereo_regions((x0, y0, bw, bh), fb, min_depth, max_dy)
+    cand = np.flatnonzero(in_region(uv_l, region_l))
+    cand_r = np.flatnonzero(in_region(uv_r, region_r)) if windowed else np.arange(len(uv_r))
+    policy = dataclasses.replace(TRIANGULATION, ratio=ratio)
+    pairs = match_band(left.subset(cand), right.subset(cand_r), policy, max_dy)
+    il, ir = cand[pairs[:, 0]], cand_r[pairs[:, 1]]
     pl, pr = uv_l[il], uv_r[ir]
     if len(il):
         X = cv2.triangulatePoints(P0, P1, pl.T.astype(np.float64), pr.T.astype(np.float64))
@@ -136,6 +144,11 @@ def features_points(
         pick = np.sort(np.random.default_rng(seed).choice(len(il), size=max_points, replace=False))
         il, pl, pr, X = il[pick], pl[pick], pr[pick], X[pick]
     return StereoPoints(points=X, left=pl, right=pr, descriptors=desc_l[il])
+
+
+def _fmt(window: tuple[tuple[int, int], tuple[int, int]]) -> str:
+    (a, b), (c, d) = window
+    return f"x {a}..{b}, y {c}..{d}"
 
 
 def triangulate_stereo(left: np.ndarray, right: np.ndarray, P0: np.ndarray, P1: np.ndarray, **opts) -> np.ndarray:
@@ -183,10 +196,20 @@ def triangulate_sequence(
                 f"{feats.path}: images of {feats.image_size[0]}x{feats.image_size[1]}, but the sequence's frames "
                 f"are {native[0]}x{native[1]} ({frames_path})"
             )
+    fb = 0.0
     if stereo:
         calib = seq.calib()
         P0, P1 = calib["P0"], calib["P1"]
-        calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
+        fb = calib.stereo_scale("P0", "P1")  # once, naming calib.txt and P1's line, before any work
+    # A windowed table must hold the windows these inputs need (whole-frame tables hold everything).
+    need = stereo_windows(table.crop_box, native, fb, cfg.min_depth, cfg.max_dy)
+    for feats, window in zip((lefts, rights), need, strict=True):
+        if len(feats) and feats.window is not None and feats.window != window:
+            raise DataError(
+                f"{feats.path}: detected in the window {_fmt(feats.window)}, but triangulation needs {_fmt(window)} "
+                f"(crop box of {frames_path}, calib.txt, min_depth, max_dy): run features again"
+            )
+    windowed = rights.window is not None
     opts: dict[str, Any] = dict(
         ratio=cfg.ratio,
         max_dy=cfg.max_dy,
@@ -200,7 +223,9 @@ def triangulate_sequence(
 
     def one(k: int) -> None:
         seed = (cfg.seed, int(table.frames[k]))
-        pts = features_points(lefts.features(k), rights.features(k), shape, P0, P1, seed=seed, **opts).points
+        pts = features_points(
+            lefts.features(k), rights.features(k), shape, P0, P1, seed=seed, windowed=windowed, **opts
+        ).points
         results[k] = pts.astype(np.float32)
 
     # Matching is numpy (it releases the GIL in its large operations): a small pool still helps.
