@@ -111,7 +111,9 @@ NAMES = {
 
 def _name(command: str, option: str) -> str:
     if option == "--out" and OUTPUTS[(command, option)] == "file":
-        return {"infer": "trajectory.txt", "results": "results.md", "gan-quality": "quality.json"}.get(command, "03.arrow")
+        return {"infer": "trajectory.txt", "results": "results.md", "gan-quality": "quality.json"}.get(
+            command, "03.arrow"
+        )
     return NAMES.get(option, option.strip("-"))
 
 
