@@ -41,15 +41,66 @@ def _bytes_bar(description: str, total: int) -> Iterator[Callable[[int], None]]:
         yield lambda n: bar.advance(task, n)
 
 
-def _override(cfg, option: str, **change):
-    """`config.replace`, with a bad value blamed on the command-line option."""
-    from wganvo.config import replace
-    from wganvo.errors import ConfigError
+# Command-line option -> the params key it sets (a bad value is blamed on the option, a bad key of the
+# file on the key).
+OPTION_KEYS = {
+    "--source": "data.source",
+    "--sequence": "data.sequences",
+    "--camera": "data.cameras",
+    "--max-frames": "data.max_frames",
+    "--frames": "data.synthetic.frames",
+    "--seed": "data.synthetic.seed",
+    "--root": "data.local.root",
+    "--base-url": "data.kitti.base_url",
+}
 
+
+def _load(params: Path | None, options: dict[str, object]):
+    """(data section, real section) of the params file (or every default: `params` None) with the options'
+    values in place of its keys, validated as the loader validates, so that an option can fill what the file
+    leaves empty (`--root` for an empty data.local.root) and an error names what is wrong: the option whose
+    value it is, else the file's key. The rest of the file is checked with the file's own data.sequences
+    (the folds are of those; `--sequence` picks what to download)."""
+    from collections.abc import Mapping
+
+    from wganvo.config import MOVED_KEYS, PER_STAGE_KEYS, DataConfig, Params, load_params
+    from wganvo.errors import ConfigError
+    from wganvo.schema import from_dict, read_yaml
+
+    data = read_yaml(params) if params is not None else {}
+    if data is None:
+        data = {}
+    if not isinstance(data, Mapping) or any(
+        isinstance(data.get(section), Mapping) and key in data[section] for section, key in PER_STAGE_KEYS
+    ):
+        load_params(params)  # raises the loader's own message
+    section = dict(data["data"]) if isinstance(data.get("data"), Mapping) else data.get("data", {})
+    given = {OPTION_KEYS[o]: o for o, v in options.items() if v is not None}
+    if isinstance(section, Mapping):
+        for key, option in given.items():
+            node = section
+            *parents, last = key.split(".")[1:]
+            for name in parents:
+                node[name] = dict(node[name]) if isinstance(node.get(name), Mapping) else {}
+                node = node[name]
+            node[last] = options[option]
+    whole = dict(data)
+    if isinstance(section, Mapping):
+        whole["data"] = {k: v for k, v in section.items() if k != "sequences"}
+        if isinstance(data.get("data"), Mapping) and "sequences" in data["data"]:
+            whole["data"]["sequences"] = data["data"]["sequences"]
     try:
-        return replace(cfg, **change)
+        cfg = from_dict(DataConfig, section, "data", MOVED_KEYS) if isinstance(section, Mapping) else None
+        p = from_dict(Params, whole, "", MOVED_KEYS)
     except ConfigError as e:
-        raise ConfigError(f"{option}: {str(e).split(': ', 1)[-1]}") from None
+        key, _, rest = str(e).partition(": ")
+        base = key.split("[", 1)[0]
+        if base in given:
+            raise ConfigError(f"{given[base]}: {rest}") from None
+        where = f"{params}: " if params is not None else ""
+        hint = next((f" (or pass {o})" for o, k in OPTION_KEYS.items() if k == base), "")
+        raise ConfigError(f"{where}{e}{hint}") from None
+    return cfg or p.data, p.real
 
 
 def _say(notes: list[str]) -> None:
@@ -80,41 +131,30 @@ def main(
         Path | None, typer.Option("--params", help="params file (default: params.yaml if present, else defaults)")
     ] = None,
 ) -> None:
-    import dataclasses
-
-    from wganvo.config import DataConfig, RealConfig, load_section
     from wganvo.data.sources import plan_raw
     from wganvo.errors import ConfigError
 
-    if params is not None or Path("params.yaml").is_file():
-        cfg = load_section("data", params or Path("params.yaml"))
-    else:
-        cfg = DataConfig()
-    # The sources' own settings first: the data section is checked whole at every step, and
-    # `--source local` is only valid once `--root` has given it a folder.
-    cfg = dataclasses.replace(
-        cfg,
-        synthetic=_override(_override(cfg.synthetic, "--frames", frames=frames), "--seed", seed=seed),
-        local=_override(cfg.local, "--root", root=root),
-        kitti=_override(cfg.kitti, "--base-url", base_url=base_url),
-    )
-    cfg = _override(cfg, "--source", source=source)
-    cfg = _override(cfg, "--sequence", sequences=tuple(sequence) if sequence else None)
-    cfg = _override(cfg, "--camera", cameras=tuple(camera) if camera else None)
-    cfg = _override(cfg, "--max-frames", max_frames=max_frames)
-    for option, value, wanted in (
-        ("--frames", frames, "synthetic"),
-        ("--seed", seed, "synthetic"),
-        ("--root", root, "local"),
-        ("--base-url", base_url, "kitti"),
+    if params is None and Path("params.yaml").is_file():
+        params = Path("params.yaml")
+    options = {
+        "--source": source,
+        "--sequence": list(sequence) if sequence else None,
+        "--camera": list(camera) if camera else None,
+        "--max-frames": max_frames,
+        "--frames": frames,
+        "--seed": seed,
+        "--root": root,
+        "--base-url": base_url,
+    }
+    cfg, real = _load(params, options)
+    for option, wanted in (
+        ("--frames", "synthetic"),
+        ("--seed", "synthetic"),
+        ("--root", "local"),
+        ("--base-url", "kitti"),
     ):
-        if value is not None and cfg.source != wanted:
+        if options[option] is not None and cfg.source != wanted:
             raise ConfigError(f"{option}: applies to the {wanted} source, but data.source is {cfg.source!r}")
-    real = (
-        load_section("real", params or Path("params.yaml"))
-        if params is not None or Path("params.yaml").is_file()
-        else RealConfig()
-    )
     if real.root:
         import os
 

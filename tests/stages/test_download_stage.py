@@ -65,6 +65,48 @@ def test_local_source(tmp_path, kitti):
     assert (out / "poses/00.txt").is_symlink() and not (out / "poses/12.txt").exists()
 
 
+def test_root_fills_an_empty_local_root(tmp_path, kitti):
+    """data.source local with data.local.root empty: `--root` gives it its folder (no error about the file)."""
+    params = _params(tmp_path / "params.yaml", "source: local\nsequences: ['00', '12']")
+    out = tmp_path / "raw"
+    result = _run("--params", str(params), "--out", str(out), "--root", str(kitti))
+    assert result.exit_code == 0, result.output
+    assert (out / "poses/00.txt").is_symlink()
+
+
+def test_an_empty_local_root_names_its_key_and_the_option(tmp_path):
+    params = _params(tmp_path / "params.yaml", "source: synthetic\nsequences: ['00']")
+    result = _run("--params", str(params), "--out", str(tmp_path / "raw"), "--source", "local")
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, f"{params}: data.local.root: empty")
+    assert "(or pass --root)" in result.stderr and "--source:" not in result.stderr
+
+
+def test_a_bad_key_of_the_file_is_blamed_not_the_option_that_uses_it(tmp_path):
+    """`--source kitti` is a good value; the file's data.kitti.base_url is what is wrong."""
+    params = _params(tmp_path / "params.yaml", "source: synthetic\nsequences: ['00']\nkitti: {base_url: 'ftp://x'}")
+    result = _run("--params", str(params), "--out", str(tmp_path / "raw"), "--source", "kitti")
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, f"{params}: data.kitti.base_url: expected an http:// or https:// URL, got 'ftp://x'")
+    assert "--source" not in result.stderr
+    assert not (tmp_path / "raw").exists()
+
+
+def test_a_bad_option_value_is_blamed_on_the_option(tmp_path):
+    params = _params(tmp_path / "params.yaml", "source: kitti\nsequences: ['00']")
+    result = _run("--params", str(params), "--out", str(tmp_path / "raw"), "--base-url", "ftp://x")
+    assert result.exit_code == 2
+    _one_error_line(result.stderr, "--base-url: expected an http:// or https:// URL, got 'ftp://x'")
+
+
+def test_sequence_picks_any_sequence_whatever_the_folds(tmp_path, kitti):
+    """folds are of the file's data.sequences; `--sequence` only picks what to download."""
+    params = _params(tmp_path / "params.yaml", f"source: local\nsequences: ['00', '12']\nlocal: {{root: {kitti}}}")
+    result = _run("--params", str(params), "--out", str(tmp_path / "raw"), "--sequence", "12")
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (tmp_path / "raw/sequences").iterdir()) == ["12"]
+
+
 def test_synthetic_source_is_validated_and_repeatable(tmp_path):
     params = _params(tmp_path / "params.yaml", "source: kitti\nsynthetic: {workers: 1, frames: 9}")
     outs = [tmp_path / "a", tmp_path / "b"]
