@@ -146,7 +146,8 @@ def progress_bar(description: str, total: int | None, unit: str = "it") -> Itera
 
 
 def echo(message: str) -> None:
-    """A line of stage output on stderr (stdout stays free for data)."""
+    """A line of stage output on stderr (stdout stays free for data), as written: no rich markup, so
+    a unit in brackets or a path's `[...]` stays."""
     from rich.console import Console
 
-    Console(stderr=True).print(message, highlight=False)
+    Console(stderr=True).print(message, highlight=False, markup=False)

@@ -23,12 +23,15 @@ CheckpointsOption = Annotated[Path, typer.Option("--checkpoints", help="folder o
 CurvesOption = Annotated[
     Path | None, typer.Option("--curves", help="output: folder of training curves, <metric>.csv (DVC plots)")
 ]
-DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")]
+DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")]
 ResumeOption = Annotated[
     Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
 ]
-FreshOption = Annotated[bool, typer.Option("--fresh", help="ignore and remove existing checkpoints")]
-SeedOption = Annotated[int | None, typer.Option("--seed", help="training seed, one of `seeds` (overrides train.seed)")]
+FreshOption = Annotated[bool, typer.Option("--fresh/--no-fresh", help="ignore and remove existing checkpoints")]
+SeedOption = Annotated[
+    int | None,
+    typer.Option("--seed", help="training seed (default: params train.seed; dvc.yaml passes each of `seeds`)"),
+]
 
 
 def is_main_rank() -> bool:

@@ -114,16 +114,36 @@ def _say(notes: list[str]) -> None:
 @stage
 def main(
     out: Annotated[Path, typer.Option("--out", help="output folder (KITTI layout), replaced atomically")],
-    source: Annotated[str | None, typer.Option("--source", help="synthetic | kitti | local")] = None,
-    sequence: Annotated[list[str] | None, typer.Option("--sequence", help="sequence id, e.g. 08 (repeatable)")] = None,
-    camera: Annotated[list[str] | None, typer.Option("--camera", help="image_0..image_3 (repeatable)")] = None,
-    frames: Annotated[int | None, typer.Option("--frames", help="synthetic: frames per sequence")] = None,
-    max_frames: Annotated[
-        int | None, typer.Option("--max-frames", help="only the first N frames of every sequence (0: all)")
+    source: Annotated[
+        str | None, typer.Option("--source", help="synthetic | kitti | local (default: params data.source)")
     ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="synthetic: random seed")] = None,
-    root: Annotated[str | None, typer.Option("--root", help="local: the KITTI odometry folder")] = None,
-    base_url: Annotated[str | None, typer.Option("--base-url", help="kitti: archive host or mirror")] = None,
+    sequence: Annotated[
+        list[str] | None,
+        typer.Option("--sequence", help="sequence id, e.g. 08, repeatable (default: params data.sequences)"),
+    ] = None,
+    camera: Annotated[
+        list[str] | None, typer.Option("--camera", help="image_0..image_3, repeatable (default: params data.cameras)")
+    ] = None,
+    frames: Annotated[
+        int | None,
+        typer.Option("--frames", help="synthetic: frames per sequence (default: params data.synthetic.frames)"),
+    ] = None,
+    max_frames: Annotated[
+        int | None,
+        typer.Option(
+            "--max-frames", help="only the first N frames of every sequence, 0: all (default: params data.max_frames)"
+        ),
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="synthetic: random seed (default: params data.synthetic.seed)")
+    ] = None,
+    root: Annotated[
+        str | None, typer.Option("--root", help="local: the KITTI odometry folder (default: params data.local.root)")
+    ] = None,
+    base_url: Annotated[
+        str | None,
+        typer.Option("--base-url", help="kitti: archive host or mirror (default: params data.kitti.base_url)"),
+    ] = None,
     cache: Annotated[
         Path, typer.Option("--cache", help="kitti: download cache (partial and verified members), kept for resume")
     ] = Path("data/.download-cache"),

@@ -22,7 +22,9 @@ def main(
         Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the finetune run (the evaluation's parent)")
     ] = None,
     params: ParamsOption = Path("params.yaml"),
-    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (overrides train.device)")] = None,
+    device: Annotated[
+        str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")
+    ] = None,
     cross: Annotated[
         str | None, typer.Option("--cross", help="cross evaluation: --frames holds this sequence of another dataset")
     ] = None,

@@ -16,7 +16,9 @@ def main(
     sequence: Annotated[str, typer.Option("--sequence", help="sequence id, e.g. 08")],
     out: Annotated[Path, typer.Option("--out", help="folder of the sequence's features tables (data/features/XX)")],
     params: ParamsOption = Path("params.yaml"),
-    workers: Annotated[int | None, typer.Option("--workers", help="threads (overrides params)")] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="threads, 0: one per core (default: params features.workers)")
+    ] = None,
 ) -> None:
     check_ids(sequence=sequence)
     import time

@@ -46,7 +46,7 @@ def main(
     curves: CurvesOption = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
-        int | None, typer.Option("--iterations", help="steps of this run (overrides finetune.iterations.<run>)")
+        int | None, typer.Option("--iterations", help="steps of this run (default: params finetune.iterations.<run>)")
     ] = None,
     seed: SeedOption = None,
     device: DeviceOption = None,

@@ -1,4 +1,11 @@
-"""Score KITTI-format trajectories with the KITTI odometry metric (t_rel, r_rel, ATE, RPE)."""
+"""Score KITTI-format trajectories with the KITTI odometry metric (t_rel, r_rel, ATE, RPE).
+
+Pose files are XX.txt, 12 numbers a line (or 13 with a leading frame index). t_rel [%] and r_rel
+[deg/100m] are the devkit's: segments of 100..800 m starting every 10 frames, a sequence's score the mean
+over its segments, several sequences pooled over all their segments; ATE [m] of the aligned trajectory, RPE
+the mean error of consecutive pairs [m, deg]. Monocular estimates have no metric scale: score them with
+`--align sim3` (as the common Python port's published figures are) or `--align frame_scale`.
+"""
 
 from __future__ import annotations
 
@@ -41,6 +48,7 @@ def main(
     import json
 
     from rich.console import Console
+    from rich.markup import escape
     from rich.table import Table
 
     from wganvo.evaluation.kitti_eval import evaluate_directories
@@ -51,7 +59,7 @@ def main(
 
     table = Table(title=f"KITTI odometry metric (align: {result.align})")
     for col in ("sequence", "t_rel [%]", "r_rel [deg/100m]", "ATE [m]", "RPE t [m]", "RPE r [deg]", "segments"):
-        table.add_column(col, justify="right")
+        table.add_column(escape(col), justify="right")  # "[m]" is no markup
     for sid, s in result.scores.items():
         table.add_row(
             sid, f"{s.t_rel:.4f}", f"{s.r_rel:.4f}", f"{s.ate:.4f}", f"{s.rpe_t:.4f}", f"{s.rpe_r:.4f}", str(s.segments)

@@ -16,7 +16,10 @@ def main(
     sequence: Annotated[str, typer.Option("--sequence", help="sequence id, e.g. 08")],
     out: Annotated[Path, typer.Option("--out", help="frames table to write (Arrow IPC)")],
     params: ParamsOption = Path("params.yaml"),
-    workers: Annotated[int | None, typer.Option("--workers", help="decoding threads (overrides params)")] = None,
+    workers: Annotated[
+        int | None,
+        typer.Option("--workers", help="decoding threads, 0: one per core (default: params preprocess.workers)"),
+    ] = None,
 ) -> None:
     check_ids(sequence=sequence)
     import time

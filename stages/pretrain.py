@@ -39,7 +39,7 @@ def main(
     curves: CurvesOption = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
-        int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
+        int | None, typer.Option("--iterations", help="generator steps (default: params pretrain.iterations)")
     ] = None,
     seed: SeedOption = None,
     device: DeviceOption = None,

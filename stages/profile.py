@@ -18,7 +18,7 @@ from stages._common import ParamsOption, echo, stage
 def main(
     name: Annotated[str | None, typer.Argument(help="profile name (profiles/NAME.yaml) or a YAML file")] = None,
     params: ParamsOption = Path("params.yaml"),
-    dry_run: Annotated[bool, typer.Option("--dry-run", help="show the changes, write nothing")] = False,
+    dry_run: Annotated[bool, typer.Option("--dry-run/--no-dry-run", help="show the changes, write nothing")] = False,
 ) -> None:
     from wganvo.profiles import apply_profile, available_profiles, profile_path, read_profile
 

@@ -13,7 +13,9 @@ from stages._common import stage
 @stage
 def main(
     project: Annotated[Path, typer.Option("--project", help="the DVC project (holds .dvc/)")] = Path("."),
-    each: Annotated[bool, typer.Option("--each", help="one row per stage instance (preprocess@03, ...)")] = False,
+    each: Annotated[
+        bool, typer.Option("--each/--no-each", help="one row per stage instance (preprocess@03, ...)")
+    ] = False,
 ) -> None:
     from wganvo.errors import DataError
     from wganvo.timings import LOG, breakdown, last_repro, read_log

@@ -19,7 +19,9 @@ def main(
     out: Annotated[Path, typer.Option("--out", help="points table to write (XX.arrow)")],
     out_mirrored: Annotated[Path, typer.Option("--out-mirrored", help="mirrored points table (XXm.arrow)")],
     params: ParamsOption = Path("params.yaml"),
-    workers: Annotated[int | None, typer.Option("--workers", help="threads (overrides params)")] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="processes, 0: one per core (default: params triangulate.workers)")
+    ] = None,
 ) -> None:
     check_ids(sequence=sequence)
     import time
