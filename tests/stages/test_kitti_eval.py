@@ -166,3 +166,12 @@ def test_frame_scale_scores_an_estimate_of_right_directions_and_wrong_lengths(tm
         assert doc["align"] == align
         scores[align] = doc["sequences"]["03"]["t_rel"]
     assert scores["frame_scale"] == pytest.approx(0, abs=1e-6) and scores["none"] > 20
+
+
+def test_the_table_keeps_its_units(dirs):
+    """The column headers' units in brackets are text, not rich markup (`[m]` was dropped)."""
+    gt, est = dirs
+    result = CliRunner().invoke(app, ["kitti-eval", "--gt", str(gt), "--est", str(est)], env={"COLUMNS": "160"})
+    assert result.exit_code == 0, result.output
+    for header in ("t_rel [%]", "r_rel [deg/100m]", "ATE [m]", "RPE t [m]", "RPE r [deg]"):
+        assert header in result.output, result.output
