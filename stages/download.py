@@ -100,7 +100,11 @@ def _load(params: Path | None, options: dict[str, object]):
         where = f"{params}: " if params is not None else ""
         hint = next((f" (or pass {o})" for o, k in OPTION_KEYS.items() if k == base), "")
         raise ConfigError(f"{where}{e}{hint}") from None
-    return cfg or p.data, p.real
+    try:  # the real section as the loader gives it (when the file alone is valid: it may lack what an option gives)
+        real = load_params(params).real if params is not None else p.real
+    except ConfigError:
+        real = p.real
+    return cfg or p.data, real
 
 
 def _say(notes: list[str]) -> None:
