@@ -1,4 +1,10 @@
-"""Run the baselines (constant motion, classical mono and stereo VO) on a held-out sequence and score them."""
+"""Run the baselines (constant motion, classical mono and stereo VO) on a held-out sequence and score them.
+
+dvc.yaml runs it once per fold (stage baselines) and, with --sequence SEQ, once per fold and sequence
+of cross.sequences (stage cross_baselines: --raw is the cross_data stage's data/cross/raw/SEQ; constant
+motion comes from the fold's training tables, classical VO runs on that folder's own images, SIFT
+detected there).
+"""
 
 from __future__ import annotations
 

@@ -36,8 +36,8 @@ COMMANDS = {
 STAGES = {
     "real_preprocess": ("preprocess", "each sequence of real.sequences, as rXX"),
     "real_mirror": ("mirror", "each sequence of real.sequences, as rXX"),
-    "real_features": ("features", "each stereo sequence of real.sequences, as rXX"),
-    "real_triangulate": ("triangulate", "each stereo sequence of real.sequences, as rXX"),
+    "real_features": ("features", "each sequence of real.sequences, as rXX"),
+    "real_triangulate": ("triangulate", "each sequence of real.sequences, as rXX (a mono one: empty frames)"),
     "unlabelled_preprocess": ("preprocess", "each sequence of real.unlabelled, as rXX (no poses)"),
     "unlabelled_mirror": ("mirror", "each sequence of real.unlabelled, as rXX (no poses)"),
     "cross_data": ("cross-data", "each sequence of cross.sequences"),

@@ -1,4 +1,9 @@
-"""Link one sequence of the cross-evaluation folder (cross.root) and preprocess it into a frames table."""
+"""Link one sequence of the cross-evaluation folder (cross.root) and preprocess it into a frames table.
+
+dvc.yaml's cross_data stage runs it for each sequence of cross.sequences (none while that list is
+empty): data/cross/raw/SEQ (links in the KITTI layout) and data/cross/frames/SEQ.arrow, preprocessed
+as the training data is, for the cross_evaluate and cross_baselines stages ("trained on X, tested on Y").
+"""
 
 from __future__ import annotations
 

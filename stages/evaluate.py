@@ -1,4 +1,11 @@
-"""Evaluate a trained pose model on its held-out sequence: trajectory, KITTI scores, timings, plots."""
+"""Evaluate a trained pose model on its held-out sequence: trajectory, KITTI scores, timings, plots.
+
+dvc.yaml runs it once per fold, run and seed (stage evaluate, on data/frames/XX.arrow) and, with
+--cross SEQ, once more per sequence of cross.sequences (stage cross_evaluate: --frames is that
+sequence of cross.root as the cross_data stage prepared it, data/cross/frames/SEQ.arrow; the output
+goes to eval/XX/<run>/sN/cross/SEQ). With --mlflow-run the evaluation is an MLflow run of its own,
+a child of the finetune run.
+"""
 
 from __future__ import annotations
 

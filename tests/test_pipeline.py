@@ -380,3 +380,51 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
             assert count == 2, (label, shown)
             mean = sum(expected[label]) / 2
             assert abs(shown - mean) <= 0.01 * max(1.0, abs(mean)), (label, shown, expected[label])
+
+
+def test_readme_recipes_run_on_a_finished_project(project):
+    """The README's "Comparing experiments: DVC" block, line by line as copied (`main`: the branch the
+    project is on, named main here), on this finished project: the experiment runs, each `dvc exp show`
+    keeps exactly the columns it says (the headline means; one fold's table), and the metrics and plots
+    diffs compare the two revisions."""
+    import csv
+    import io
+    import shlex
+
+    from tests.test_readme import copied_lines
+
+    set_params(project / "params.yaml", {"seeds": [0]})  # one seed: the experiment retrains seed 0 only
+    commit(project, "before the README's recipes")
+    sh(project, "git", "branch", "-f", "main", "HEAD")
+    text = (ROOT / "README.md").read_text()
+    section = text.split("## Comparing experiments: DVC", 1)[1].split("\n## ", 1)[0]
+    lines = copied_lines(section, blocks_only=True)
+    assert [shlex.split(line, comments=True)[:3] for line in lines] == [
+        ["dvc", "exp", "run"],
+        ["dvc", "exp", "show"],
+        ["dvc", "exp", "show"],
+        ["dvc", "metrics", "diff"],
+        ["dvc", "plots", "diff"],
+    ], lines
+    fixed = {"Experiment", "rev", "typ", "Created", "parent", "State", "Executor"}
+    shows = []
+    for line in lines:
+        args = shlex.split(line, comments=True)
+        result = sh(project, str(BIN / "dvc"), *args[1:], timeout=1200)
+        if args[1:3] == ["exp", "run"]:
+            assert any(s.startswith("finetune@") for s in ran_stages(result.stdout)), result.stdout
+            experiment = args[args.index("-n") + 1]
+        elif args[1:3] == ["exp", "show"]:
+            assert experiment in result.stdout, result.stdout
+            table = sh(project, str(BIN / "dvc"), *args[1:], "--csv").stdout
+            header = next(csv.reader(io.StringIO(table)))
+            shows.append(sorted(set(header) - fixed))
+        elif args[1:3] == ["metrics", "diff"]:
+            assert "reports/summary.json" in result.stdout and "mean.wganvo_L_beta.t_rel" in result.stdout, (
+                result.stdout
+            )
+        else:
+            assert (project / "dvc_plots" / "index.html").is_file(), result.stdout
+    means, fold = shows
+    assert means and all(c.startswith("mean.") for c in means), means
+    assert fold and all(c.startswith("folds.03.") for c in fold), fold
