@@ -383,7 +383,7 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
 
 
 def test_readme_recipes_run_on_a_finished_project(project):
-    """The README's "Comparing experiments: DVC" block, line by line as copied (`main`: the branch the
+    """The README's (or docs') block of DVC comparison recipes, line by line as copied (`main`: the branch the
     project is on, named main here), on this finished project: the experiment runs, each `dvc exp show`
     keeps exactly the columns it says (the headline means; one fold's table), and the metrics and plots
     diffs compare the two revisions."""
@@ -391,14 +391,12 @@ def test_readme_recipes_run_on_a_finished_project(project):
     import io
     import shlex
 
-    from tests.test_readme import copied_lines
+    from tests.test_readme import recipe_block
 
     set_params(project / "params.yaml", {"seeds": [0]})  # one seed: the experiment retrains seed 0 only
     commit(project, "before the README's recipes")
     sh(project, "git", "branch", "-f", "main", "HEAD")
-    text = (ROOT / "README.md").read_text()
-    section = text.split("## Comparing experiments: DVC", 1)[1].split("\n## ", 1)[0]
-    lines = copied_lines(section, blocks_only=True)
+    lines = recipe_block("dvc exp show")
     assert [shlex.split(line, comments=True)[:3] for line in lines] == [
         ["dvc", "exp", "run"],
         ["dvc", "exp", "show"],

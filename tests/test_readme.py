@@ -74,6 +74,16 @@ def copied_lines(text: str, blocks_only: bool = False) -> list[str]:
     return lines
 
 
+def recipe_block(marker: str) -> list[str]:
+    """The lines of the first code block, in the README or docs/*.md, that holds `marker` (a recipe
+    that tests/test_pipeline.py runs on its finished project)."""
+    for doc in documents():
+        for block in re.findall(r"```(?:bash|sh|shell|console)\n(.*?)```", doc.read_text(), flags=re.S):
+            if marker in block:
+                return copied_lines(f"```bash\n{block}```", blocks_only=True)
+    raise AssertionError(f"no code block with {marker!r} in {[d.name for d in documents()]}")
+
+
 def commands(line: str) -> list[list[str]]:
     """A shell line as its simple commands (split at && and ;), each as tokens: comments dropped,
     `<placeholder>` as PLACEHOLDER, the optional-part brackets of a usage line dropped."""
