@@ -74,7 +74,8 @@ def _load(params: Path | None, options: dict[str, object]):
         isinstance(data.get(section), Mapping) and key in data[section] for section, key in PER_STAGE_KEYS
     ):
         load_params(params)  # raises the loader's own message
-    section = dict(data["data"]) if isinstance(data.get("data"), Mapping) else data.get("data", {})
+    section = data.get("data") or {}  # `data:` alone is an empty section
+    section = dict(section) if isinstance(section, Mapping) else section
     given = {OPTION_KEYS[o]: o for o, v in options.items() if v is not None}
     if isinstance(section, Mapping):
         for key, option in given.items():
