@@ -46,8 +46,7 @@ def test_readme_names_the_default_frames_and_folds():
 # Every command a user copies from the README (and docs/*.md): its command, subcommands and options
 # exist, `--help` answers for it, every `-S key=value` gives a params file the loader accepts, and the
 # `wganvo profile` lines run (on a copy of params.yaml). The recipes that need a finished run
-# (`dvc exp show`, `dvc metrics diff`, `dvc plots diff`) also run on the tiny project of
-# tests/test_pipeline.py (test_readme_recipes_run_on_a_finished_project there).
+# (`dvc exp show`, `dvc metrics diff`, `dvc plots diff`, `mlflow ui`) are checked here at this level only.
 
 PROGRAMS = ("wganvo", "dvc", "mlflow", "torchrun")
 PLACEHOLDER = "PLACEHOLDER"  # what `<stage>`, `<x>` become
@@ -72,16 +71,6 @@ def copied_lines(text: str, blocks_only: bool = False) -> list[str]:
         if span.split()[0] in (*PROGRAMS, "python", "python3"):
             lines.append(span)
     return lines
-
-
-def recipe_block(marker: str) -> list[str]:
-    """The lines of the first code block, in the README or docs/*.md, that holds `marker` (a recipe
-    that tests/test_pipeline.py runs on its finished project)."""
-    for doc in documents():
-        for block in re.findall(r"```(?:bash|sh|shell|console)\n(.*?)```", doc.read_text(), flags=re.S):
-            if marker in block:
-                return copied_lines(f"```bash\n{block}```", blocks_only=True)
-    raise AssertionError(f"no code block with {marker!r} in {[d.name for d in documents()]}")
 
 
 def commands(line: str) -> list[list[str]]:
