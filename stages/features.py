@@ -25,7 +25,9 @@ def main(
     ] = None,
     whole: Annotated[bool, typer.Option("--whole", help="whole frames, even with --frames")] = False,
     params: ParamsOption = Path("params.yaml"),
-    workers: Annotated[int | None, typer.Option("--workers", help="threads (overrides params)")] = None,
+    workers: Annotated[
+        int | None, typer.Option("--workers", help="threads, 0: one per core (default: params features.workers)")
+    ] = None,
 ) -> None:
     check_ids(sequence=sequence)
     import time

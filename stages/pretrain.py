@@ -48,7 +48,7 @@ def main(
     ] = None,
     params: ParamsOption = Path("params.yaml"),
     iterations: Annotated[
-        int | None, typer.Option("--iterations", help="generator steps (overrides pretrain.iterations)")
+        int | None, typer.Option("--iterations", help="generator steps (default: params pretrain.iterations)")
     ] = None,
     seed: SeedOption = None,
     device: DeviceOption = None,
