@@ -49,6 +49,7 @@ STAGES = {
         "(with --cross SEQ --frames data/cross/frames/SEQ.arrow)",
     ),
     "cross_baselines": ("baselines", "each fold on each sequence of cross.sequences (with --sequence SEQ)"),
+    "gan_quality": ("gan-quality", "each fold and seed: the snapshots of its pretrain run"),
 }
 
 _LIST_ITEM = re.compile(r"\s*(- |\* |\d+\. )")

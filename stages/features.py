@@ -23,7 +23,7 @@ def main(
             "sequence is one of params' folds (the baselines read whole frames); none: whole frames",
         ),
     ] = None,
-    whole: Annotated[bool, typer.Option("--whole", help="whole frames, even with --frames")] = False,
+    whole: Annotated[bool, typer.Option("--whole/--no-whole", help="whole frames, even with --frames")] = False,
     params: ParamsOption = Path("params.yaml"),
     workers: Annotated[
         int | None, typer.Option("--workers", help="threads, 0: one per core (default: params features.workers)")
