@@ -39,7 +39,9 @@ def main(
         Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the pretrain run (its metrics go there)")
     ] = None,
     params: ParamsOption = Path("params.yaml"),
-    device: Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")] = None,
+    device: Annotated[
+        str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")
+    ] = None,
 ) -> None:
     check_ids(fold=fold)
     check_options(device)
