@@ -15,7 +15,7 @@ from tools import dag
 
 ROOT = dvcfile.ROOT
 _EDGE = re.compile(r"^\s+(\w+) --> (\w+)$", re.M)
-_NODE = re.compile(r"^\s+(\w+)[[(]", re.M)
+_NODE = re.compile(r"^\s+(\w+)[\[(]", re.M)
 
 
 @pytest.fixture(scope="module")
