@@ -78,7 +78,7 @@ train:                       # (the seed of a run: the top-level seeds)
   bf16: false                # bf16 autocast of the forward passes
   compile: false             # torch.compile the critic and the generator
   deterministic: true        # PyTorch's deterministic algorithms (cuDNN, cuBLAS on a GPU; the CPU's ops are already)
-  fused_adam: false          # Adam's fused kernel: ~3x faster optimiser step, numbers differ in the last bits
+  fused_adam: false          # Adam's fused kernel: a faster optimiser step, numbers differ in the last bits
   prefetch: 0                # batches gathered ahead in a background thread
   threads: 0                 # torch CPU threads; 0 = torch's default
   processes: 1               # >1: each training stage runs as that many DDP processes (torchrun, gloo)
