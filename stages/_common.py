@@ -16,6 +16,7 @@ F = TypeVar("F", bound=Callable[..., Any])
 ParamsOption = Annotated[
     Path, typer.Option("--params", help="params file (YAML 1.2, as DVC reads it)", show_default=True)
 ]
+DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")]
 
 
 def fail(message: str, code: int = 2) -> typer.Exit:

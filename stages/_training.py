@@ -23,7 +23,6 @@ CheckpointsOption = Annotated[Path, typer.Option("--checkpoints", help="folder o
 CurvesOption = Annotated[
     Path | None, typer.Option("--curves", help="output: folder of training curves, <metric>.csv (DVC plots)")
 ]
-DeviceOption = Annotated[str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")]
 ResumeOption = Annotated[
     Path | None, typer.Option("--resume", help="resume from this checkpoint (refused if its config differs)")
 ]

@@ -13,11 +13,10 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, check_options, echo, stage
+from stages._common import DeviceOption, ParamsOption, check_ids, check_options, echo, stage
 from stages._training import (
     CheckpointsOption,
     CurvesOption,
-    DeviceOption,
     FoldOption,
     FramesOption,
     FreshOption,

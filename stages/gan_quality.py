@@ -14,7 +14,7 @@ from typing import Annotated
 
 import typer
 
-from stages._common import ParamsOption, check_ids, check_options, echo, progress_bar, stage
+from stages._common import DeviceOption, ParamsOption, check_ids, check_options, echo, progress_bar, stage
 
 YARDSTICK_RUN = "only_vo_L_beta"  # the finetune run whose model measures (wganvo.evaluation.kid)
 
@@ -39,9 +39,7 @@ def main(
         Path | None, typer.Option("--mlflow-run", help="mlflow_run.json of the pretrain run (its metrics go there)")
     ] = None,
     params: ParamsOption = Path("params.yaml"),
-    device: Annotated[
-        str | None, typer.Option("--device", help="auto, cpu or cuda (default: params train.device)")
-    ] = None,
+    device: DeviceOption = None,
 ) -> None:
     check_ids(fold=fold)
     check_options(device)
