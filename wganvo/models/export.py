@@ -83,14 +83,22 @@ def save_pose_model(
     path: str | os.PathLike[str], critic: torch.nn.Module, model_cfg: ModelConfig, meta: dict[str, Any]
 ) -> None:
     """Write the pose model: critic weights (on the CPU), its ModelConfig and `meta`, atomically."""
-    blob = {
-        "format": POSE_FORMAT,
-        "version": VERSION,
-        "model": to_dict(model_cfg),
-        "state_dict": _plain_state(critic),
-        "meta": _check_meta(meta),
-    }
-    blob["checksum"] = tensor_digest(blob["state_dict"])
+    state = _plain_state(critic)
+    _write(path, POSE_FORMAT, model_cfg, meta, {"state_dict": state}, state)
+
+
+def _write(
+    path: str | os.PathLike[str],
+    fmt: str,
+    model_cfg: ModelConfig,
+    meta: dict[str, Any],
+    weights: dict[str, dict[str, torch.Tensor]],
+    digested: Any,
+) -> None:
+    """One file of ours, atomically: format, version, ModelConfig, `weights` (named state dicts), meta,
+    and the checksum of `digested` (what the loader verifies: one state dict, or a dict of them)."""
+    blob = {"format": fmt, "version": VERSION, "model": to_dict(model_cfg), **weights, "meta": _check_meta(meta)}
+    blob["checksum"] = tensor_digest(digested)
     with atomic_path(path) as tmp:
         torch.save(blob, tmp)
 
@@ -208,17 +216,8 @@ def save_gan(
     meta: dict[str, Any],
 ) -> None:
     """Write a pretrained GAN (critic and generator weights, ModelConfig, meta), atomically."""
-    blob = {
-        "format": GAN_FORMAT,
-        "version": VERSION,
-        "model": to_dict(model_cfg),
-        "critic": _plain_state(critic),
-        "generator": _plain_state(generator),
-        "meta": _check_meta(meta),
-    }
-    blob["checksum"] = tensor_digest({"critic": blob["critic"], "generator": blob["generator"]})
-    with atomic_path(path) as tmp:
-        torch.save(blob, tmp)
+    weights = {"critic": _plain_state(critic), "generator": _plain_state(generator)}
+    _write(path, GAN_FORMAT, model_cfg, meta, weights, weights)
 
 
 def load_gan(
@@ -238,16 +237,8 @@ def save_generator(
     path: str | os.PathLike[str], generator: torch.nn.Module, model_cfg: ModelConfig, meta: dict[str, Any]
 ) -> None:
     """Write a generator snapshot (its weights, ModelConfig, meta), atomically. Draws no random numbers."""
-    blob = {
-        "format": GENERATOR_FORMAT,
-        "version": VERSION,
-        "model": to_dict(model_cfg),
-        "generator": _plain_state(generator),
-        "meta": _check_meta(meta),
-    }
-    blob["checksum"] = tensor_digest(blob["generator"])
-    with atomic_path(path) as tmp:
-        torch.save(blob, tmp)
+    state = _plain_state(generator)
+    _write(path, GENERATOR_FORMAT, model_cfg, meta, {"generator": state}, state)
 
 
 def load_generator(
