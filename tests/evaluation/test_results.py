@@ -350,3 +350,14 @@ def test_a_note_goes_on_the_run_line_and_a_bad_one_is_refused(one_seed, tmp_path
     with pytest.raises(ConfigError, match="--note"):
         write_results(one_seed, "default", out, note="two\nlines")
     assert out.read_text() == before
+
+
+def test_back_to_back_stages_are_one_at_a_time():
+    """A stage's start is known to about a second (its process's start after boot, whole-second btime):
+    `dvc repro`'s next stage appearing 0.2 s before the last one ended is not two at once; 5 s is."""
+    from wganvo.evaluation.results import concurrency
+
+    a = {"start": 100.0, "end": 110.0}
+    assert concurrency([a, {"start": 109.8, "end": 120.0}]) == 1
+    assert concurrency([a, {"start": 105.0, "end": 120.0}]) == 2
+    assert concurrency([a, {"start": 109.8, "end": 109.9}]) == 1  # shorter than the slack: still counted once

@@ -198,9 +198,14 @@ def run_date(records: Sequence[Mapping[str, Any]]) -> str:
     return f"{_utc(start)} to {_utc(end)} UTC"
 
 
+START_SLACK = 1.0  # s: a stage's start is its process's start after boot, and /proc/stat's btime is whole seconds
+
+
 def concurrency(records: Sequence[Mapping[str, Any]]) -> int:
-    """The most stages that ran at the same time."""
-    events = sorted([(r["start"], 1) for r in records] + [(r["end"], -1) for r in records])
+    """The most stages that ran at the same time; one that starts less than START_SLACK before the
+    previous one ended (as `dvc repro`'s next stage can appear to) does not overlap it."""
+    starts = [min(r["start"] + START_SLACK, r["end"]) for r in records]
+    events = sorted([(start, 1) for start in starts] + [(r["end"], -1) for r in records])
     now = most = 0
     for _, step in events:  # an end before a start at the same instant
         now += step
