@@ -26,14 +26,15 @@ already in memory: the input pipeline's share. Without --frames (or when it hold
 temporary set of 4 random sequences x 150 frames (and mirrors) is written first. Set
 ONEDNN_MAX_CPU_ISA=AVX512_CORE ATEN_CPU_CAPABILITY=avx512 to emulate a CPU without bf16 instructions.
 
---levers today,1-thread,ddp-2x1,2-runs-x1,bf16,compile,2-runs-x1-bf16 compares ways of using the
-machine instead: each lever runs as worker processes of this script (fresh interpreters, so thread
-counts and OMP_NUM_THREADS hold from the start), in interleaved rounds: today's set-up (one process,
-train.threads of params, 0 = one thread per core), one thread, one run as two DDP processes of one
-thread (torchrun, gloo, the batch split in two: train.processes: 2), two independent runs at once of
-one thread each, bf16 autocast, torch.compile. Per kind it prints the it/s of one run, of all the
-lever's runs together, that against today's, training runs per hour of the profile's iterations, and
-the CPU time per iteration of one process. The runs of a lever start timing together (a file barrier).
+--levers today,1-thread,ddp-2x1,2-runs-x1,bf16,compile,2-runs-x1-bf16,fused-adam,2-runs-x1-fused compares
+ways of using the machine instead: each lever runs as worker processes of this script (fresh
+interpreters, so thread counts and OMP_NUM_THREADS hold from the start), in interleaved rounds: today's
+set-up (one process, train.threads of params, 0 = one thread per core), one thread, one run as two DDP
+processes of one thread (torchrun, gloo, the batch split in two: train.processes: 2), two independent
+runs at once of one thread each, bf16 autocast, torch.compile, Adam's fused kernel (train.fused_adam:
+the last bits differ). Per kind it prints the it/s of one run, of all the lever's runs together, that
+against today's, training runs per hour of the profile's iterations, and the CPU time per iteration of
+one process. The runs of a lever start timing together (a file barrier).
 """
 
 from __future__ import annotations
@@ -283,6 +284,8 @@ LEVERS = {
     "bf16": Lever("bf16", config="bf16=true"),
     "compile": Lever("compile", config="compile=true"),
     "2-runs-x1-bf16": Lever("2-runs-x1-bf16", runs=2, threads=1, config="bf16=true"),
+    "fused-adam": Lever("fused-adam", config="fused_adam=true"),
+    "2-runs-x1-fused": Lever("2-runs-x1-fused", runs=2, threads=1, config="fused_adam=true"),
 }
 
 
