@@ -9,7 +9,8 @@ One module-scoped project (tiny synthetic world, tiny training) goes through, in
 4. changing an evaluate param reruns only the evaluations and the report, never the training;
    changing one run's steps reruns only that run; adding a fold runs only that fold's stages (and
    the report, and every features stage: a fold's tables are whole frames);
-5. `dvc exp run -S key=value` lands in the same MLflow store;
+5. `dvc exp run -S key=value` lands in the same MLflow store; docs/comparing.md's DVC recipes
+   (`dvc exp run`, `dvc exp show`, `dvc metrics diff`, `dvc plots diff`) run as copied;
 6. a second training seed runs only its own stages (and the report), through `wganvo repro --jobs 2`
    (stages side by side), and the MLflow runs table groups the evaluations by fold and method with
    t_rel averaged over the seeds.
@@ -117,7 +118,7 @@ def copy_repo(dst: Path) -> Path:
         if src.is_file():
             (dst / name).parent.mkdir(parents=True, exist_ok=True)
             shutil.copy2(src, dst / name)
-    sh(dst, "git", "init", "-q")
+    sh(dst, "git", "init", "-q", "-b", "main")  # the branch the docs' recipes name
     return dst
 
 
@@ -324,6 +325,48 @@ def test_dvc_exp_run_lands_in_the_same_store(project):
     assert all(r.data.params["evaluate.warmup"] != "2" for r in theirs)
     training = client.search_runs([experiment], "tags.stage = 'finetune'")
     assert all("t_rel" not in r.data.metrics for r in training)  # no later stage writes a training run
+
+
+def test_the_docs_dvc_recipes_run_as_copied(project, tmp_path):
+    """docs/comparing.md's DVC block, line by line as a user copies it, on this project (after the
+    commit above): the experiment, `dvc exp show` with each `--keep` (its columns), `dvc metrics diff`
+    (the headline's changed means) and `dvc plots diff` (both revisions' trajectories and curves)."""
+    from tests.test_readme import commands
+
+    text = (ROOT / "docs" / "comparing.md").read_text()
+    block = text.split("## Comparing experiments: DVC", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
+    lines = [c for row in block.splitlines() for c in commands(row) if c[:1] == ["dvc"]]
+    assert [line[1:3] for line in lines] == [
+        ["exp", "run"],
+        ["exp", "show"],
+        ["exp", "show"],
+        ["metrics", "diff"],
+        ["plots", "diff"],
+    ], block
+    env = _env(project) | {"COLUMNS": "1000"}  # a wide terminal: rich's table keeps every kept column
+    out = {}
+    for i, line in enumerate(lines):
+        result = subprocess.run(
+            [str(BIN / "dvc"), *line[1:]], cwd=project, env=env, capture_output=True, text=True, timeout=900
+        )
+        assert result.returncode == 0, (line, result.stdout, result.stderr)
+        out[i] = result.stdout
+    name = lines[0][lines[0].index("-n") + 1]
+    means = [f"mean.{r}.t_rel" for r in RUNS]
+    assert name in out[1] and all(m in out[1] for m in means), out[1]
+    assert "folds.07" not in out[1] and "seeds." not in out[1], out[1]
+    assert name in out[2] and all(f"folds.03.{r}.t_rel" in out[2] for r in RUNS), out[2]
+    assert "folds.07" not in out[2] and "mean." not in out[2], out[2]
+    # metrics diff: a row per changed headline metric, old and new value
+    assert "reports/summary.json" in out[3] and all(m in out[3] for m in means), out[3]
+    # plots diff: one page with both revisions' series
+    index = project / "dvc_plots" / "index.html"
+    assert index.is_file(), out[4]
+    page = index.read_text()
+    for rev in ("main", name):
+        assert f'"rev": "{rev}"' in page or f'"rev":"{rev}"' in page, rev
+    for series in ("trajectory.csv", "t_rel_by_length.csv"):
+        assert f"eval/03/wganvo_L_beta/s0/series/{series}" in page, series
 
 
 def test_timings_prints_where_the_last_repro_went(project):
