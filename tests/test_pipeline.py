@@ -328,14 +328,19 @@ def test_dvc_exp_run_lands_in_the_same_store(project):
 
 
 def test_the_docs_dvc_recipes_run_as_copied(project, tmp_path):
-    """docs/comparing.md's DVC block, line by line as a user copies it, on this project (after the
-    commit above): the experiment, `dvc exp show` with each `--keep` (its columns), `dvc metrics diff`
-    (the headline's changed means) and `dvc plots diff` (both revisions' trajectories and curves)."""
+    """docs/comparing.md's DVC block, line by line as a user copies it, on this project: the commit of
+    the finished run (metrics and plots are git-tracked, cache: false), the experiment, `dvc exp show`
+    with each `--keep` (its columns), `dvc metrics diff` (the headline's changed means) and
+    `dvc plots diff` (both revisions' trajectories and curves)."""
     from tests.test_readme import commands
 
     text = (ROOT / "docs" / "comparing.md").read_text()
     block = text.split("## Comparing experiments: DVC", 1)[1].split("```bash\n", 1)[1].split("```", 1)[0]
-    lines = [c for row in block.splitlines() for c in commands(row) if c[:1] == ["dvc"]]
+    copied = [c for row in block.splitlines() for c in commands(row)]
+    assert copied[:2] == [["git", "add", "-A"], ["git", "commit", "-m", "default run"]], block
+    for command in copied[:2]:  # the finished run committed: dvc.lock and the git-tracked metrics and plots
+        sh(project, *command)
+    lines = [c for c in copied if c[:1] == ["dvc"]]
     assert [line[1:3] for line in lines] == [
         ["exp", "run"],
         ["exp", "show"],
@@ -363,10 +368,11 @@ def test_the_docs_dvc_recipes_run_as_copied(project, tmp_path):
     index = project / "dvc_plots" / "index.html"
     assert index.is_file(), out[4]
     page = index.read_text()
+    assert "var spec = {};" not in page, page  # an empty plot: a revision without the data (git-ignored)
     for rev in ("main", name):
-        assert f'"rev": "{rev}"' in page or f'"rev":"{rev}"' in page, rev
-    for series in ("trajectory.csv", "t_rel_by_length.csv"):
-        assert f"eval/03/wganvo_L_beta/s0/series/{series}" in page, series
+        assert f'"rev": "{rev}"' in page, rev
+    for series in ("trajectory", "t_rel_by_length"):
+        assert f'id = "eval_03_wganvo_L_beta_s0_series_{series}_csv"' in page, series
 
 
 def test_timings_prints_where_the_last_repro_went(project):
