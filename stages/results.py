@@ -8,7 +8,9 @@ line (commit, dirty files, date, this machine's CPU, cores and memory, folds, ru
 the profile the params are on, how many stages ran at once), the headline table (t_rel % and r_rel
 deg/100m per method and held-out sequence and their mean; unaligned, classical mono after Sim(3)), the
 other alignments and the cross-evaluation where summary.json has them, the seed statistics (means, 95 %
-intervals and paired comparisons; with one seed, a line saying no interval exists), the timings (per
+intervals and paired comparisons; with one seed, a line saying no interval exists), with real frames
+in training the frames each fold's runs learnt from, with --against the paired differences to another
+finished project (per method and scoring, over the (fold, seed) pairs both ran), the timings (per
 stage wall, CPU, share; total; DVC's own time) and the report's trajectory (held-out and
 cross-evaluated) and seeds figures, copied to <page folder>/images/results/NAME/. The page is created
 when missing; every other section stays byte for byte. With --readme, the README's block
@@ -48,10 +50,21 @@ def main(
         str | None,
         typer.Option("--note", help="one line on the run line: what its files cannot say (e.g. the cores were shared)"),
     ] = None,
+    against: Annotated[
+        Path | None,
+        typer.Option(
+            "--against",
+            help="another finished project (e.g. the same fold on synthetic data alone): paired with this one by "
+            "fold, method and seed, in the section's 'Against' part",
+        ),
+    ] = None,
+    against_title: Annotated[
+        str | None, typer.Option("--against-title", help="what the other project is, in words (default: its folder)")
+    ] = None,
 ) -> None:
     from wganvo.evaluation.results import write_results
 
-    written = write_results(project, section, out, readme, title, note)
+    written = write_results(project, section, out, readme, title, note, against, against_title)
     echo(f"{written.out}: section {section} written, {len(written.figures)} figure(s) in its images folder")
     if readme is not None:
         if written.readme is None:

@@ -281,6 +281,25 @@ def test_other_alignments_where_summary_json_has_them(one_seed, tmp_path):
     assert other[("only_vo_L_beta", "03 t_rel (%) frame_scale")] == "–"  # a method without it
 
 
+def test_other_alignments_from_eval_where_summary_json_has_none(one_seed, tmp_path):
+    write_results(one_seed, "default", tmp_path / "results.md")
+    section = block((tmp_path / "results.md").read_text(), "default")
+    assert "### Other alignments" in section and "straight line at the true speed" in section
+    other = next(t for t in tables(section) if ("wganvo_L_beta", "03 t_rel (%) sim3") in t)
+    for fold in FOLDS:
+        run = json.loads((one_seed / "eval" / fold / "wganvo_L_beta" / "s0" / "metrics.json").read_text())
+        base = json.loads((one_seed / "eval" / fold / "baselines" / "metrics.json").read_text())
+        assert other[("wganvo_L_beta", f"{fold} t_rel (%) sim3")] == f"{run['sim3']['t_rel']:.2f}"
+        assert other[("wganvo_L_beta", f"{fold} t_rel (%) frame_scale")] == f"{run['frame_scale']['t_rel']:.2f}"
+        straight = base["constant_motion"]["frame_scale"]["t_rel"]
+        assert other[("constant_motion", f"{fold} t_rel (%) frame_scale")] == f"{straight:.2f}"
+    means = [
+        json.loads((one_seed / "eval" / f / "only_vo_L_beta" / "s0" / "metrics.json").read_text())["sim3"]["t_rel"]
+        for f in FOLDS
+    ]
+    assert other[("only_vo_L_beta", "mean t_rel (%) sim3")] == f"{sum(means) / len(means):.2f}"
+
+
 def test_many_folds_give_the_readme_the_mean_only(one_seed, tmp_path):
     project = _copy(one_seed, tmp_path)
     summary = _summary(project)

@@ -17,6 +17,7 @@ the figures folder are each replaced atomically.
 from __future__ import annotations
 
 import datetime
+import math
 import os
 import re
 import shutil
@@ -28,6 +29,8 @@ from typing import Any
 
 from wganvo.config import load_params
 from wganvo.errors import ConfigError, DataError
+from wganvo.evaluation.against import against_text, frames_rows, training_frames
+from wganvo.evaluation.baselines.sequence import METHODS as BASELINES
 from wganvo.evaluation.baselines.sequence import REPORTED_ALIGNMENT
 from wganvo.evaluation.report import (
     FIGURE_CAPTIONS,
@@ -40,7 +43,7 @@ from wganvo.evaluation.report import (
 )
 from wganvo.evaluation.tables import plain_table
 from wganvo.fsutil import atomic_dir, atomic_paths, check_output, read_json, read_text
-from wganvo.layout import CLAIM, REPORTS
+from wganvo.layout import CLAIM, EVAL, METRICS, REPORTS, baselines_dir, evaluation_dir
 from wganvo.profiles import apply_profile, available_profiles, profile_path, read_profile
 from wganvo.timings import LOG, Breakdown, breakdown, last_repro, read_log
 
@@ -286,6 +289,47 @@ def extra_keys(summary: Mapping[str, Any]) -> list[str]:
     return keys
 
 
+ALIGNED_KEYS = ("sim3.t_rel", "frame_scale.t_rel")
+
+
+def eval_alignments(project: Path, summary: Mapping[str, Any], seed: int) -> dict[str, Any] | None:
+    """summary.json's shape for the methods of its folds, with their `sim3` and `frame_scale` t_rel read
+    from eval/ (training runs: seed `seed`; baselines: the fold's); None where eval/ has none of them.
+    A method whose metrics.json is missing or has no such block gets none (–)."""
+    found = False
+    folds: dict[str, dict[str, Any]] = {}
+    for fold, methods in summary["folds"].items():
+        baselines_file = baselines_dir(project / EVAL, fold) / METRICS
+        baselines = read_json(baselines_file) if baselines_file.is_file() else {}
+        folds[fold] = {}
+        for method in methods:
+            if method in BASELINES:
+                metrics = baselines.get(method) or {}
+            else:
+                path = evaluation_dir(project / EVAL, fold, method, seed) / METRICS
+                metrics = read_json(path) if path.is_file() else {}
+            entry = {}
+            for key in ALIGNED_KEYS:
+                scoring, _, metric = key.partition(".")
+                block = metrics.get(scoring) if isinstance(metrics, Mapping) else None
+                if isinstance(block, Mapping) and metric in block:
+                    entry[scoring] = {metric: block[metric]}
+                    found = True
+            folds[fold][method] = entry
+    if not found:
+        return None
+    means: dict[str, Any] = {}
+    for method in {m: 0 for f in folds.values() for m in f}:
+        entry = {}
+        for key in ALIGNED_KEYS:
+            scoring, _, metric = key.partition(".")
+            values = [(f.get(method) or {}).get(scoring, {}).get(metric) for f in folds.values()]
+            ok = all(isinstance(v, int | float) and math.isfinite(v) for v in values)
+            entry[scoring] = {metric: sum(values) / len(values) if ok else None}
+        means[method] = entry
+    return {"folds": folds, "mean": means}
+
+
 def headline(summary: Mapping[str, Any], few: bool = False) -> str:
     """The headline table: every fold and the mean (the mean only where `few` and there are many folds)."""
     folds = list(summary["folds"])
@@ -410,9 +454,13 @@ def write_results(
     readme: Path | None = None,
     title: str | None = None,
     note: str | None = None,
+    against: Path | None = None,
+    against_title: str | None = None,
 ) -> Written:
     """Write section `name` of the results page `out` (and README's headline block of it) from `project`;
-    `note`: what the run's files cannot say (another job on the cores, a run by hand), on the run line."""
+    `note`: what the run's files cannot say (another job on the cores, a run by hand), on the run line;
+    `against`: another finished project, paired with this one by fold and seed (evaluation/against.py),
+    under `against_title` (default: its folder's name)."""
     check_name(name)
     if note is not None and (not note.strip() or any(ord(c) < 32 for c in note)):
         raise ConfigError(f"--note: {note!r}, expected one line of text")
@@ -430,6 +478,22 @@ def write_results(
     params = project / "params.yaml"
     seeds = [int(s) for s in (claim or {}).get("seeds") or load_params(params).seeds]
     records = last_repro(read_log(project / LOG))
+    p = load_params(params)
+    frames = training_frames(project) if p.real.root else []
+    against_parts: list[str] = []
+    against_heading = ""
+    if against is not None:
+        against = Path(against)
+        if not (against / "params.yaml").is_file():
+            raise ConfigError(f"--against: {against}: no params.yaml (expected a finished DVC project)")
+        if against.resolve() == project.resolve():
+            raise ConfigError(f"--against: {against} is the project itself")
+        against_title = against_title if against_title is not None else f"`{against.name}`"
+        if not against_title.strip() or any(ord(c) < 32 for c in against_title):
+            raise ConfigError(f"--against-title: {against_title!r}, expected one line of text")
+        line = f"commit {git_commit(against)}; params: {params_summary(against / 'params.yaml')}"
+        against_heading = against_title.strip()
+        against_parts = against_text(project, against, against_heading, line)
     images = out.parent / "images" / "results" / name
     figures = _figures(reports)
 
@@ -467,6 +531,21 @@ def write_results(
     if extra:
         folds = list(summary["folds"])
         parts += ["### Other alignments", "", plain_table(*metric_table(summary, extra, folds, len(folds) > 1))[0]]
+    else:
+        table_seed = int((claim or {}).get("table_seed", seeds[0]))
+        aligned = eval_alignments(project, summary, table_seed)
+        if aligned is not None:
+            folds = list(aligned["folds"])
+            parts += [
+                "### Other alignments",
+                "",
+                f"t_rel (%) of every method after Sim(3) alignment and at the ground truth's frame scale (each "
+                "frame's translation rescaled to its true length before integrating, TartanVO's scoring: there "
+                "constant motion is a straight line at the true speed), read from the evaluate and baselines "
+                f"stages' metrics.json (seed {table_seed}); r_rel is the unaligned one under both.",
+                "",
+                plain_table(*metric_table(aligned, list(ALIGNED_KEYS), folds, len(folds) > 1))[0],
+            ]
     cross = cross_table(summary)
     if cross is not None:
         parts += [
@@ -477,7 +556,19 @@ def write_results(
             "",
             cross,
         ]
-    parts += ["### Seeds", ""] + [p.rstrip("\n") + "\n" for p in seeds_text(seeds, summary, claim)]
+    if frames:
+        parts += [
+            "### Training frames",
+            "",
+            "The frames every training run of a fold learnt from (mirrors included where train.mirrored is on), "
+            "counted from the frames tables: with poses, those the pose losses read; unlabelled, those only the "
+            "adversarial training reads (the GAN and the simultaneous variant's critic).",
+            "",
+            plain_table(*frames_rows(frames))[0],
+        ]
+    parts += ["### Seeds", ""] + [t.rstrip("\n") + "\n" for t in seeds_text(seeds, summary, claim)]
+    if against_parts:
+        parts += [f"### Against {against_heading}", ""] + against_parts
     parts += ["### Where the time went", ""]
     if records:
         side_by_side = (
