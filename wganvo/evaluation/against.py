@@ -20,7 +20,6 @@ synthetic and real training tables and of the unlabelled ones only the adversari
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -31,6 +30,7 @@ from wganvo.data.domains import is_real
 from wganvo.data.frames import open_frames
 from wganvo.data.pairs import training_tables
 from wganvo.errors import DataError
+from wganvo.evaluation.collect import _number  # a JSON number as float, nan otherwise
 from wganvo.evaluation.report import METHOD_ORDER
 from wganvo.evaluation.stats import Comparison, Observation, paired_comparison
 from wganvo.fsutil import read_json
@@ -59,10 +59,6 @@ class Pairing:
     this_mean: float  # over the pairs
     other_mean: float
     comparison: Comparison  # a = this, b = other
-
-
-def _number(value: Any) -> float:
-    return float(value) if isinstance(value, int | float) and not isinstance(value, bool) else math.nan
 
 
 def per_seed(project: Path) -> dict[tuple[str, str, str], dict[tuple[str, int], float]]:
@@ -149,8 +145,7 @@ def training_frames(project: Path) -> list[FoldFrames]:
         synthetic, real = _rows(frames_dir, training_tables(p.labelled, fold, p.train.mirrored))
         unlabelled = 0
         if p.real.unlabelled_ids:
-            extra = [n for n in training_tables(p.real.unlabelled_ids, fold, p.train.mirrored)]
-            unlabelled = sum(_rows(frames_dir, extra))
+            unlabelled = sum(_rows(frames_dir, training_tables(p.real.unlabelled_ids, fold, p.train.mirrored)))
         out.append(FoldFrames(fold, synthetic, real, unlabelled))
     return out
 
@@ -167,7 +162,7 @@ def _value(value: Any) -> str:
 
 def pairing_rows(pairings: Sequence[Pairing]) -> tuple[list[str], list[list[str]]]:
     """Per method and scoring: pairs, both means, the difference, its interval, Wilcoxon p, P(this better)."""
-    from wganvo.evaluation.report import _f, _interval, _p
+    from wganvo.evaluation.report import _f, comparison_cells
 
     header = [
         "Method",
@@ -183,21 +178,9 @@ def pairing_rows(pairings: Sequence[Pairing]) -> tuple[list[str], list[list[str]
     rows = []
     for g in pairings:
         c = g.comparison.to_dict()
-        w = c["wilcoxon"]
-        p = _p(w["p"]) + (f" ({w['method']})" if w["p"] is not None else f" ({w['reason'] or 'no test'})")
-        better = "–" if c["p_improvement"] is None else f"{c['p_improvement']:.2f}"
+        means = [_f(g.this_mean), _f(g.other_mean), _f(c["difference"]["mean"])]
         rows.append(
-            [
-                g.method,
-                f"{g.metric} {SCORING_NAMES[g.scoring]}",
-                str(c["n_pairs"]),
-                _f(g.this_mean),
-                _f(g.other_mean),
-                _f(c["difference"]["mean"]),
-                _interval(c["difference"]),
-                p,
-                better,
-            ]
+            [g.method, f"{g.metric} {SCORING_NAMES[g.scoring]}", str(c["n_pairs"]), *means, *comparison_cells(c)]
         )
     return header, rows
 
@@ -210,6 +193,7 @@ def frames_rows(frames: Sequence[FoldFrames]) -> tuple[list[str], list[list[str]
 def against_text(this: Path, other: Path, title: str, other_line: str) -> list[str]:
     """The results page's paragraphs and table of `this` paired with `other` (titled `title`; `other_line`:
     its commit and params, as the run line says them)."""
+    from wganvo.evaluation.report import seed_notes
     from wganvo.evaluation.tables import plain_table
 
     pairings = pair_projects(this, other)
@@ -229,9 +213,5 @@ def against_text(this: Path, other: Path, title: str, other_line: str) -> list[s
         "",
         plain_table(*pairing_rows(pairings))[0],
     ]
-    notes: list[str] = []
-    for g in pairings:
-        note = g.comparison.difference.note
-        if note and note not in notes:
-            notes.append(note)
-    return parts + (["  \n".join(f"† {n}." for n in notes), ""] if notes else [])
+    notes = seed_notes({"pairs": {"groups": [], "comparisons": [g.comparison.to_dict() for g in pairings]}})
+    return parts + (["  \n".join(notes), ""] if notes else [])

@@ -207,22 +207,19 @@ def comparison_rows(claim: Mapping[str, Mapping[str, Any]], metric: str) -> tupl
         "Wilcoxon p",
         "P(A better)",
     ]
-    rows = []
-    for c in block["comparisons"]:
-        w = c["wilcoxon"]
-        p = _p(w["p"]) + (f" ({w['method']})" if w["p"] is not None else f" ({w['reason'] or 'no test'})")
-        better = "–" if c["p_improvement"] is None else f"{c['p_improvement']:.2f}"
-        rows.append(
-            [
-                f"{c['a']} - {c['b']}",
-                str(c["n_pairs"]),
-                _f(c["difference"]["mean"]),
-                _interval(c["difference"]),
-                p,
-                better,
-            ]
-        )
+    rows = [
+        [f"{c['a']} - {c['b']}", str(c["n_pairs"]), _f(c["difference"]["mean"]), *comparison_cells(c)]
+        for c in block["comparisons"]
+    ]
     return header, rows
+
+
+def comparison_cells(c: Mapping[str, Any]) -> list[str]:
+    """A Comparison's (as JSON) interval, Wilcoxon p (and how it was computed) and P(A better), as table cells."""
+    w = c["wilcoxon"]
+    p = _p(w["p"]) + (f" ({w['method']})" if w["p"] is not None else f" ({w['reason'] or 'no test'})")
+    better = "–" if c["p_improvement"] is None else f"{c['p_improvement']:.2f}"
+    return [_interval(c["difference"]), p, better]
 
 
 def _seed_intro(inputs: ReportInputs) -> str:

@@ -476,9 +476,9 @@ def write_results(
         )
     claim = read_json(reports / CLAIM) if (reports / CLAIM).is_file() else None
     params = project / "params.yaml"
-    seeds = [int(s) for s in (claim or {}).get("seeds") or load_params(params).seeds]
-    records = last_repro(read_log(project / LOG))
     p = load_params(params)
+    seeds = [int(s) for s in (claim or {}).get("seeds") or p.seeds]
+    records = last_repro(read_log(project / LOG))
     frames = training_frames(project) if p.real.root else []
     against_parts: list[str] = []
     against_heading = ""
