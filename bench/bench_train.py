@@ -26,15 +26,18 @@ already in memory: the input pipeline's share. Without --frames (or when it hold
 temporary set of 4 random sequences x 150 frames (and mirrors) is written first. Set
 ONEDNN_MAX_CPU_ISA=AVX512_CORE ATEN_CPU_CAPABILITY=avx512 to emulate a CPU without bf16 instructions.
 
---levers today,1-thread,ddp-2x1,2-runs-x1,bf16,compile,2-runs-x1-bf16,fused-adam,2-runs-x1-fused compares
+--levers today,1-thread,ddp-2x1,2-runs-x1,bf16,compile,2-runs-x1-bf16,fused-adam,2-runs-x1-fused,channels-last,
+2-runs-x1-cl,2-runs-x1-cl-fused compares
 ways of using the machine instead: each lever runs as worker processes of this script (fresh
 interpreters, so thread counts and OMP_NUM_THREADS hold from the start), in interleaved rounds: today's
 set-up (one process, train.threads of params, 0 = one thread per core), one thread, one run as two DDP
 processes of one thread (torchrun, gloo, the batch split in two: train.processes: 2), two independent
 runs at once of one thread each, bf16 autocast, torch.compile, Adam's fused kernel (train.fused_adam:
-the last bits differ). Per kind it prints the it/s of one run, of all the lever's runs together, that
-against today's, training runs per hour of the profile's iterations, and the CPU time per iteration of
-one process. The runs of a lever start timing together (a file barrier).
+the last bits differ), NHWC convolutions (train.channels_last), and those combined. Per kind it prints
+the it/s of one run, of all the lever's runs together, that against today's, training runs per hour of
+the profile's iterations, and the CPU time per iteration of one process; then the wall time of the
+whole profile's training work (every fold x seed) under each lever, against today's: the figure that
+says whether a lever pays for the run. The runs of a lever start timing together (a file barrier).
 """
 
 from __future__ import annotations
@@ -65,6 +68,7 @@ from wganvo.data.frames import write_frames  # noqa: E402
 from wganvo.data.pairs import BatchSampler, PairDataset  # noqa: E402
 from wganvo.device import check_switches, native_bf16, resolve_device  # noqa: E402
 from wganvo.models.critic import images_to_input  # noqa: E402
+from wganvo.runs import parse_run  # noqa: E402
 from wganvo.runtime import available_cores, cpu_name  # noqa: E402
 from wganvo.training.distributed import DistContext  # noqa: E402
 from wganvo.training.feed import Batch, Feed, batch_to_device  # noqa: E402
@@ -286,6 +290,9 @@ LEVERS = {
     "2-runs-x1-bf16": Lever("2-runs-x1-bf16", runs=2, threads=1, config="bf16=true"),
     "fused-adam": Lever("fused-adam", config="fused_adam=true"),
     "2-runs-x1-fused": Lever("2-runs-x1-fused", runs=2, threads=1, config="fused_adam=true"),
+    "channels-last": Lever("channels-last", config="channels_last=true"),
+    "2-runs-x1-cl": Lever("2-runs-x1-cl", runs=2, threads=1, config="channels_last=true"),
+    "2-runs-x1-cl-fused": Lever("2-runs-x1-cl-fused", runs=2, threads=1, config="channels_last=true,fused_adam=true"),
 }
 
 
@@ -294,6 +301,19 @@ def run_iterations(params: Params, kind: str) -> int:
     if kind == "pretrain":
         return params.pretrain.iterations
     return params.finetune.iterations[KINDS[kind]]
+
+
+def profile_work(params: Params) -> dict[str, int]:
+    """Training iterations of each kind in the whole profile (every fold x seed): one GAN
+    pretraining per fold and seed when a wganvo run needs it, the pose steps of the non-adversarial
+    runs (L_p's timed as L_beta's), the simultaneous runs' steps."""
+    specs = [parse_run(r) for r in params.runs]
+    n = len(params.folds) * len(params.seeds)
+    return {
+        "pretrain": n * params.pretrain.iterations * any(s.needs_pretrain for s in specs),
+        "pose": n * sum(params.finetune.iterations[s.name] for s in specs if not s.adversarial),
+        "simultaneous": n * sum(params.finetune.iterations[s.name] for s in specs if s.adversarial),
+    }
 
 
 def worker(args) -> None:
@@ -463,6 +483,17 @@ def compare_levers(args) -> None:
         f"{cores} cores; runs/h: training runs of the profile's iterations per hour (training only); cpu ms/it: "
         "CPU time of one process (rank 0) per iteration"
     )
+    work = profile_work(params)
+    if set(kinds) == set(work):
+        print(
+            f"the profile's training ({len(params.folds)} folds x {len(params.seeds)} seeds: "
+            + ", ".join(f"{n} {k}" for k, n in work.items())
+            + " iterations; wall at each kind's it/s all, start-up and the runs' pairing left out):"
+        )
+        base = sum(n / rate("today", k)[1] for k, n in work.items() if n)
+        for name in names:
+            wall = sum(n / rate(name, k)[1] for k, n in work.items() if n)
+            print(f"  {name:20s} {wall / 60:6.1f} min  {base / wall:5.2f}x today")
     tmp.cleanup()
 
 

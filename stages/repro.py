@@ -85,7 +85,7 @@ def main(
     dvc = str(Path(sys.executable).with_name("dvc"))
     if not os.path.exists(dvc):
         dvc = "dvc"
-    env = {**os.environ, REPRO_ENV: f"{os.getpid()}:{time.time():.6f}"}
+    env = {**os.environ, REPRO_ENV: f"{os.getpid()}:{time.time():.6f}:{plan.jobs}"}
     procs: dict[str, tuple[subprocess.Popen, object]] = {}
     print(f"{len(run)} stages, up to {plan.jobs} at once on {len(cores)} cores ({plan.per_fixed} per training run)")
     from rich.console import Console

@@ -51,3 +51,13 @@ def test_a_stage_outside_dvc_is_logged_but_not_a_repro(tmp_path, monkeypatch):
     entry = timings.record_stage("mirror", ok=True, root=tmp_path)
     assert entry["stage"] == "mirror" and entry["wall"] > 0 and entry["cpu"] > 0
     assert timings.last_repro(timings.read_log(tmp_path / timings.LOG)) == []  # not run by dvc
+
+
+def test_a_wganvo_repro_stage_joins_its_repro_and_records_its_jobs(tmp_path, monkeypatch):
+    (tmp_path / ".dvc").mkdir()
+    monkeypatch.delenv("DVC_ROOT", raising=False)
+    monkeypatch.setenv("DVC_STAGE", "finetune@03-only_vo_L_beta-0")
+    monkeypatch.setenv(timings.REPRO_ENV, "4242:1000.5:2")
+    entry = timings.record_stage("finetune", ok=True, root=tmp_path)
+    assert (entry["dvc_pid"], entry["dvc_start"], entry["repro_jobs"]) == (4242, 1000.5, 2)
+    assert timings.last_repro(timings.read_log(tmp_path / timings.LOG)) == [entry]

@@ -26,7 +26,8 @@ from pathlib import Path
 from typing import Any
 
 LOG = Path(".dvc") / "tmp" / "wganvo-timings.jsonl"
-# Set by `wganvo repro` for the stages it runs side by side ("<pid>:<start>"): their records make one repro.
+# Set by `wganvo repro` for the stages it runs side by side ("<pid>:<start>:<jobs>"): their records
+# make one repro and say its --jobs.
 REPRO_ENV = "WGANVO_REPRO"
 
 
@@ -90,9 +91,12 @@ def record_stage(command: str, ok: bool, root: Path | None = None) -> dict[str, 
         "dvc_start": dvc[1] if dvc else None,
     }
     if os.environ.get(REPRO_ENV):  # one of `wganvo repro`'s stages: its own dvc process, one repro
-        pid, _, start = os.environ[REPRO_ENV].partition(":")
+        pid, _, rest = os.environ[REPRO_ENV].partition(":")
+        start, _, jobs = rest.partition(":")
         with contextlib.suppress(ValueError):
             entry["dvc_pid"], entry["dvc_start"] = int(pid), float(start)
+        with contextlib.suppress(ValueError):
+            entry["repro_jobs"] = int(jobs)
     log = root / LOG
     log.parent.mkdir(parents=True, exist_ok=True)
     with open(log, "a") as f:  # one short line, appended: records of concurrent stages do not interleave

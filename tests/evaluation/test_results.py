@@ -380,3 +380,13 @@ def test_back_to_back_stages_are_one_at_a_time():
     assert concurrency([a, {"start": 109.8, "end": 120.0}]) == 1
     assert concurrency([a, {"start": 105.0, "end": 120.0}]) == 2
     assert concurrency([a, {"start": 109.8, "end": 109.9}]) == 1  # shorter than the slack: still counted once
+
+
+def test_the_run_line_names_wganvo_repros_jobs_where_the_log_has_them():
+    from wganvo.evaluation.results import how_it_ran
+
+    a, b = {"start": 100.0, "end": 110.0}, {"start": 105.0, "end": 120.0}
+    assert how_it_ran([a, b]).endswith("up to 2 at once (`wganvo repro`; the timing log does not record its --jobs)")
+    jobs = [{**a, "repro_jobs": 2}, {**b, "repro_jobs": 2}]
+    assert how_it_ran(jobs) == "2 stages, up to 2 at once (`wganvo repro --jobs 2`)"
+    assert how_it_ran([{**a, "repro_jobs": 1}]) == "1 stage, one at a time (`wganvo repro --jobs 1`)"

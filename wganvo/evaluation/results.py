@@ -220,6 +220,10 @@ def how_it_ran(records: Sequence[Mapping[str, Any]]) -> str:
     n = len(records)
     stages = f"{n} stage{'s' * (n != 1)}"
     at_once = concurrency(records)
+    jobs = {r["repro_jobs"] for r in records if "repro_jobs" in r}
+    if len(jobs) == 1:
+        ran = f"up to {at_once} at once" if at_once > 1 else "one at a time"
+        return f"{stages}, {ran} (`wganvo repro --jobs {jobs.pop()}`)"
     if at_once > 1:
         return f"{stages}, up to {at_once} at once (`wganvo repro`; the timing log does not record its --jobs)"
     return f"{stages}, one at a time (`dvc repro` or `wganvo repro --jobs 1`: the timing log does not say which)"
