@@ -74,11 +74,11 @@ train:                       # (the seed of a run: the top-level seeds)
   device: auto               # auto | cpu | cuda
   batch: 32                  # global batch, split over torchrun processes; paper: 100
   mirrored: true             # train on the mirrored sequences too (paper, Sec. 4.1.1)
-  channels_last: false       # NHWC convolutions (CUDA)
+  channels_last: true        # NHWC convolutions: faster on the CPU too (docs/performance.md), the same network
   bf16: false                # bf16 autocast of the forward passes
   compile: false             # torch.compile the critic and the generator
   deterministic: true        # PyTorch's deterministic algorithms (cuDNN, cuBLAS on a GPU; the CPU's ops are already)
-  fused_adam: false          # Adam's fused kernel: a faster optimiser step, numbers differ in the last bits
+  fused_adam: true           # Adam's fused kernel: a faster optimiser step (false: the unfused one, other last bits)
   prefetch: 0                # batches gathered ahead in a background thread
   threads: 0                 # torch CPU threads; 0 = torch's default
   processes: 1               # >1: each training stage runs as that many DDP processes (torchrun, gloo)

@@ -16,7 +16,8 @@ model:
   layer_norm: element
 train:
   batch: 32
-  channels_last: false
+  channels_last: true
+  fused_adam: true
   prefetch: 0
   keep_checkpoints: 2
 pretrain:

@@ -21,7 +21,7 @@ def test_quick_start_is_two_one_line_commands():
     assert len(commands) == 2, commands
     assert all("\n" not in c for c in commands), commands
     main, tests = commands
-    assert main.endswith("dvc repro"), main
+    assert main.endswith("wganvo repro"), main
     assert tests.endswith("pytest"), tests
 
 

@@ -214,11 +214,11 @@ class TrainConfig:
     device: Literal["auto", "cpu", "cuda"] = "auto"
     batch: Count = 32  # global batch, split over DDP ranks (paper: 100; CPU profile: 32)
     mirrored: bool = True  # train on the mirrored sequences too (paper, Sec. 4.1.1)
-    channels_last: bool = False  # NHWC convolutions (helps on CUDA)
+    channels_last: bool = True  # NHWC convolutions (faster on CUDA, and on the CPU at the CPU profile's widths)
     bf16: bool = False  # bf16 autocast of the forward passes
     compile: bool = False  # torch.compile the critic and the generator
     deterministic: bool = True  # PyTorch's deterministic algorithms (cuDNN, cuBLAS); no change on the CPU
-    fused_adam: bool = False  # Adam's fused kernel (one pass per tensor): faster steps, results differ in the last bits
+    fused_adam: bool = True  # Adam's fused kernel (one pass per tensor): faster steps; false: other last bits
     prefetch: Annotated[int, Range(0, 64)] = 0  # batches gathered ahead in a thread (0: in the loop's thread)
     threads: Workers = 0  # torch CPU threads; 0 = torch's default
     # Training processes of one run: above 1, pretrain/finetune relaunch themselves under torchrun (DDP over

@@ -13,6 +13,7 @@ import pytest
 import torch
 
 from tests.training.tiny_world import make_world
+from wganvo.config import load_params
 from wganvo.models import load_gan, load_pose_model
 
 PARAMS = """\
@@ -210,5 +211,23 @@ def test_train_processes_relaunch_under_torchrun_and_repeat_bit_for_bit(project,
         assert meta["step"] == 10
         weights.append(model.state_dict())
     assert weights[0].keys() == weights[1].keys()
+    for key, tensor in weights[0].items():
+        assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"
+
+
+@pytest.mark.parametrize("threads", ["1", "2"])
+def test_the_shipped_speed_switches_repeat_bit_for_bit(project, env, tmp_path, threads):
+    """params.yaml ships NHWC convolutions and fused Adam on (docs/performance.md, Both cores in
+    training): the same seed and thread count still give the same bits, generator and critic both."""
+    shipped = load_params(Path(__file__).resolve().parents[2] / "params.yaml").train
+    assert shipped.channels_last and shipped.fused_adam, "the default this test pins has changed"
+    params = tmp_path / "params.yaml"
+    params.write_text(PARAMS.replace("\ntrain:\n", "\ntrain:\n  channels_last: true\n  fused_adam: true\n"))
+    weights = []
+    for name in ("first", "again"):
+        out = tmp_path / name
+        args = finetune_args("simultaneous_L_beta", out, "--iterations", "10", "--params", str(params))
+        wganvo(*args, cwd=project, env={**env, "OMP_NUM_THREADS": threads})
+        weights.append(load_pose_model(out / "model.pt")[0].state_dict())
     for key, tensor in weights[0].items():
         assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"

@@ -208,18 +208,15 @@ def test_pretrained_gan_of_another_model_is_refused(world, tmp_path, store, pret
 
 
 def test_speed_switches_train_the_same_network(world, tmp_path, store):
-    """channels_last, fused Adam and a prefetching thread change nothing but the last bits; bf16
-    autocast trains where the CPU has bf16 instructions (torch.compile works the same way but takes
-    ~15 s to compile on the CPU, so it is not run here)."""
+    """channels_last, fused Adam (both on by default) and a prefetching thread change nothing but
+    the last bits; bf16 autocast trains where the CPU has bf16 instructions (torch.compile works the
+    same way but takes ~15 s to compile on the CPU, so it is not run here)."""
     base = tiny_configs()["train"]
-    _, plain = _finetune(world, tmp_path, "simultaneous_L_beta", "plain")
-    _, fast = _finetune(
-        world,
-        tmp_path,
-        "simultaneous_L_beta",
-        "fast",
-        train=replace(base, channels_last=True, prefetch=2, fused_adam=True),
+    assert base.channels_last and base.fused_adam
+    _, plain = _finetune(
+        world, tmp_path, "simultaneous_L_beta", "plain", train=replace(base, channels_last=False, fused_adam=False)
     )
+    _, fast = _finetune(world, tmp_path, "simultaneous_L_beta", "fast", train=replace(base, prefetch=2))
     assert fast.metrics["pose_loss"] == pytest.approx(plain.metrics["pose_loss"], rel=1e-4)
     if native_bf16(torch.device("cpu")):
         _, half = _finetune(world, tmp_path, "simultaneous_L_beta", "bf16", train=replace(base, bf16=True))
