@@ -18,11 +18,13 @@ def main(
     ] = False,
 ) -> None:
     from wganvo.errors import DataError
-    from wganvo.timings import LOG, breakdown, last_repro, read_log
+    from wganvo.timings import LOG, breakdown, how_it_ran, last_repro, read_log, seed_cost
 
     records = last_repro(read_log(project / LOG))
     if not records:
         raise DataError(f"{project / LOG}: no stage of a `dvc repro` recorded yet (run dvc repro first)")
     result = breakdown(records, group=not each)
-    print(f"last dvc repro: {len(records)} stages")
+    print(f"last repro: {how_it_ran(records)}")
     print(result.table())
+    if cost := seed_cost(records):
+        print(cost)

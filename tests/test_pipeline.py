@@ -377,7 +377,7 @@ def test_the_docs_dvc_recipes_run_as_copied(project, tmp_path):
 
 def test_timings_prints_where_the_last_repro_went(project):
     result = sh(project, str(BIN / "wganvo"), "timings", "--each")
-    assert "last dvc repro:" in result.stdout and "report" in result.stdout
+    assert "last repro:" in result.stdout and "report" in result.stdout
     assert "of which DVC itself" in result.stdout
 
 
@@ -396,7 +396,7 @@ def test_results_writes_the_runs_figures_from_its_outputs(project, tmp_path):
         t_rel = summary["folds"][fold]["wganvo_L_beta"]["t_rel"]
         assert headline[("wganvo_L_beta", f"{fold} t_rel (%)")] == ("–" if t_rel is None else f"{t_rel:.2f}")
     assert tables(block(readme.read_text(), "tiny:headline"))[0].items() <= headline.items()
-    stages = sh(project, wganvo, "timings").stdout.splitlines()[0].split()[-2]  # "last dvc repro: N stages"
+    stages = sh(project, wganvo, "timings").stdout.splitlines()[0].split()[2]  # "last repro: N stages, ..."
     commit = sh(project, "git", "rev-parse", "--short", "HEAD").stdout.strip()
     run = next(line for line in section.splitlines() if line.startswith("**Run:**"))
     assert f"commit `{commit}`" in run and f"; {stages} stage" in run and "folds 03, 07" in run, run
@@ -417,7 +417,7 @@ def test_a_second_seed_runs_only_its_own_stages_and_groups_in_the_mlflow_ui(proj
     ran = [line.split()[1] for line in (result.stdout + result.stderr).splitlines() if line.startswith("ran ")]
     assert sorted(ran) == sorted(seed1 | {"report"}), result.stdout + result.stderr
     timings = sh(project, str(BIN / "wganvo"), "timings", "--each").stdout
-    assert f"last dvc repro: {len(seed1) + 1} stages" in timings, timings
+    assert f"last repro: {len(seed1) + 1} stages, up to 2 at once (`wganvo repro --jobs 2`)" in timings, timings
     assert dvc(project, "status").stdout.strip().endswith("Data and pipelines are up to date.")
     summary = json.loads((project / "reports/summary.json").read_text())
     for fold in FOLDS:

@@ -7,7 +7,8 @@ the command's parent. `last_repro` groups the records of the newest DVC process 
 stages each run under a `dvc` of their own); `breakdown` turns
 them into a table: per stage wall, CPU and CPU/wall (2.0 = both cores busy), and DVC's own time:
 from its start to the first stage, and every gap between one stage's end and the next one's start
-(hashing outputs, updating dvc.lock).
+(hashing outputs, updating dvc.lock). `how_it_ran` says how many stages ran at once (and `wganvo
+repro`'s --jobs, which its stages record), `seed_cost` what one training seed of the repro cost.
 
 The log is machine-local (under .dvc/tmp, never committed) and only appended to; lines of runs
 that were killed mid-write are skipped.
@@ -20,7 +21,7 @@ import json
 import os
 import resource
 import time
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -126,6 +127,70 @@ def last_repro(entries: Sequence[dict[str, Any]]) -> list[dict[str, Any]]:
     return sorted((e for e in runs if (e["dvc_pid"], e["dvc_start"]) == key), key=lambda e: e["start"])
 
 
+START_SLACK = 1.0  # s: a stage's start is its process's start after boot, and /proc/stat's btime is whole seconds
+
+
+def concurrency(records: Sequence[Mapping[str, Any]]) -> int:
+    """The most stages that ran at the same time; one that starts less than START_SLACK before the
+    previous one ended (as `dvc repro`'s next stage can appear to) does not overlap it."""
+    starts = [min(r["start"] + START_SLACK, r["end"]) for r in records]
+    events = sorted([(start, 1) for start in starts] + [(r["end"], -1) for r in records])
+    now = most = 0
+    for _, step in events:  # an end before a start at the same instant
+        now += step
+        most = max(most, now)
+    return most
+
+
+SEEDED = ("pretrain", "finetune", "gan_quality", "evaluate")  # the stages each training seed adds
+
+
+def seed_cost(records: Sequence[Mapping[str, Any]]) -> str:
+    """What one training seed cost in this repro: the wall of its stages (SEEDED, every fold and run;
+    a matrix instance's seed is the last part of its name, `finetune@03-wganvo_L_beta-0`), the mean over
+    the seeds the repro trained, and a finetune run's mean per run, so that the time of more seeds can
+    be read off. '' where the repro trained no seed."""
+    per_seed: dict[str, dict[str, float]] = {}
+    runs: dict[str, list[float]] = {}
+    for r in records:
+        stage, _, ids = str(r["stage"]).partition("@")
+        if stage not in SEEDED or "-" not in ids:
+            continue
+        parts = ids.split("-")
+        walls = per_seed.setdefault(parts[-1], {})
+        walls[stage] = walls.get(stage, 0.0) + r["wall"]
+        if stage == "finetune" and len(parts) >= 3:
+            runs.setdefault("-".join(parts[1:-1]), []).append(r["wall"])
+    if not per_seed:
+        return ""
+    n = len(per_seed)
+    mean = {s: sum(w.get(s, 0.0) for w in per_seed.values()) / n for s in SEEDED}
+    total = sum(mean.values())
+    at_once = concurrency(records)
+    stages = ", ".join(f"{s} {mean[s]:.0f}" for s in SEEDED if mean[s])
+    each = "; a finetune run: " + ", ".join(f"{k} {sum(v) / len(v):.0f} s" for k, v in runs.items()) if runs else ""
+    spread = f", about {total / at_once / 60:.1f} min of wall at {at_once} stages at once" if at_once > 1 else ""
+    seeds = ", ".join(sorted(per_seed, key=lambda x: (len(x), x)))
+    return (
+        f"One training seed (its pretrain, finetune, gan_quality and evaluate stages, every fold and run; "
+        f"the mean over seed{'s' * (n != 1)} {seeds} of this repro): {total:.0f} s of stage wall ({stages} s"
+        f"{each}){spread}; more seeds add about that much each."
+    )
+
+
+def how_it_ran(records: Sequence[Mapping[str, Any]]) -> str:
+    n = len(records)
+    stages = f"{n} stage{'s' * (n != 1)}"
+    at_once = concurrency(records)
+    jobs = {r["repro_jobs"] for r in records if "repro_jobs" in r}
+    if len(jobs) == 1:
+        ran = f"up to {at_once} at once" if at_once > 1 else "one at a time"
+        return f"{stages}, {ran} (`wganvo repro --jobs {jobs.pop()}`)"
+    if at_once > 1:
+        return f"{stages}, up to {at_once} at once (`wganvo repro`; the timing log does not record its --jobs)"
+    return f"{stages}, one at a time (`dvc repro` or `wganvo repro --jobs 1`: the timing log does not say which)"
+
+
 @dataclass(frozen=True)
 class Breakdown:
     rows: list[tuple[str, float, float]]  # (stage or "dvc", wall s, cpu s)
@@ -138,7 +203,7 @@ class Breakdown:
             ratio = f"{cpu / wall:8.2f}" if wall > 0 and cpu == cpu else f"{'':8s}"
             cpu_text = f"{cpu:8.1f}" if cpu == cpu else f"{'':8s}"
             lines.append(f"{name:34s} {wall:8.1f} {cpu_text} {ratio} {100 * wall / self.total:5.1f}%")
-        lines.append(f"{'total (dvc repro)':34s} {self.total:8.1f}")
+        lines.append(f"{'total (repro)':34s} {self.total:8.1f}")
         lines.append(f"{'of which DVC itself':34s} {self.dvc:8.1f}  (no stage running)")
         return "\n".join(lines)
 

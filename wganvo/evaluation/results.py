@@ -45,7 +45,7 @@ from wganvo.evaluation.tables import plain_table
 from wganvo.fsutil import atomic_dir, atomic_paths, check_output, read_json, read_text
 from wganvo.layout import CLAIM, EVAL, METRICS, REPORTS, baselines_dir, evaluation_dir
 from wganvo.profiles import apply_profile, available_profiles, profile_path, read_profile
-from wganvo.timings import LOG, Breakdown, breakdown, last_repro, read_log
+from wganvo.timings import LOG, Breakdown, breakdown, concurrency, how_it_ran, last_repro, read_log, seed_cost
 
 NAME = re.compile(r"[a-z0-9]+(?:[-_][a-z0-9]+)*\Z")
 # A marker stands on a line of its own: one quoted in prose or in `code` is text, not a marker.
@@ -199,34 +199,6 @@ def run_date(records: Sequence[Mapping[str, Any]]) -> str:
     start = records[0].get("dvc_start") or records[0]["start"]
     end = max(r["end"] for r in records)
     return f"{_utc(start)} to {_utc(end)} UTC"
-
-
-START_SLACK = 1.0  # s: a stage's start is its process's start after boot, and /proc/stat's btime is whole seconds
-
-
-def concurrency(records: Sequence[Mapping[str, Any]]) -> int:
-    """The most stages that ran at the same time; one that starts less than START_SLACK before the
-    previous one ended (as `dvc repro`'s next stage can appear to) does not overlap it."""
-    starts = [min(r["start"] + START_SLACK, r["end"]) for r in records]
-    events = sorted([(start, 1) for start in starts] + [(r["end"], -1) for r in records])
-    now = most = 0
-    for _, step in events:  # an end before a start at the same instant
-        now += step
-        most = max(most, now)
-    return most
-
-
-def how_it_ran(records: Sequence[Mapping[str, Any]]) -> str:
-    n = len(records)
-    stages = f"{n} stage{'s' * (n != 1)}"
-    at_once = concurrency(records)
-    jobs = {r["repro_jobs"] for r in records if "repro_jobs" in r}
-    if len(jobs) == 1:
-        ran = f"up to {at_once} at once" if at_once > 1 else "one at a time"
-        return f"{stages}, {ran} (`wganvo repro --jobs {jobs.pop()}`)"
-    if at_once > 1:
-        return f"{stages}, up to {at_once} at once (`wganvo repro`; the timing log does not record its --jobs)"
-    return f"{stages}, one at a time (`dvc repro` or `wganvo repro --jobs 1`: the timing log does not say which)"
 
 
 # --------------------------------------------------------------------------------------------
@@ -585,6 +557,8 @@ def write_results(
             "",
             timings_table(breakdown(records)),
         ]
+        if cost := seed_cost(records):
+            parts += [cost, ""]
     else:
         parts += [f"No repro recorded in {LOG}.", ""]
     if figures:
