@@ -215,6 +215,7 @@ def test_train_processes_relaunch_under_torchrun_and_repeat_bit_for_bit(project,
         assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("threads", ["1", "2"])
 def test_the_shipped_speed_switches_repeat_bit_for_bit(project, env, tmp_path, threads):
     """params.yaml ships NHWC convolutions and fused Adam on (docs/performance.md, Both cores in
