@@ -61,3 +61,47 @@ def test_a_wganvo_repro_stage_joins_its_repro_and_records_its_jobs(tmp_path, mon
     entry = timings.record_stage("finetune", ok=True, root=tmp_path)
     assert (entry["dvc_pid"], entry["dvc_start"], entry["repro_jobs"]) == (4242, 1000.5, 2)
     assert timings.last_repro(timings.read_log(tmp_path / timings.LOG)) == [entry]
+
+
+def test_back_to_back_stages_are_one_at_a_time():
+    """A stage's start is known to about a second (its process's start after boot, whole-second btime):
+    `dvc repro`'s next stage appearing 0.2 s before the last one ended is not two at once; 5 s is."""
+    a = {"start": 100.0, "end": 110.0}
+    assert timings.concurrency([a, {"start": 109.8, "end": 120.0}]) == 1
+    assert timings.concurrency([a, {"start": 105.0, "end": 120.0}]) == 2
+    assert timings.concurrency([a, {"start": 109.8, "end": 109.9}]) == 1  # shorter than the slack: still counted once
+
+
+def test_the_run_line_names_wganvo_repros_jobs_where_the_log_has_them():
+    a, b = {"start": 100.0, "end": 110.0}, {"start": 105.0, "end": 120.0}
+    unknown = "up to 2 at once (`wganvo repro`; the timing log does not record its --jobs)"
+    assert timings.how_it_ran([a, b]).endswith(unknown)
+    jobs = [{**a, "repro_jobs": 2}, {**b, "repro_jobs": 2}]
+    assert timings.how_it_ran(jobs) == "2 stages, up to 2 at once (`wganvo repro --jobs 2`)"
+    assert timings.how_it_ran([{**a, "repro_jobs": 1}]) == "1 stage, one at a time (`wganvo repro --jobs 1`)"
+
+
+def test_the_cost_of_one_seed_is_the_mean_over_the_seeds_the_repro_trained():
+    def rec(stage, start, wall):
+        return {"stage": stage, "start": start, "end": start + wall, "wall": wall}
+
+    records = [
+        rec("download", 0, 50),  # not a seed's work
+        rec("pretrain@03-0", 50, 100),
+        rec("pretrain@03-1", 50, 120),
+        rec("finetune@03-only_vo_L_beta-0", 170, 300),
+        rec("finetune@03-only_vo_L_beta-1", 170, 340),
+        rec("finetune@03-wganvo_L_beta-0", 470, 200),
+        rec("finetune@03-wganvo_L_beta-1", 510, 220),
+        rec("evaluate@03-wganvo_L_beta-0", 670, 10),
+        rec("evaluate@03-wganvo_L_beta-1", 730, 30),
+    ]
+    line = timings.seed_cost(records)
+    # seed 0: 100 + 500 + 10 = 610 s, seed 1: 120 + 560 + 30 = 710 s; mean 660 s over two at once
+    assert (
+        "the mean over seeds 0, 1 of this repro): 660 s of stage wall (pretrain 110, finetune 530, evaluate 20 s"
+        in line
+    )
+    assert "a finetune run: only_vo_L_beta 320 s, wganvo_L_beta 210 s)" in line
+    assert "about 5.5 min of wall at 2 stages at once" in line
+    assert timings.seed_cost([rec("download", 0, 50), rec("report", 60, 5)]) == ""

@@ -61,6 +61,13 @@ def env(project, tmp_path) -> dict[str, str]:
     return out
 
 
+def assert_same_bits(first: dict[str, torch.Tensor], again: dict[str, torch.Tensor]) -> None:
+    """Two state dicts of runs of the same seed: the same tensors, bit for bit."""
+    assert first.keys() == again.keys()
+    for key, tensor in first.items():
+        assert torch.equal(tensor, again[key]), f"{key} differs between two runs of the same seed"
+
+
 def wganvo(*args: str, cwd: Path, env: dict[str, str], check: bool = True) -> subprocess.CompletedProcess:
     proc = subprocess.run(
         [sys.executable, "-m", "stages.cli", *args], cwd=cwd, env=env, capture_output=True, text=True, timeout=300
@@ -210,9 +217,7 @@ def test_train_processes_relaunch_under_torchrun_and_repeat_bit_for_bit(project,
         model, meta = load_pose_model(out / "model.pt")
         assert meta["step"] == 10
         weights.append(model.state_dict())
-    assert weights[0].keys() == weights[1].keys()
-    for key, tensor in weights[0].items():
-        assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"
+    assert_same_bits(*weights)
 
 
 @pytest.mark.slow
@@ -230,5 +235,4 @@ def test_the_shipped_speed_switches_repeat_bit_for_bit(project, env, tmp_path, t
         args = finetune_args("simultaneous_L_beta", out, "--iterations", "10", "--params", str(params))
         wganvo(*args, cwd=project, env={**env, "OMP_NUM_THREADS": threads})
         weights.append(load_pose_model(out / "model.pt")[0].state_dict())
-    for key, tensor in weights[0].items():
-        assert torch.equal(tensor, weights[1][key]), f"{key} differs between two runs of the same seed"
+    assert_same_bits(*weights)
