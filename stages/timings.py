@@ -22,7 +22,7 @@ def main(
 
     records = last_repro(read_log(project / LOG))
     if not records:
-        raise DataError(f"{project / LOG}: no stage of a `dvc repro` recorded yet (run dvc repro first)")
+        raise DataError(f"{project / LOG}: no stage of a repro recorded yet (run `wganvo repro` or `dvc repro` first)")
     result = breakdown(records, group=not each)
     print(f"last repro: {how_it_ran(records)}")
     print(result.table())

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import math
+import subprocess
+import sys
 
 from wganvo import timings
 
@@ -105,3 +107,17 @@ def test_the_cost_of_one_seed_is_the_mean_over_the_seeds_the_repro_trained():
     assert "a finetune run: only_vo_L_beta 320 s, wganvo_L_beta 210 s)" in line
     assert "about 5.5 min of wall at 2 stages at once" in line
     assert timings.seed_cost([rec("download", 0, 50), rec("report", 60, 5)]) == ""
+
+
+def test_timings_without_a_recorded_repro_is_one_line_and_exit_2(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, "-m", "stages.cli", "timings", "--project", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2
+    lines = [line for line in proc.stderr.splitlines() if line.strip()]
+    why = "no stage of a repro recorded yet (run `wganvo repro` or `dvc repro` first)"
+    assert lines == [f"error: {tmp_path / timings.LOG}: {why}"]
+    assert not (tmp_path / ".dvc").exists()  # nothing written
