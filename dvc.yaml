@@ -594,6 +594,7 @@ stages:
       - finetune.warmup
       - finetune.lr_decay
       - finetune.reverse_pairs
+      - finetune.photometric
       - finetune.checkpoint_every
       - finetune.log_every
       - finetune.sample_every

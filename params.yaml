@@ -112,6 +112,7 @@ finetune:
   warmup: 300                # pose steps of linear lr warm-up (at most a quarter of the run)
   lr_decay: true             # linear decay of the pose lr to 0 (paper: constant)
   reverse_pairs: 0.2         # probability of training a pair backwards (j, i); 0 in the paper
+  photometric: 0.0           # pose runs: each pair's random tone curve, gain, exposure (0 = off; docs/training.md)
   checkpoint_every: 500
   log_every: 20
   sample_every: 100          # simultaneous runs: generated pairs as an image grid

@@ -40,6 +40,7 @@ finetune:
   warmup: 300
   lr_decay: true
   reverse_pairs: 0.2
+  photometric: 0.0
   checkpoint_every: 500
   log_every: 20
   sample_every: 100

@@ -36,5 +36,6 @@ finetune:
   warmup: 0                  # the paper: a constant learning rate
   lr_decay: false
   reverse_pairs: 0.0         # the paper trains on forward pairs only
+  photometric: 0.0           # the paper: no augmentation
 pairs:
   strides: [1]               # consecutive frames only (strides > 1 are the paper's future work)

@@ -265,6 +265,7 @@ class FinetuneConfig:
     warmup: Optional0 = 300  # pose steps of linear lr warm-up, at most a quarter of the run (the paper: none)
     lr_decay: bool = True  # linear decay of the pose lr to 0 over the run (the paper: constant)
     reverse_pairs: Probability = 0.2  # probability of training a pair backwards, (j, i) (not in the paper)
+    photometric: Probability = 0.0  # strength of each pose pair's random exposure, gain and tone curve (0: off)
     checkpoint_every: Count = 500
     log_every: Count = 20
     sample_every: Optional0 = 100  # simultaneous runs: generated pairs as an image grid

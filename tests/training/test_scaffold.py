@@ -105,6 +105,18 @@ def test_every_variant_runs(world, tmp_path, store, pretrained):
     assert {a.path for a in client.list_artifacts(result.run_id, "samples")}
 
 
+def test_photometric_augmentation_trains_other_weights_and_repeats(world, tmp_path, store):
+    """finetune.photometric reaches the pose steps (other weights than without it) and, drawn from the
+    run's seeded generator, repeats bit for bit."""
+    ft = tiny_configs()["finetune"]
+    weights = {}
+    for name, strength in (("off", 0.0), ("on", 0.5), ("again", 0.5)):
+        out, _ = _finetune(world, tmp_path, "only_vo_L_beta", name, finetune=replace(ft, photometric=strength))
+        weights[name] = load_pose_model(out / "model.pt")[0].state_dict()
+    assert all(torch.equal(a, b) for a, b in zip(weights["on"].values(), weights["again"].values(), strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(weights["on"].values(), weights["off"].values(), strict=True))
+
+
 def test_wganvo_starts_from_the_pretrained_critic(world, tmp_path, store, pretrained):
     ft = dataclasses.replace(with_steps(tiny_configs()["finetune"], wganvo_L_beta=1), lr=1e-12)
     out, _ = _finetune(world, tmp_path, "wganvo_L_beta", "w", pretrained=pretrained, finetune=ft)

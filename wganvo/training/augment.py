@@ -1,6 +1,7 @@
-"""Reversed pairs: a training pair played backwards, (j, i) with the inverse motion T_j_i.
+"""Augmentations of a pose-training batch: reversed pairs and photometric changes.
 
-Not in the paper: an option (`finetune.reverse_pairs`, the probability per pair; 0 in the paper
+Reversed pairs, a training pair played backwards, (j, i) with the inverse motion T_j_i. Not in
+the paper: an option (`finetune.reverse_pairs`, the probability per pair; 0 in the paper
 profile) for small datasets. A network that sees the same two frames with opposite labels,
 depending on their order, cannot regress the motion from the appearance of a place and has to
 read the motion between the frames: on the CPU profile's few thousand pairs this is what makes
@@ -10,11 +11,23 @@ For the pair (i, j) with T_i_j = [R | t] the reversed pair is (j, i) with
     T_j_i = [R^T | -R^T t],  q_j_i = conj(q_i_j) = (w, -x, -y, -z)  (w >= 0 stays w >= 0),
 and L_p's points, given in camera j, are moved into camera i with the true motion, X_i = R X_j + t,
 so they are again the second frame's points in its own coordinates (eq. 7).
+
+Photometric changes (`finetune.photometric`, a strength s in [0, 1]; 0, the default, leaves every
+batch and every random draw as before). Not in the paper, which trains and tests on one camera: a
+synthetic world's frames and a real camera's differ in exposure, contrast and tone curve, and a
+pose network trained on one learns the other's grey levels as part of the scene. Each pair gets,
+on the image in [0, 1],
+    u' = clip(a_k * u ** g + b, 0, 1),   a_k = a * e_k  (k = 1, 2: the pair's two frames)
+with a tone-curve gamma g log-uniform in [1 / (1 + s), 1 + s], a gain a uniform in [1 - s/2, 1 + s/2],
+an offset b uniform in [-s/10, s/10], and per frame an exposure step e_k uniform in [1 - s/10,
+1 + s/10] (auto-exposure between two frames). The geometry is untouched, so the labels (t, q, L_p's
+points) stay as they are.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import torch
 
@@ -47,3 +60,26 @@ def random_reversal(b: Batch, probability: float) -> Batch:
     if probability <= 0:
         return b
     return reverse_pairs(b, torch.rand(len(b)) < probability)
+
+
+def photometric(b: Batch, strength: float) -> Batch:
+    """`b` with every pair's grey levels changed at `strength` (see the module docstring; 0: `b` itself).
+
+    Draws from torch's global CPU generator (resumable, as the reversal), five numbers per pair."""
+    if strength <= 0:
+        return b
+    n = len(b)
+    draw = (2.0 * torch.rand(n, 5) - 1.0).to(b.x.device, b.x.dtype)  # U(-1, 1)
+    gamma = torch.exp(math.log1p(strength) * draw[:, 0])
+    gain = (1.0 + strength / 2 * draw[:, 1:2]) * (1.0 + strength / 10 * draw[:, 3:5])  # (B, 2): per frame
+    offset = strength / 10 * draw[:, 2]
+    u = ((b.x + 1.0) / 2).clamp(0.0, 1.0)  # the images' [-1, 1] as [0, 1] (critic.images_to_input)
+    u = u ** gamma[:, None, None, None] * gain[:, :, None, None] + offset[:, None, None, None]
+    x = (u.clamp(0.0, 1.0) * 2.0 - 1.0).contiguous(memory_format=_memory_format(b.x))
+    return dataclasses.replace(b, x=x)
+
+
+def _memory_format(x: torch.Tensor) -> torch.memory_format:
+    """NHWC where `x` is (train.channels_last), else the default."""
+    nhwc = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
+    return torch.channels_last if nhwc else torch.contiguous_format

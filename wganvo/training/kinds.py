@@ -40,7 +40,7 @@ from wganvo.errors import ConfigError
 from wganvo.fsutil import atomic_paths, write_png
 from wganvo.models import Critic, Generator, load_gan, save_gan, save_pose_model
 from wganvo.models.snapshots import save_snapshot
-from wganvo.training.augment import random_reversal
+from wganvo.training.augment import photometric, random_reversal
 from wganvo.training.distributed import DistContext
 from wganvo.training.feed import Feed
 from wganvo.training.job import TrainJob
@@ -82,11 +82,15 @@ def pose_lr(step: int, total: int, lr: float, warmup: int, decay: bool) -> float
     return out
 
 
-def pose_iteration(m: StepModules, feed: Feed, objective: PoseObjective, lr: float, reverse: float) -> Metrics:
-    """One supervised pose step (WGANVO's second phase, Only-VO) on a batch, some pairs played backwards."""
+def pose_iteration(
+    m: StepModules, feed: Feed, objective: PoseObjective, lr: float, reverse: float, photometric_strength: float = 0.0
+) -> Metrics:
+    """One supervised pose step (WGANVO's second phase, Only-VO) on a batch, some pairs played backwards,
+    every pair's grey levels changed at `photometric_strength` (augment.py)."""
     assert m.opt_pose is not None, "a pose step needs the pose optimiser"
     _set_lr(m.opt_pose, lr)
-    return pose_step(m, random_reversal(feed.next_batch(), reverse), objective)
+    batch = photometric(random_reversal(feed.next_batch(), reverse), photometric_strength)
+    return pose_step(m, batch, objective)
 
 
 def simultaneous_iteration(
@@ -253,7 +257,8 @@ class PoseRegression(RunKind):
         return pose_lr(step, self.total, f.lr, f.warmup, f.lr_decay)
 
     def iteration(self, step: int, m: StepModules, feed: Feed) -> Metrics:
-        return pose_iteration(m, feed, self.objective, self.lr(step), self.job.finetune.reverse_pairs)
+        ft = self.job.finetune
+        return pose_iteration(m, feed, self.objective, self.lr(step), ft.reverse_pairs, ft.photometric)
 
     def export(self, meta: dict[str, Any]) -> None:
         save_pose_model(self.job.out.model, self.modules["critic"], self.job.model, meta)
