@@ -75,11 +75,5 @@ def photometric(b: Batch, strength: float) -> Batch:
     offset = strength / 10 * draw[:, 2]
     u = ((b.x + 1.0) / 2).clamp(0.0, 1.0)  # the images' [-1, 1] as [0, 1] (critic.images_to_input)
     u = u ** gamma[:, None, None, None] * gain[:, :, None, None] + offset[:, None, None, None]
-    x = (u.clamp(0.0, 1.0) * 2.0 - 1.0).contiguous(memory_format=_memory_format(b.x))
-    return dataclasses.replace(b, x=x)
-
-
-def _memory_format(x: torch.Tensor) -> torch.memory_format:
-    """NHWC where `x` is (train.channels_last), else the default."""
-    nhwc = x.is_contiguous(memory_format=torch.channels_last) and not x.is_contiguous()
-    return torch.channels_last if nhwc else torch.contiguous_format
+    # elementwise ops keep b.x's memory format (NHWC under train.channels_last)
+    return dataclasses.replace(b, x=u.clamp(0.0, 1.0) * 2.0 - 1.0)

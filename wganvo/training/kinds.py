@@ -83,7 +83,7 @@ def pose_lr(step: int, total: int, lr: float, warmup: int, decay: bool) -> float
 
 
 def pose_iteration(
-    m: StepModules, feed: Feed, objective: PoseObjective, lr: float, reverse: float, photometric_strength: float = 0.0
+    m: StepModules, feed: Feed, objective: PoseObjective, lr: float, reverse: float, photometric_strength: float
 ) -> Metrics:
     """One supervised pose step (WGANVO's second phase, Only-VO) on a batch, some pairs played backwards,
     every pair's grey levels changed at `photometric_strength` (augment.py)."""
