@@ -41,6 +41,7 @@ from wganvo.evaluation.report import (
     seed_notes,
     seed_rows,
 )
+from wganvo.evaluation.speed import lengths_rows, plot_speed_reading, reading_rows, speed_reading, training_lengths
 from wganvo.evaluation.tables import plain_table
 from wganvo.fsutil import atomic_dir, atomic_paths, check_output, read_json, read_text
 from wganvo.layout import CLAIM, EVAL, METRICS, REPORTS, baselines_dir, evaluation_dir
@@ -389,8 +390,18 @@ def timings_table(result: Breakdown) -> str:
     return plain_table(["stage", "wall (s)", "CPU (s)", "CPU/wall", "share of total"], rows)[0]
 
 
+SPEED_FIGURE = "speed_{fold}.png"  # drawn by the results command itself (the report has no frames tables)
+SPEED_CAPTION = (
+    "Speed reading of held-out sequence {fold}: every pair's estimated against its true length, every method "
+    "and seed (dots), each method's means per quarter of true length (the table's), the line of a right scale, "
+    "and at the top the p5-p95 range of the lengths each domain's training pairs had."
+)
+
+
 def _caption(name: str) -> str:
     kind, _, fold = name.partition("_")
+    if kind == "speed":
+        return SPEED_CAPTION.format(fold=fold)
     return FIGURE_CAPTIONS.get(kind, name).format(fold=fold)
 
 
@@ -456,6 +467,7 @@ def write_results(
     seeds = [int(s) for s in (claim or {}).get("seeds") or p.seeds]
     records = last_repro(read_log(project / LOG))
     frames = training_frames(project) if p.real.root else []
+    reading = (speed_reading(project), training_lengths(project)) if p.real.root else None
     against_parts: list[str] = []
     against_heading = ""
     if against is not None:
@@ -472,6 +484,7 @@ def write_results(
         against_parts = against_text(project, against, against_heading, line)
     images = out.parent / "images" / "results" / name
     figures = _figures(reports)
+    drawn = [SPEED_FIGURE.format(fold=r.fold) for r in reading[0]] if reading is not None else []
 
     page = read_text(out, "results page") if out.is_file() else HEADER
     spans = blocks(page, out)
@@ -542,6 +555,20 @@ def write_results(
             "",
             plain_table(*frames_rows(frames))[0],
         ]
+    if reading is not None:
+        parts += [
+            "### Speed reading",
+            "",
+            "How each method's frame-to-frame translation length follows the true one on the held-out sequence "
+            "(`wganvo/evaluation/speed.py`): its pairs in quarters by true length, per method the mean estimated "
+            "length over its seeds and its ratio to the true mean (1.00x: metric scale read right; the 'all' row: "
+            "mean estimated over mean true length). Constant motion repeats one learnt step: it reads nothing "
+            "from the pixels. Below, the true lengths of the pairs the pose training saw, per domain (every "
+            "stride, mirrors included): a held-out quarter outside its domain's range asks for extrapolation.",
+            "",
+            plain_table(*reading_rows(reading[0]))[0],
+            plain_table(*lengths_rows(reading[1]))[0],
+        ]
     parts += ["### Seeds", ""] + [t.rstrip("\n") + "\n" for t in seeds_text(seeds, summary, claim)]
     if against_parts:
         parts += [f"### Against {against_heading}", ""] + against_parts
@@ -561,10 +588,12 @@ def write_results(
             parts += [cost, ""]
     else:
         parts += [f"No repro recorded in {LOG}.", ""]
-    if figures:
+    names = [fig.name for fig in figures] + drawn
+    if names:
         parts += ["### Figures", ""]
-        for fig in figures:
-            parts += [f"![{fig.stem}]({rel}/{fig.name})", "", f"*{_caption(fig.stem)}*", ""]
+        for fig_name in names:
+            stem = Path(fig_name).stem
+            parts += [f"![{stem}]({rel}/{fig_name})", "", f"*{_caption(stem)}*", ""]
     body = "\n".join(parts).rstrip("\n")
 
     if name in spans:
@@ -583,11 +612,14 @@ def write_results(
         targets.append(readme)
         texts.append(replace_block(readme_text, readme_span, block))
 
-    if figures:  # replaced as a whole: figures of folds no longer reported do not linger
+    if names:  # replaced as a whole: figures of folds no longer reported do not linger
         with atomic_dir(images) as tmp:
             for fig in figures:
                 shutil.copyfile(fig, tmp / fig.name)
+            if reading is not None:
+                for fold_reading in reading[0]:
+                    plot_speed_reading(tmp / SPEED_FIGURE.format(fold=fold_reading.fold), fold_reading, reading[1])
     with atomic_paths(list(targets)) as temps:
         for tmp_path, text in zip(temps, texts, strict=True):
             tmp_path.write_text(text)
-    return Written(out, [images / f.name for f in figures], readme if len(targets) > 1 else None)
+    return Written(out, [images / n for n in names], readme if len(targets) > 1 else None)
