@@ -56,7 +56,7 @@ OPTION_KEYS = {
 
 
 def _load(params: Path | None, options: dict[str, object]):
-    """(data section, real section) of the params file (or every default: `params` None) with the options'
+    """(data section, real section, folds) of the params file (or every default: `params` None) with the options'
     values in place of its keys, validated as the loader validates, so that an option can fill what the file
     leaves empty (`--root` for an empty data.local.root) and an error names what is wrong: the option whose
     value it is, else the file's key. The rest of the file is checked with the file's own data.sequences
@@ -105,7 +105,7 @@ def _load(params: Path | None, options: dict[str, object]):
         real = load_params(params).real if params is not None else p.real
     except ConfigError:
         real = p.real
-    return cfg or p.data, real
+    return cfg or p.data, real, p.folds
 
 
 def _say(notes: list[str]) -> None:
@@ -171,7 +171,7 @@ def main(
         "--root": root,
         "--base-url": base_url,
     }
-    cfg, real = _load(params, options)
+    cfg, real, p_folds = _load(params, options)
     for option, wanted in (
         ("--frames", "synthetic"),
         ("--seed", "synthetic"),
@@ -187,7 +187,9 @@ def main(
 
         project = Path(os.environ.get("DVC_ROOT", Path.cwd()))  # DVC runs every stage in the project root
         staging = out.parent / f".{out.name}.source"
-        build = plan_with_real(plan_raw(cfg, staging, cache, notice=echo), staging, out, real, project, cfg.max_frames)
+        build = plan_with_real(
+            plan_raw(cfg, staging, cache, notice=echo), staging, out, real, project, cfg.max_frames, p_folds
+        )
     else:
         build = plan_raw(cfg, out, cache, notice=echo)
     bar = (

@@ -263,6 +263,19 @@ def test_a_labelled_sequence_without_poses_is_one_line(tmp_path):
     assert not (tmp_path / "data").exists()
 
 
+def test_a_real_fold_without_stereo_frames_is_one_line(tmp_path):
+    """Real 02 of the slice has no right camera: the baselines could not score it, after every training run."""
+    real = _copy_slice(tmp_path / "kitti", sequences=("00", "02"), poses=("00", "02"))
+    _params(tmp_path, real, folds=["r02"], real={"sequences": ["00", "02"], "unlabelled": []})
+    line = _one_line(_cli(tmp_path, "download", "--params", "params.yaml", "--out", "data/raw"), "folds: 'r02'")
+    assert "0 frames with both image_0 and image_1" in line and "at least 3" in line
+    assert not (tmp_path / "data").exists()
+    _params(tmp_path, real, folds=["r00"], real={"sequences": ["00", "02"], "unlabelled": []})  # in training: fine
+    result = _cli(tmp_path, "download", "--params", "params.yaml", "--out", "data/raw")
+    assert result.exit_code == 0, result.stderr
+    assert (tmp_path / "data" / "raw" / "sequences" / "r02" / "image_0").is_dir()
+
+
 @pytest.mark.parametrize(
     "real, folds, needle",
     [

@@ -31,6 +31,7 @@ from wganvo.geometry.se3 import from_kitti_rows, orthonormality_error, to_kitti_
 
 ROTATION_TOLERANCE = 1e-3  # max |R^T R - I| accepted in a pose file
 CALIB_KEYS = ("P0", "P1", "P2", "P3", "Tr")
+MIN_STEREO_FRAMES = 3  # the fewest stereo frames the classical stereo baseline scores (Sim(3) needs 3 positions)
 CAMERAS = KITTI_CAMERAS
 _FRAME_NAME = re.compile(r"^(\d{6})\.png$")
 _T = TypeVar("_T")

@@ -10,17 +10,19 @@ per-sequence stages (preprocess, mirror, features, triangulate) treat it as any 
 opened: the folder may lack it, and the raw dataset holds none for it (its frames table has no poses).
 
 `check_real` runs the cheap checks (folder, sequences, pose files), `validate_real` the full ones, both
-when the build is planned, before any work; `link_real` adds the links into the raw folder being built.
+when the build is planned, before any work; `check_real_folds` refuses there a held-out real sequence the
+baselines cannot score (no stereo frames); `link_real` adds the links into the raw folder being built.
 """
 
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
 
 from wganvo.config import RealConfig
-from wganvo.data.domains import real_id
-from wganvo.data.kitti import KittiSequence, poses_path, sequence_dir
+from wganvo.data.domains import is_real, kitti_id, real_id
+from wganvo.data.kitti import MIN_STEREO_FRAMES, KittiSequence, poses_path, sequence_dir
 from wganvo.data.local import link_sequence, validate_sequence
 from wganvo.data.sources import RawBuild
 from wganvo.errors import ConfigError
@@ -75,6 +77,21 @@ def validate_real(
     ]
 
 
+def check_real_folds(seqs: Sequence[KittiSequence], folds: Sequence[str], min_stereo: int) -> None:
+    """A real fold must have at least `min_stereo` frames with both grey images: the baselines stage scores
+    the classical stereo VO on every held-out sequence (its stereo frames); a mono one would fail there, after
+    every training run of the fold."""
+    by_id = {real_id(seq.id): seq for seq in seqs}
+    for fold in folds:
+        seq = by_id.get(fold) if is_real(fold) else None
+        if seq is not None and seq.stereo_frames < min_stereo:
+            raise ConfigError(
+                f"folds: {fold!r} (real {kitti_id(fold)}, {seq.path}) has {seq.stereo_frames} frames with both "
+                f"image_0 and image_1; the baselines score a held-out sequence's classical stereo VO on those and "
+                f"need at least {min_stereo}: hold out a stereo sequence"
+            )
+
+
 def link_real(seqs: list[KittiSequence], raw: str | os.PathLike[str]) -> list[str]:
     """Link the validated real sequences into the raw folder `raw` (being built: the caller makes it
     appear atomically) as rXX, poses where they have them; returns one line per sequence that was cut or
@@ -94,16 +111,24 @@ def link_real(seqs: list[KittiSequence], raw: str | os.PathLike[str]) -> list[st
 
 
 def plan_with_real(
-    build: RawBuild, staging: Path, out: Path, real: RealConfig, project: str | os.PathLike[str], max_frames: int = 0
+    build: RawBuild,
+    staging: Path,
+    out: Path,
+    real: RealConfig,
+    project: str | os.PathLike[str],
+    max_frames: int = 0,
+    folds: Sequence[str] = (),
 ) -> RawBuild:
     """The raw build of `out`: data.source's `build` (planned to write `staging`, a sibling of `out`), then
     its sequences and the real ones linked together into `out`, which appears whole or not at all (an
     interrupted build leaves at most `staging`, replaced by the next). The real sequences are validated
-    here, before any work (a link to a file changed in between is still a link to that file)."""
+    here, before any work (a link to a file changed in between is still a link to that file), and so are the
+    real ones among `folds` (check_real_folds)."""
     from wganvo.data.local import renamed_errors
     from wganvo.fsutil import atomic_dir
 
     seqs = validate_real(real, project, max_frames=max_frames)  # before any work: seconds, not a render
+    check_real_folds(seqs, folds, MIN_STEREO_FRAMES)
 
     def run(progress: ProgressFn | None) -> list[str]:
         with renamed_errors(staging, out):

@@ -24,7 +24,7 @@ import numpy as np
 from wganvo.data.features import DetectOptions, Features, detect, match_ratio
 from wganvo.data.images import read_grey
 from wganvo.data.keypoints import features_path, open_features
-from wganvo.data.kitti import KittiSequence
+from wganvo.data.kitti import MIN_STEREO_FRAMES, KittiSequence
 from wganvo.errors import DataError
 from wganvo.evaluation.baselines.constant_motion import constant_motion_trajectory
 from wganvo.evaluation.baselines.mono import MonoOptions, VOResult, run_mono_vo
@@ -33,7 +33,6 @@ from wganvo.geometry.se3 import accumulate
 from wganvo.progress import ProgressFn
 
 METHODS: tuple[str, ...] = ("constant_motion", "classical_mono", "classical_stereo")
-MIN_STEREO_FRAMES = 3  # the fewest positions a trajectory can be scored with (Sim(3) alignment)
 # The alignment each method is reported with: monocular VO has no scale (paper, Sec. 4.5).
 REPORTED_ALIGNMENT = {"constant_motion": "none", "classical_mono": "sim3", "classical_stereo": "none"}
 
