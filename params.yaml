@@ -26,6 +26,7 @@ data:
     traffic: 1.0             # moving vehicles, both directions and pulling out; 0 = a static world
     vegetation: 1.0          # amount of trees and hedges
     shadows: 0.8             # darkness of cast shadows
+    turn_radius: [12.0, 25.0] # m, the town sequences' sharp turns (KITTI 00-10 turn down to about 6 m: bench/bench_motion.py)
     png_compression: 0       # zlib level 0-9 (0: fastest, about 0.47 MB a frame)
     workers: 0               # rendering processes; 0 = one per core
   kitti:

@@ -97,8 +97,16 @@ class SyntheticConfig:
     traffic: NonNegative = 1.0  # moving vehicles (both directions, parked cars pulling out) per unit; 0: a static world
     vegetation: NonNegative = 1.0  # amount of trees and hedges (1: as calibrated, 0: none)
     shadows: Probability = 0.8  # darkness of cast shadows on the ground (0: none, 1: black)
+    # The urban sequences' sharp turns (65-100 degrees) take a radius drawn in this range, m (motion.py's
+    # URBAN style); KITTI 00-10 turn down to about 6 m (bench/bench_motion.py).
+    turn_radius: tuple[Positive, Positive] = (12.0, 25.0)
     png_compression: Annotated[int, Range(0, 9)] = 0  # PNG zlib level: 0 fastest (0.47 MB a frame), 9 smallest
     workers: Workers = 0  # processes; 0 = one per core
+
+    def __post_init__(self) -> None:
+        low, high = self.turn_radius
+        if low > high:
+            raise ConfigError(f"data.synthetic.turn_radius: [{low}, {high}], expected [lowest, highest] radius (m)")
 
 
 @dataclass(frozen=True)

@@ -84,3 +84,36 @@ def test_short_and_invalid_lengths():
     assert make_trajectory(np.random.default_rng(0), 1, URBAN).poses.shape == (1, 4, 4)
     with pytest.raises(ValueError):
         make_trajectory(np.random.default_rng(0), 0, URBAN)
+
+
+def test_turn_radius_sets_the_sharp_turns_and_the_default_keeps_the_world():
+    """data.synthetic.turn_radius: the default is URBAN's own range (the same poses, bit for bit); KITTI's
+    5-18 m corners turn faster than any pair of the default world, still under the lateral-acceleration limit."""
+    import dataclasses
+
+    from wganvo.data.synthetic.dataset import _STREAM_MOTION, _rng
+
+    assert CFG.turn_radius == URBAN.turn_radius
+    for sid in ("00", "03"):
+        before = make_trajectory(_rng(CFG, sid, _STREAM_MOTION), CFG.frames, URBAN).poses
+        assert np.array_equal(_trajectory(sid).poses, before)
+    tight = dataclasses.replace(CFG, turn_radius=(5.0, 18.0))
+    fastest = {}
+    for name, cfg in (("default", CFG), ("tight", tight)):
+        rates = [np.degrees(rotation_angle(relative_poses(make_trajectory_for(s, cfg).poses))) for s in KITTI_SEQUENCES]
+        fastest[name] = max(float(r.max()) for r in rates)
+    assert fastest["default"] < 2.9 < 3.5 < fastest["tight"]
+    for sid in KITTI_SEQUENCES:
+        rel = relative_poses(make_trajectory_for(sid, tight).poses)
+        lateral = np.linalg.norm(rel[:, :3, 3], axis=1) * FRAME_RATE * rotation_angle(rel) * FRAME_RATE
+        assert lateral.max() < 3.5, sid
+
+
+def test_a_turn_radius_range_upside_down_is_one_line():
+    from wganvo.config import from_dict
+    from wganvo.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"data.synthetic.turn_radius: \[18.0, 5.0\]"):
+        from_dict(SyntheticConfig, {"turn_radius": [18.0, 5.0]}, "data.synthetic")
+    with pytest.raises(ConfigError, match="turn_radius"):
+        from_dict(SyntheticConfig, {"turn_radius": [0.0, 5.0]}, "data.synthetic")

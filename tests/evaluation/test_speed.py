@@ -55,7 +55,7 @@ def _params(root: Path) -> None:
         (
             "runs: [wganvo_L_beta, only_vo_L_beta, simultaneous_L_beta, wganvo_L_p]",
             "runs: [wganvo_L_beta, only_vo_L_beta]",
-        ),  # noqa: E501
+        ),
         ("  root: ''                   # e.g. ../shared/kitti ('' = off", "  root: ../kitti # ('' = off"),
         ("  sequences: []              # labelled", "  sequences: ['00', '01'] # labelled"),
     ]:

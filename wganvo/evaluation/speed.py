@@ -99,9 +99,7 @@ def speed_reading(project: Path) -> list[FoldReading]:
             estimated[run] = [
                 _lengths_of(evaluation_dir(eval_dir, fold, run, seed) / TRAJECTORY, "trajectory") for seed in p.seeds
             ]
-        reference = baseline_trajectory(base, REFERENCE)
-        if reference.is_file():
-            estimated[REFERENCE] = [_lengths_of(reference, "trajectory")]
+        estimated[REFERENCE] = [_lengths_of(baseline_trajectory(base, REFERENCE), "trajectory")]
         overall = {m: float(np.mean([a.mean() for a in arrays]) / true.mean()) for m, arrays in estimated.items()}
         out.append(FoldReading(fold, quarters(true, estimated), overall, true, estimated))
     return out

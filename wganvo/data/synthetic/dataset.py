@@ -23,7 +23,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import cv2
@@ -61,7 +61,7 @@ def _rng(cfg: SyntheticConfig, sequence: str, *stream: int) -> np.random.Generat
 
 def make_trajectory_for(sequence: str, cfg: SyntheticConfig) -> Trajectory:
     """The trajectory of a sequence (cheap: no textures), as make_sequence builds it."""
-    style = HIGHWAY if sequence in cfg.highway else URBAN
+    style = HIGHWAY if sequence in cfg.highway else replace(URBAN, turn_radius=cfg.turn_radius)
     return make_trajectory(_rng(cfg, sequence, _STREAM_MOTION), cfg.frames, style)
 
 
