@@ -11,7 +11,19 @@ import pytest
 from wganvo.data.frames import write_frames
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
-from wganvo.evaluation.speed import quarters, reading_rows, speed_reading, step_lengths, training_lengths
+from wganvo.evaluation.speed import (
+    FoldReading,
+    curvatures,
+    quarters,
+    reading_rows,
+    speed_reading,
+    step_lengths,
+    step_motion,
+    tightest_turns,
+    training_lengths,
+    turn_groups,
+    turns_rows,
+)
 from wganvo.geometry.se3 import accumulate, compose, inverse, make_pose
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +55,28 @@ def test_quarters_cut_by_true_length_and_average_the_seeds():
     assert [q.estimated["flat"] for q in got] == pytest.approx([0.9] * 4)
     with pytest.raises(DataError, match="a: 7 pair lengths, the ground truth has 8"):
         quarters(true, {"a": [true[:7]]})
+
+
+def test_turns_split_by_the_training_pairs_tightest_curvature():
+    true = np.array([1.0, 1.0, 0.5, 0.5, 0.4, 0.4])
+    rotations = np.array([0.2, 0.9, 1.5, 2.0, 3.6, 4.0])  # deg: two straight, then 3, 4, 9 and 10 deg/m
+    estimated = {"net": [true * [1, 1, 1, 1, 2, 2]]}
+    straight, within, tighter = turn_groups(true, rotations, estimated, tightest=5.0)
+    assert (straight.pairs, within.pairs, tighter.pairs) == (2, 2, 2)
+    assert "<= 5.00 deg/m" in within.name and "> 5.00 deg/m" in tighter.name
+    assert within.estimated["net"] / within.true_mean == pytest.approx(1.0)
+    assert tighter.estimated["net"] / tighter.true_mean == pytest.approx(2.0)
+    assert [g.pairs for g in turn_groups(true, rotations, estimated, tightest=None)] == [2, 4]
+    reading = FoldReading("r00", [], [straight, within, tighter], {"net": 1.0}, true, estimated)
+    header, rows = turns_rows([reading])
+    assert header[-1] == "net (m, x true)" and [r[2] for r in rows] == ["2", "2", "2"]
+    assert rows[2][-1] == "0.80 (2.00x)"
+    assert [g.pairs for g in turn_groups(true, rotations, estimated, tightest=20.0)] == [2, 4]  # none tighter
+    assert curvatures(true, rotations) == pytest.approx([3.0, 4.0, 9.0, 10.0])
+    # a stride-2 pair of a constant turn turns twice as far over twice the length: the same curvature
+    poses = drive(np.full(12, 0.5), yaw=np.radians(2.0))
+    (c1, c2) = (curvatures(*step_motion(poses, k)) for k in (1, 2))
+    assert c1 == pytest.approx(np.full(12, 4.0)) and c2 == pytest.approx(np.full(11, 4.0), rel=1e-3)
 
 
 def _params(root: Path) -> None:
@@ -122,6 +156,8 @@ def test_training_lengths_per_domain_never_read_the_held_out_sequence(tmp_path):
         _table(frames, name, np.linspace(1.0, 2.0, 11))  # real, 1.0-2.0 m a frame
     _table(frames, "r00", None)  # the held-out one: no poses, so reading it would fail
     got = {d.domain: d for d in training_lengths(tmp_path)}
+    assert np.isnan(got["real"].tightest)  # a straight road
+    assert tightest_turns(list(got.values())) == {}
     assert set(got) == {"synthetic", "real"}
     assert (got["synthetic"].tables, got["synthetic"].pairs) == (2, 2 * (20 + 19))  # strides 1 and 2
     assert got["synthetic"].low == pytest.approx(1.5) and got["synthetic"].high == pytest.approx(3.0)
@@ -162,8 +198,9 @@ def test_a_real_projects_results_section_holds_the_speed_reading(tmp_path):
     part = section.split("### Speed reading")[1].split("\n### ")[0]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in part.splitlines() if line.startswith("|")]
     rows = [r for r in rows if set(r) != {"---"}]
-    split = next(k for k, r in enumerate(rows) if r[:2] == ["Fold", "domain"])
-    reading, lengths = rows[:split], rows[split:]
+    starts = [k for k, r in enumerate(rows) if r[0] == "Fold"] + [len(rows)]
+    reading, lengths, turning = (rows[a:b] for a, b in zip(starts, starts[1:], strict=False))
+    assert turning[0][:2] == ["Fold", "pairs that are"]
     overall = {row[0]: row for row in reading[1:] if row[1] == "all"}
     methods = reading[0][4:]
     assert methods[0] == "wganvo_L_beta (m, x true)" and methods[-1] == "constant_motion (m, x true)"
@@ -174,6 +211,8 @@ def test_a_real_projects_results_section_holds_the_speed_reading(tmp_path):
         ["07", "synthetic", "2", str(2 * (30 + 29))],
         ["07", "real", "2", str(2 * (30 + 29))],
     ]
-    assert lengths[2][4] == "0.75" and lengths[2][-1] == "1.50"  # real: 0.75 m at stride 1, 1.5 at stride 2
+    assert lengths[2][4] == "0.75" and lengths[2][-2:] == ["1.50", "–"]  # real: 0.75 m at stride 1, 1.5 at 2; no turn
     assert "![speed_03](images/results/mixed/speed_03.png)" in section
+    assert [r[1] for r in turning[1:] if r[0] == "03"] == ["straight (turns <= 1 deg)"]  # 0.57 deg a frame
+
     assert (tmp_path / "docs" / "images" / "results" / "mixed" / "speed_07.png").stat().st_size > 10_000

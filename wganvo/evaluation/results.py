@@ -41,7 +41,15 @@ from wganvo.evaluation.report import (
     seed_notes,
     seed_rows,
 )
-from wganvo.evaluation.speed import lengths_rows, plot_speed_reading, reading_rows, speed_reading, training_lengths
+from wganvo.evaluation.speed import (
+    lengths_rows,
+    plot_speed_reading,
+    reading_rows,
+    speed_reading,
+    tightest_turns,
+    training_lengths,
+    turns_rows,
+)
 from wganvo.evaluation.tables import plain_table
 from wganvo.fsutil import atomic_dir, atomic_paths, check_output, read_json, read_text
 from wganvo.layout import CLAIM, EVAL, METRICS, REPORTS, baselines_dir, evaluation_dir
@@ -467,7 +475,10 @@ def write_results(
     seeds = [int(s) for s in (claim or {}).get("seeds") or p.seeds]
     records = last_repro(read_log(project / LOG))
     frames = training_frames(project) if p.real.root else []
-    reading = (speed_reading(project), training_lengths(project)) if p.real.root else None
+    reading = None
+    if p.real.root:
+        lengths = training_lengths(project)
+        reading = (speed_reading(project, tightest_turns(lengths)), lengths)
     against_parts: list[str] = []
     against_heading = ""
     if against is not None:
@@ -568,6 +579,10 @@ def write_results(
             "",
             plain_table(*reading_rows(reading[0]))[0],
             plain_table(*lengths_rows(reading[1]))[0],
+            "The same pairs by how they turn: straight, turning within the curvature (deg/m, the inverse of the "
+            "radius) of the training pairs' turns, or tighter than every training pair of either domain.",
+            "",
+            plain_table(*turns_rows(reading[0]))[0],
         ]
     parts += ["### Seeds", ""] + [t.rstrip("\n") + "\n" for t in seeds_text(seeds, summary, claim)]
     if against_parts:

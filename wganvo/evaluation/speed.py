@@ -6,7 +6,11 @@ held-out sequence: its pairs (i, i+1) are cut into quarters by their true length
 mean true length, each method's mean estimated length (over the seeds) and their ratio are given.
 Beside it, `training_lengths` gives the range of the pair lengths every fold's pose training saw, per
 domain (the data source's sequences, the real folder's): a quarter of the held-out sequence slower
-or faster than any pair of its domain in training asks the network to extrapolate.
+or faster than any pair of its domain in training asks the network to extrapolate. So does a turn
+tighter than any the training saw: the held-out pairs are also split into straight ones (turning by
+at most TURNING degrees), turns within the training pairs' curvature (degrees per metre, the inverse
+of the radius; a pair at stride 2 turns twice as far over twice the length, so its curvature is that
+of the road) and turns tighter than every training pair, per method with the ratio of its lengths.
 
 Lengths are those of T_i_(i+1) = inv(T_w_i) T_w_(i+1) (geometry/se3.relative_poses), the distance
 between the two camera centres, read from the evaluate stage's trajectory.txt and the baselines
@@ -16,7 +20,8 @@ nothing from the pixels.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -28,17 +33,30 @@ from wganvo.data.frames import open_frames
 from wganvo.data.kitti import read_poses
 from wganvo.data.pairs import training_tables
 from wganvo.errors import DataError
-from wganvo.geometry.se3 import relative_poses
+from wganvo.geometry.se3 import relative_poses, rotation_angle
 from wganvo.layout import EVAL, FRAMES, GROUND_TRUTH, TRAJECTORY, baseline_trajectory, baselines_dir, evaluation_dir
 
 QUARTERS = 4
 REFERENCE = "constant_motion"  # the baseline that repeats one learnt step
 DOMAINS = ("synthetic", "real")  # is_real's two sides; "synthetic" stands for whatever data.source gives
+TURNING = 1.0  # deg: a pair that turns by more has a curvature; one that turns less counts as straight
 
 
 def step_lengths(poses: np.ndarray) -> np.ndarray:
     """(N, 4, 4) T_w_i -> (N - 1,) |t| of every T_i_(i+1), in the poses' unit."""
     return np.linalg.norm(relative_poses(np.asarray(poses, np.float64))[:, :3, 3], axis=-1)
+
+
+def step_motion(poses: np.ndarray, stride: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 4, 4) T_w_i -> (lengths, rotations in degrees) of every T_i_(i+stride)."""
+    rel = relative_poses(np.asarray(poses, np.float64), stride)
+    return np.linalg.norm(rel[:, :3, 3], axis=-1), np.degrees(rotation_angle(rel[:, :3, :3]))
+
+
+def curvatures(lengths: np.ndarray, rotations: np.ndarray) -> np.ndarray:
+    """deg per unit length of the pairs that turn by more than TURNING degrees (the others left out)."""
+    turning = rotations > TURNING
+    return rotations[turning] / np.maximum(lengths[turning], 1e-9)
 
 
 @dataclass(frozen=True)
@@ -53,12 +71,47 @@ class Quarter:
 
 
 @dataclass(frozen=True)
+class Group:
+    """Held-out pairs of one kind of motion (straight, a turn within the training's, a tighter one)."""
+
+    name: str
+    pairs: int
+    true_mean: float  # m
+    estimated: dict[str, float]  # method -> mean estimated length of these pairs (mean over its seeds)
+
+
+@dataclass(frozen=True)
 class FoldReading:
     fold: str
     quarters: list[Quarter]
+    turns: list[Group]
     overall: dict[str, float]  # method -> mean estimated / mean true length over every pair
     true: np.ndarray  # (M,) the held-out pairs' true lengths
     estimated: dict[str, list[np.ndarray]]  # method -> one (M,) array per seed
+
+
+def turn_groups(
+    true: np.ndarray, rotations: np.ndarray, estimated: dict[str, list[np.ndarray]], tightest: float | None
+) -> list[Group]:
+    """The pairs that turn by at most TURNING degrees, then those that turn within `tightest` (deg per unit
+    length, the training pairs' tightest curvature) and those that turn tighter; without `tightest`, the
+    turning pairs as one group. Groups without a pair are left out."""
+    turning = rotations > TURNING
+    curvature = np.where(turning, rotations / np.maximum(true, 1e-9), 0.0)
+    masks = [("straight (turns <= 1 deg)", ~turning)]
+    if tightest is None or not math.isfinite(tightest):
+        masks.append(("turning", turning))
+    else:
+        masks.append(
+            (f"turning within the training's turns (<= {tightest:.2f} deg/m)", turning & (curvature <= tightest))
+        )
+        masks.append((f"turning tighter than every training pair (> {tightest:.2f} deg/m)", curvature > tightest))
+    out = []
+    for name, mask in masks:
+        if mask.any():
+            est = {m: float(np.mean([a[mask].mean() for a in arrays])) for m, arrays in estimated.items()}
+            out.append(Group(name, int(mask.sum()), float(true[mask].mean()), est))
+    return out
 
 
 def quarters(true: np.ndarray, estimated: dict[str, list[np.ndarray]], n: int = QUARTERS) -> list[Quarter]:
@@ -85,15 +138,19 @@ def _lengths_of(path: Path, what: str) -> np.ndarray:
     return step_lengths(read_poses(path))
 
 
-def speed_reading(project: Path) -> list[FoldReading]:
-    """Per fold of `project`'s params.yaml, its held-out pairs by true length against every run's (module
-    docstring), from the evaluate and baselines stages' outputs."""
+def speed_reading(project: Path, tightest: Mapping[str, float] | None = None) -> list[FoldReading]:
+    """Per fold of `project`'s params.yaml, its held-out pairs by true length and by turn against every run's
+    (module docstring), from the evaluate and baselines stages' outputs; `tightest`: per fold, the training
+    pairs' tightest curvature (deg/m, DomainLengths.tightest), which splits the turns."""
     p = load_params(Path(project) / "params.yaml")
     eval_dir = Path(project) / EVAL
     out = []
     for fold in p.folds:
         base = baselines_dir(eval_dir, fold)
-        true = _lengths_of(base / GROUND_TRUTH, "ground truth")
+        truth = base / GROUND_TRUTH
+        if not truth.is_file():
+            raise DataError(f"{truth}: no such ground truth (run the project's evaluate and baselines stages first)")
+        true, rotations = step_motion(read_poses(truth))
         estimated: dict[str, list[np.ndarray]] = {}
         for run in p.runs:
             estimated[run] = [
@@ -101,7 +158,8 @@ def speed_reading(project: Path) -> list[FoldReading]:
             ]
         estimated[REFERENCE] = [_lengths_of(baseline_trajectory(base, REFERENCE), "trajectory")]
         overall = {m: float(np.mean([a.mean() for a in arrays]) / true.mean()) for m, arrays in estimated.items()}
-        out.append(FoldReading(fold, quarters(true, estimated), overall, true, estimated))
+        turns = turn_groups(true, rotations, estimated, (tightest or {}).get(fold))
+        out.append(FoldReading(fold, quarters(true, estimated), turns, overall, true, estimated))
     return out
 
 
@@ -116,16 +174,18 @@ class DomainLengths:
     median: float
     p95: float
     high: float  # the longest
+    tightest: float  # deg/m, the largest curvature of its pairs that turn by more than TURNING degrees (nan: none)
 
 
 def training_lengths(project: Path) -> list[DomainLengths]:
     """Per fold and domain, the true lengths of the pose training's pairs (every stride of pairs.strides,
-    mirrors included where train.mirrored is on), from the frames tables' poses."""
+    mirrors included where train.mirrored is on) and their tightest turn, from the frames tables' poses."""
     p = load_params(Path(project) / "params.yaml")
     frames_dir = Path(project) / FRAMES
     out = []
     for fold in p.folds:
         per_domain: dict[str, list[np.ndarray]] = {d: [] for d in DOMAINS}
+        bends: dict[str, list[np.ndarray]] = {d: [] for d in DOMAINS}
         counts = dict.fromkeys(DOMAINS, 0)
         for name in training_tables(p.labelled, fold, p.train.mirrored):
             path = frames_dir / f"{name}.arrow"
@@ -138,13 +198,17 @@ def training_lengths(project: Path) -> list[DomainLengths]:
             counts[domain] += 1
             for stride in p.pairs.strides:
                 if len(poses) > stride:
-                    per_domain[domain].append(np.linalg.norm(relative_poses(poses, stride)[:, :3, 3], axis=-1))
+                    lengths, rotations = step_motion(poses, stride)
+                    per_domain[domain].append(lengths)
+                    bends[domain].append(curvatures(lengths, rotations))
         for domain in DOMAINS:
             if not per_domain[domain]:
                 continue
             lengths = np.concatenate(per_domain[domain])
             low, p5, median, p95, high = (float(v) for v in np.percentile(lengths, [0, 5, 50, 95, 100]))
-            out.append(DomainLengths(fold, domain, counts[domain], len(lengths), low, p5, median, p95, high))
+            bend = np.concatenate(bends[domain])
+            tightest = float(bend.max()) if len(bend) else math.nan
+            out.append(DomainLengths(fold, domain, counts[domain], len(lengths), low, p5, median, p95, high, tightest))
     return out
 
 
@@ -199,10 +263,48 @@ def reading_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[
     return header, rows
 
 
+def turns_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[str]]]:
+    """Per fold and turn group: its pairs, their mean true length, per method its mean estimated length and
+    the ratio to the true mean."""
+    methods = list(dict.fromkeys(m for r in readings for m in r.overall))
+    header = ["Fold", "pairs that are", "pairs", "true mean (m)"] + [f"{m} (m, x true)" for m in methods]
+    rows = []
+    for r in readings:
+        for g in r.turns:
+            cells = [
+                f"{g.estimated[m]:.2f} ({g.estimated[m] / g.true_mean:.2f}x)" if m in g.estimated else "–"
+                for m in methods
+            ]
+            rows.append([r.fold, g.name, str(g.pairs), f"{g.true_mean:.2f}", *cells])
+    return header, rows
+
+
+def tightest_turns(lengths: Sequence[DomainLengths]) -> dict[str, float]:
+    """Per fold, the tightest curvature of any of its training pairs, every domain (nan: none turns)."""
+    out: dict[str, float] = {}
+    for d in lengths:
+        if math.isfinite(d.tightest):
+            out[d.fold] = max(out.get(d.fold, -math.inf), d.tightest)
+    return out
+
+
 def lengths_rows(lengths: Sequence[DomainLengths]) -> tuple[list[str], list[list[str]]]:
-    header = ["Fold", "domain", "tables", "pairs", "shortest (m)", "p5 (m)", "median (m)", "p95 (m)", "longest (m)"]
+    header = [
+        "Fold",
+        "domain",
+        "tables",
+        "pairs",
+        "shortest (m)",
+        "p5 (m)",
+        "median (m)",
+        "p95 (m)",
+        "longest (m)",
+        "tightest turn (deg/m)",
+    ]
     rows = [
-        [d.fold, d.domain, str(d.tables), str(d.pairs)] + [f"{v:.2f}" for v in (d.low, d.p5, d.median, d.p95, d.high)]
+        [d.fold, d.domain, str(d.tables), str(d.pairs)]
+        + [f"{v:.2f}" for v in (d.low, d.p5, d.median, d.p95, d.high)]
+        + [f"{d.tightest:.2f}" if math.isfinite(d.tightest) else "–"]
         for d in lengths
     ]
     return header, rows
