@@ -24,13 +24,6 @@ ROOT = Path(__file__).resolve().parents[1]
 SHARP = 2.9  # deg per frame: where the calibrated world of 2026-12 stopped (its sharpest pair turned 2.88)
 
 
-def pair_motion(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    from wganvo.geometry.se3 import relative_poses, rotation_angle
-
-    rel = relative_poses(poses)
-    return np.linalg.norm(rel[:, :3, 3], axis=1), np.degrees(rotation_angle(rel[:, :3, :3]))
-
-
 def row(name: str, lengths: np.ndarray, angles: np.ndarray) -> list[str]:
     turning = angles > 1.0
     radius = lengths[turning] / np.radians(angles[turning])
@@ -58,6 +51,7 @@ def main() -> None:
     from wganvo.config import load_params
     from wganvo.data.kitti import read_poses
     from wganvo.data.synthetic.dataset import make_trajectory_for
+    from wganvo.evaluation.speed import step_motion
     from wganvo.evaluation.tables import plain_table
 
     p = load_params(args.params)
@@ -73,11 +67,11 @@ def main() -> None:
     rows = []
     real = [read_poses(path) for path in sorted((args.kitti / "poses").glob("*.txt"))[:11]]
     if real:
-        lengths, angles = (np.concatenate(a) for a in zip(*(pair_motion(P) for P in real), strict=True))
+        lengths, angles = (np.concatenate(a) for a in zip(*(step_motion(P) for P in real), strict=True))
         rows.append(row(f"KITTI 00-{len(real) - 1:02d} (ground truth)", lengths, angles))
     for radius in args.turn_radius or [p.data.synthetic.turn_radius]:
         cfg = replace(p.data.synthetic, turn_radius=tuple(radius))
-        motion = [pair_motion(make_trajectory_for(s, cfg).poses) for s in p.data.sequences]
+        motion = [step_motion(make_trajectory_for(s, cfg).poses) for s in p.data.sequences]
         lengths, angles = (np.concatenate(a) for a in zip(*motion, strict=True))
         name = f"synthetic {', '.join(p.data.sequences[:1])}-{p.data.sequences[-1]}, turn_radius {list(radius)}"
         rows.append(row(name, lengths, angles))

@@ -134,7 +134,8 @@ def test_params_difference_lists_the_changed_keys(pair):
     assert diff == [("pretrain.lr", 1e-4, 2e-4)]
 
 
-def _table(frames_dir: Path, name: str, n: int) -> None:
+def _table(frames_dir: Path, name: str, n: int, poses: np.ndarray | None = None) -> None:
+    """A tiny frames table `name` ('08', mirrored: '08m') of n blank frames, with `poses` (n, 4, 4) or none."""
     sequence, mirrored = name.rstrip("m"), name.endswith("m")
     write_frames(
         frames_dir / f"{name}.arrow",
@@ -143,7 +144,7 @@ def _table(frames_dir: Path, name: str, n: int) -> None:
         K=np.eye(3),
         native_size=(6, 4),
         crop_box=(0, 0, 6, 4),
-        poses=None,
+        poses=poses,
         mirrored=mirrored,
     )
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from wganvo.data.frames import write_frames
+from tests.evaluation.test_against import _table as blank_table
 from wganvo.data.kitti import write_poses
 from wganvo.errors import DataError
 from wganvo.evaluation.speed import (
@@ -134,17 +134,11 @@ def test_speed_reading_of_a_finished_project(tmp_path):
 
 
 def _table(frames: Path, name: str, lengths: np.ndarray | None) -> None:
-    n = 1 if lengths is None else len(lengths) + 1
-    write_frames(
-        frames / f"{name}.arrow",
-        sequence=name.rstrip("m"),
-        images=np.zeros((n, 4, 6), np.uint8),
-        K=np.eye(3),
-        native_size=(6, 4),
-        crop_box=(0, 0, 6, 4),
-        poses=None if lengths is None else drive(lengths, yaw=0.0),
-        mirrored=name.endswith("m"),
-    )
+    """A frames table driving straight at `lengths` (one more frame than steps), or one frame without poses."""
+    if lengths is None:
+        blank_table(frames, name, 1)
+    else:
+        blank_table(frames, name, len(lengths) + 1, drive(lengths, yaw=0.0))
 
 
 def test_training_lengths_per_domain_never_read_the_held_out_sequence(tmp_path):

@@ -77,18 +77,18 @@ def validate_real(
     ]
 
 
-def check_real_folds(seqs: Sequence[KittiSequence], folds: Sequence[str], min_stereo: int) -> None:
-    """A real fold must have at least `min_stereo` frames with both grey images: the baselines stage scores
+def check_real_folds(seqs: Sequence[KittiSequence], folds: Sequence[str]) -> None:
+    """A real fold must have at least MIN_STEREO_FRAMES frames with both grey images: the baselines stage scores
     the classical stereo VO on every held-out sequence (its stereo frames); a mono one would fail there, after
     every training run of the fold."""
     by_id = {real_id(seq.id): seq for seq in seqs}
     for fold in folds:
         seq = by_id.get(fold) if is_real(fold) else None
-        if seq is not None and seq.stereo_frames < min_stereo:
+        if seq is not None and seq.stereo_frames < MIN_STEREO_FRAMES:
             raise ConfigError(
                 f"folds: {fold!r} (real {kitti_id(fold)}, {seq.path}) has {seq.stereo_frames} frames with both "
                 f"image_0 and image_1; the baselines score a held-out sequence's classical stereo VO on those and "
-                f"need at least {min_stereo}: hold out a stereo sequence"
+                f"need at least {MIN_STEREO_FRAMES}: hold out a stereo sequence"
             )
 
 
@@ -128,7 +128,7 @@ def plan_with_real(
     from wganvo.fsutil import atomic_dir
 
     seqs = validate_real(real, project, max_frames=max_frames)  # before any work: seconds, not a render
-    check_real_folds(seqs, folds, MIN_STEREO_FRAMES)
+    check_real_folds(seqs, folds)
 
     def run(progress: ProgressFn | None) -> list[str]:
         with renamed_errors(staging, out):

@@ -474,9 +474,9 @@ def write_results(
     p = load_params(params)
     seeds = [int(s) for s in (claim or {}).get("seeds") or p.seeds]
     records = last_repro(read_log(project / LOG))
-    frames = training_frames(project) if p.real.root else []
-    reading = None
-    if p.real.root:
+    frames, reading = [], None
+    if p.real.root:  # real sequences in training: what each domain gave, and how the speed was read
+        frames = training_frames(project)
         lengths = training_lengths(project)
         reading = (speed_reading(project, tightest_turns(lengths)), lengths)
     against_parts: list[str] = []

@@ -60,17 +60,6 @@ def curvatures(lengths: np.ndarray, rotations: np.ndarray) -> np.ndarray:
 
 
 @dataclass(frozen=True)
-class Quarter:
-    """The held-out pairs whose true length lies in [low, high]."""
-
-    low: float
-    high: float
-    pairs: int
-    true_mean: float
-    estimated: dict[str, float]  # method -> mean estimated length of these pairs (mean over its seeds)
-
-
-@dataclass(frozen=True)
 class Group:
     """Held-out pairs of one kind of motion (straight, a turn within the training's, a tighter one)."""
 
@@ -78,6 +67,20 @@ class Group:
     pairs: int
     true_mean: float  # m
     estimated: dict[str, float]  # method -> mean estimated length of these pairs (mean over its seeds)
+
+
+@dataclass(frozen=True)
+class Quarter(Group):
+    """The held-out pairs whose true length lies in [low, high] (named 'low-high')."""
+
+    low: float
+    high: float
+
+
+def _summary(name: str, idx: np.ndarray, true: np.ndarray, estimated: dict[str, list[np.ndarray]]) -> Group:
+    """The pairs `idx` (indices or a mask) of `true` and of every method's seeds."""
+    est = {m: float(np.mean([a[idx].mean() for a in arrays])) for m, arrays in estimated.items()}
+    return Group(name, int(len(true[idx])), float(true[idx].mean()), est)
 
 
 @dataclass(frozen=True)
@@ -97,7 +100,8 @@ def turn_groups(
     length, the training pairs' tightest curvature) and those that turn tighter; without `tightest`, the
     turning pairs as one group. Groups without a pair are left out."""
     turning = rotations > TURNING
-    curvature = np.where(turning, rotations / np.maximum(true, 1e-9), 0.0)
+    curvature = np.zeros_like(true)
+    curvature[turning] = curvatures(true, rotations)
     masks = [("straight (turns <= 1 deg)", ~turning)]
     if tightest is None or not math.isfinite(tightest):
         masks.append(("turning", turning))
@@ -106,12 +110,7 @@ def turn_groups(
             (f"turning within the training's turns (<= {tightest:.2f} deg/m)", turning & (curvature <= tightest))
         )
         masks.append((f"turning tighter than every training pair (> {tightest:.2f} deg/m)", curvature > tightest))
-    out = []
-    for name, mask in masks:
-        if mask.any():
-            est = {m: float(np.mean([a[mask].mean() for a in arrays])) for m, arrays in estimated.items()}
-            out.append(Group(name, int(mask.sum()), float(true[mask].mean()), est))
-    return out
+    return [_summary(name, mask, true, estimated) for name, mask in masks if mask.any()]
 
 
 def quarters(true: np.ndarray, estimated: dict[str, list[np.ndarray]], n: int = QUARTERS) -> list[Quarter]:
@@ -122,20 +121,23 @@ def quarters(true: np.ndarray, estimated: dict[str, list[np.ndarray]], n: int = 
         for a in arrays:
             if a.shape != true.shape:
                 raise DataError(f"{method}: {a.shape[0]} pair lengths, the ground truth has {true.shape[0]}")
-    order = np.argsort(true, kind="stable")
     out = []
-    for idx in np.array_split(order, n):
-        if not len(idx):
-            continue
-        est = {m: float(np.mean([a[idx].mean() for a in arrays])) for m, arrays in estimated.items()}
-        out.append(Quarter(float(true[idx].min()), float(true[idx].max()), len(idx), float(true[idx].mean()), est))
+    for idx in np.array_split(np.argsort(true, kind="stable"), n):
+        if len(idx):
+            low, high = float(true[idx].min()), float(true[idx].max())
+            g = _summary(f"{low:.2f}-{high:.2f}", idx, true, estimated)
+            out.append(Quarter(g.name, g.pairs, g.true_mean, g.estimated, low, high))
     return out
 
 
-def _lengths_of(path: Path, what: str) -> np.ndarray:
+def _poses_of(path: Path, what: str) -> np.ndarray:
     if not path.is_file():
         raise DataError(f"{path}: no such {what} (run the project's evaluate and baselines stages first)")
-    return step_lengths(read_poses(path))
+    return read_poses(path)
+
+
+def _lengths_of(path: Path, what: str) -> np.ndarray:
+    return step_lengths(_poses_of(path, what))
 
 
 def speed_reading(project: Path, tightest: Mapping[str, float] | None = None) -> list[FoldReading]:
@@ -147,10 +149,7 @@ def speed_reading(project: Path, tightest: Mapping[str, float] | None = None) ->
     out = []
     for fold in p.folds:
         base = baselines_dir(eval_dir, fold)
-        truth = base / GROUND_TRUTH
-        if not truth.is_file():
-            raise DataError(f"{truth}: no such ground truth (run the project's evaluate and baselines stages first)")
-        true, rotations = step_motion(read_poses(truth))
+        true, rotations = step_motion(_poses_of(base / GROUND_TRUTH, "ground truth"))
         estimated: dict[str, list[np.ndarray]] = {}
         for run in p.runs:
             estimated[run] = [
@@ -244,39 +243,37 @@ def plot_speed_reading(path: Path, reading: FoldReading, lengths: Sequence[Domai
 # As text (the results page)
 
 
-def reading_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[str]]]:
-    """Per fold and quarter: the true length range and mean, then per method its mean estimated length and
-    the ratio to the true mean; a last row per fold with every method's overall ratio."""
+def _groups_table(readings: Sequence[FoldReading], kind: str, total: bool) -> tuple[list[str], list[list[str]]]:
+    """Per fold, a row per group (its name under `kind`): its pairs, their mean true length, per method its
+    mean estimated length and the ratio to the true mean; with `total`, a last row per fold with every
+    method's overall ratio."""
     methods = list(dict.fromkeys(m for r in readings for m in r.overall))
-    header = ["Fold", "true length (m)", "pairs", "true mean (m)"] + [f"{m} (m, x true)" for m in methods]
+    header = ["Fold", kind, "pairs", "true mean (m)"] + [f"{m} (m, x true)" for m in methods]
     rows = []
     for r in readings:
-        for q in r.quarters:
-            cells = [
-                f"{q.estimated[m]:.2f} ({q.estimated[m] / q.true_mean:.2f}x)" if m in q.estimated else "–"
-                for m in methods
-            ]
-            rows.append([r.fold, f"{q.low:.2f}-{q.high:.2f}", str(q.pairs), f"{q.true_mean:.2f}", *cells])
-        total = sum(q.pairs for q in r.quarters)
-        overall = [f"{r.overall[m]:.2f}x" if m in r.overall else "–" for m in methods]
-        rows.append([r.fold, "all", str(total), "", *overall])
-    return header, rows
-
-
-def turns_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[str]]]:
-    """Per fold and turn group: its pairs, their mean true length, per method its mean estimated length and
-    the ratio to the true mean."""
-    methods = list(dict.fromkeys(m for r in readings for m in r.overall))
-    header = ["Fold", "pairs that are", "pairs", "true mean (m)"] + [f"{m} (m, x true)" for m in methods]
-    rows = []
-    for r in readings:
-        for g in r.turns:
+        groups: list[Group] = list(r.quarters) if total else r.turns
+        for g in groups:
             cells = [
                 f"{g.estimated[m]:.2f} ({g.estimated[m] / g.true_mean:.2f}x)" if m in g.estimated else "–"
                 for m in methods
             ]
             rows.append([r.fold, g.name, str(g.pairs), f"{g.true_mean:.2f}", *cells])
+        if total:
+            overall = [f"{r.overall[m]:.2f}x" if m in r.overall else "–" for m in methods]
+            rows.append([r.fold, "all", str(sum(g.pairs for g in groups)), "", *overall])
     return header, rows
+
+
+def reading_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[str]]]:
+    """Per fold and quarter: the true length range and mean, then per method its mean estimated length and
+    the ratio to the true mean; a last row per fold with every method's overall ratio."""
+    return _groups_table(readings, "true length (m)", total=True)
+
+
+def turns_rows(readings: Sequence[FoldReading]) -> tuple[list[str], list[list[str]]]:
+    """Per fold and turn group: its pairs, their mean true length, per method its mean estimated length and
+    the ratio to the true mean."""
+    return _groups_table(readings, "pairs that are", total=False)
 
 
 def tightest_turns(lengths: Sequence[DomainLengths]) -> dict[str, float]:
